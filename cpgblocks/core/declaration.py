@@ -184,6 +184,11 @@ class SymbolicBlock(Block):
                 f"declared {sorted(outs)}"
             )
         for name, expr in e.out.items():
+            if name in names and sp.sympify(expr) != getattr(self.symbols.x, name):
+                raise DiagramError(
+                    f"block {self.type_name}: output {name!r} shares its name with a state "
+                    "but is not that state; rename one of them"
+                )
             n = len(expr) if isinstance(expr, (list, tuple)) else 1
             if n != outs[name].size:
                 raise DiagramError(

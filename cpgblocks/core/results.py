@@ -1,0 +1,88 @@
+"""Simulation results: every signal by ``"block.port"``, every state by ``"block.state"``."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class SimResult:
+    """Time series on the recorded grid.
+
+    ``columns`` maps each scalar signal name to an array of shape ``(T,)`` (single run) or
+    ``(T, B)`` (batch). A vector port ``"b.p"`` is also reachable as a whole, shape ``(T, n)``
+    or ``(T, B, n)``. ``guards`` counts, per numeric guard, the recorded steps where it engaged
+    (summed over the batch).
+    """
+
+    time: np.ndarray
+    columns: dict[str, np.ndarray]
+    guards: dict[str, int] = field(default_factory=dict)
+    aliases: dict[str, str] = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.columns)
+
+    def __contains__(self, name: str) -> bool:
+        try:
+            self[name]
+        except KeyError:
+            return False
+        return True
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        name = self.aliases.get(name, name)
+        if name in self.columns:
+            return self.columns[name]
+        elems = [k for k in self.columns if k.startswith(name + "[")]
+        if elems:
+            elems.sort(key=lambda k: int(k[len(name) + 1:-1]))
+            return np.stack([self.columns[k] for k in elems], axis=-1)
+        raise KeyError(
+            f"no signal {name!r} in the result; recorded: {', '.join(list(self.columns)[:12])}"
+            + (" …" if len(self.columns) > 12 else "")
+        )
+
+    @property
+    def guards_engaged(self) -> dict[str, int]:
+        """Only the guards that engaged at least once."""
+        return {k: v for k, v in self.guards.items() if v}
+
+    def to_structured(self, member: int | None = None) -> np.ndarray:
+        """A numpy structured array with a ``time`` field, as fmpy returns.
+
+        For a batch, ``member`` picks one run.
+        """
+        cols = {}
+        for k, v in self.columns.items():
+            if v.ndim == 2:
+                if member is None:
+                    raise ValueError("batch result: pass member=i to pick one run")
+                v = v[:, member]
+            cols[k] = v
+        dtype = [("time", float)] + [(k, float) for k in cols]
+        out = np.empty(len(self.time), dtype=dtype)
+        out["time"] = self.time
+        for k, v in cols.items():
+            out[k] = v
+        return out
+
+    def to_csv(self, path: str | Path, member: int | None = None) -> Path:
+        """Write one column per signal, ``time`` first."""
+        arr = self.to_structured(member)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(arr.dtype.names)
+            for row in arr:
+                w.writerow([repr(float(v)) for v in row])
+        return path

@@ -1,0 +1,164 @@
+"""Joint servo model of Pepper's position control, and ALMotion's 20 ms command hold.
+
+:class:`PepperJointServo` (symbolic, continuous time; port ``cmd`` in, ``pos`` out, rad)::
+
+    c     = min(max(cmd, lower), upper)              # joint limits: the command is clipped
+    vlim  = fraction_max_speed * vmax                # ALMotion's rate limit
+    x     = (c - q) / (tau * vlim)
+    vref  = vlim * x / (1 + x**4)**(1/4)             # smooth saturation of (c - q)/tau at ±vlim
+    dq/dt  = qd
+    dqd/dt = (vref - qd) / tau_v                     # velocity loop (inertia + effort limit)
+    pos   = q
+
+An outer proportional position loop (time constant ``tau``) makes a velocity reference, limited
+smoothly to ``fraction_max_speed × vmax``; an inner velocity loop with time constant ``tau_v``
+follows it. With ``tau_v → 0`` this is the first-order lag ``vlim·sat((c − q)/(tau·vlim))``.
+The saturation ``x/(1+x⁴)^¼`` is smooth (C∞) like ``tanh`` but stays within 0.6 % of the hard
+clip for ``|x| < 0.5`` and of ``±1`` for ``|x| > 2``, so it bends the unsaturated response less
+than ``tanh`` (3.5 % low at x = 0.35). The joint limits clip the command (``Min``/``Max``, exact,
+exported as ``fmin``/``fmax``); the model itself does not overshoot for ``tau_v < tau/4``.
+Guards report when the rate limit (|x| > 1) or the limit clip is engaged.
+
+ALMotion takes a new command every 20 ms: put :class:`CommandHold` (a sample-and-hold
+:class:`SampledBlock`, period 0.02 s) before the servo. The parameters of each joint come from the
+identification against PyBullet (``models/pepper_servo_fit.json``); :func:`servo_for` builds a
+servo with those defaults.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from cpgblocks.core.declaration import (
+    Equations,
+    Param,
+    Port,
+    SampledBlock,
+    State,
+    SymbolicBlock,
+)
+from cpgblocks.core.errors import ParameterError
+from cpgblocks.robot.joints import JointSpec, joint_spec, models_dir
+
+#: ALMotion's command cycle (s).
+ALMOTION_PERIOD = 0.02
+#: Defaults used when ``models/pepper_servo_fit.json`` is absent (s).
+DEFAULT_TAU = 0.05
+DEFAULT_TAU_V = 0.01
+FIT_FILENAME = "pepper_servo_fit.json"
+
+
+def _servo_params(spec: JointSpec | None, tau: float, tau_v: float, fraction: float):
+    lo, hi = (spec.lower, spec.upper) if spec else (-np.pi, np.pi)
+    vmax = spec.velocity if spec else 7.0
+    return (
+        Param("tau", tau, "s", (1e-3, 10.0), "position-loop time constant"),
+        Param("tau_v", tau_v, "s", (1e-4, 1.0), "velocity-loop time constant (inertia, effort)"),
+        Param("vmax", vmax, "rad/s", (1e-3, 100.0), "joint max velocity (URDF)"),
+        Param("fraction_max_speed", fraction, "1", (1e-3, 1.0),
+              "ALMotion fractionMaxSpeed: share of vmax allowed"),
+        Param("lower", lo, "rad", (-2 * np.pi, 2 * np.pi), "lower joint limit"),
+        Param("upper", hi, "rad", (-2 * np.pi, 2 * np.pi), "upper joint limit"),
+    )
+
+
+class PepperJointServo(SymbolicBlock):
+    """Pepper joint in position control: ``cmd`` (rad) in, measured ``pos`` (rad) out."""
+
+    inputs = (Port("cmd", unit="rad", description="position command"),)
+    outputs = (Port("pos", unit="rad", description="measured joint position"),)
+
+    def __init__(
+        self,
+        joint: str | JointSpec | None = None,
+        tau: float = DEFAULT_TAU,
+        tau_v: float = DEFAULT_TAU_V,
+        fraction_max_speed: float = 1.0,
+        q0: float | None = None,
+    ):
+        spec = joint_spec(joint) if isinstance(joint, str) else joint
+        self.joint = spec
+        self.params = _servo_params(spec, tau, tau_v, fraction_max_speed)
+        for p in self.params:
+            p.check(self.type_name, p.default)
+        start = q0 if q0 is not None else (spec.rest if spec else 0.0)
+        if spec is not None:
+            spec.check_angle(f"{self.type_name} start q0", start)
+        self.states = (
+            State("q", start, "rad", "joint position"),
+            State("qd", 0.0, "rad/s", "joint velocity"),
+        )
+
+    @property
+    def type_name(self) -> str:
+        return f"PepperJointServo[{self.joint.name}]" if self.joint else "PepperJointServo"
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        c = sp.Max(p.lower, sp.Min(p.upper, u.cmd))
+        vlim = p.fraction_max_speed * p.vmax
+        r = (c - x.q) / (p.tau * vlim)
+        vref = vlim * r / (1 + r**4) ** sp.Rational(1, 4)
+        return Equations(
+            der={"q": x.qd, "qd": (vref - x.qd) / p.tau_v},
+            out={"pos": x.q},
+            guards={
+                "rate_limit": sp.Abs(r) > 1,
+                "joint_limit_clip": sp.Or(u.cmd < p.lower, u.cmd > p.upper),
+            },
+        )
+
+
+class CommandHold(SampledBlock):
+    """Sample-and-hold of a command (ALMotion's 20 ms cycle): ``u`` in, ``y`` out (size ``size``).
+
+    Parameter ``y0`` is the output before the first sample hit.
+    """
+
+    params = (Param("y0", 0.0, "rad", description="output before the first sample"),)
+
+    def __init__(self, period: float = ALMOTION_PERIOD, size: int = 1, y0: float = 0.0):
+        super().__init__(period)
+        if not (isinstance(size, int) and size >= 1):
+            raise ParameterError(f"block CommandHold: size {size!r} must be an integer >= 1")
+        self.inputs = (Port("u", size, "rad", "command"),)
+        self.outputs = (Port("y", size, "rad", "held command"),)
+        self.params = (Param("y0", y0, "rad", description="output before the first sample"),)
+
+    def initial_state(self, params: dict[str, np.ndarray], batch: int) -> np.ndarray:
+        y0 = np.asarray(params.get("y0", self.params[0].default), dtype=float)
+        return np.broadcast_to(y0.reshape(-1, 1) if y0.ndim else y0,
+                               (batch, self.outputs[0].size)).copy()
+
+    def update(self, state: np.ndarray, u: dict[str, np.ndarray], t: float,
+               params: dict[str, np.ndarray]) -> np.ndarray:
+        return np.array(u["u"], dtype=float).reshape(state.shape)
+
+    def output(self, state: np.ndarray, params: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {"y": state.copy()}
+
+
+def load_fit(path: Path | None = None) -> dict[str, Any] | None:
+    """The identified servo parameters (``models/pepper_servo_fit.json``), or None if absent."""
+    path = Path(path) if path is not None else models_dir() / FIT_FILENAME
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text())
+
+
+def servo_for(joint_name: str, fraction_max_speed: float = 1.0,
+              fit: dict[str, Any] | None = None, q0: float | None = None) -> PepperJointServo:
+    """A :class:`PepperJointServo` for one joint with its URDF limits and identified lag."""
+    spec = joint_spec(joint_name)
+    fit = load_fit() if fit is None else fit
+    tau, tau_v = DEFAULT_TAU, DEFAULT_TAU_V
+    if fit is not None and joint_name in fit.get("joints", {}):
+        chosen = fit["joints"][joint_name]["model"]
+        tau, tau_v = chosen["tau"], chosen["tau_v"]
+    return PepperJointServo(spec, tau=tau, tau_v=tau_v,
+                            fraction_max_speed=fraction_max_speed, q0=q0)

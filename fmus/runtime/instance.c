@@ -1,0 +1,643 @@
+/* The FMI-version-independent runtime. See instance.h. */
+#include "instance.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* The model's tables, written by cpgblocks into config.h. */
+const ModelVariable model_variables[NV] = MODEL_VARIABLES;
+const unsigned int model_state_vrs[NX_ALLOC] = STATE_VRS;
+const unsigned int model_derivative_vrs[NX_ALLOC] = DERIVATIVE_VRS;
+const unsigned int model_jac_row_vrs[NJR_ALLOC] = JAC_ROW_VRS;
+const unsigned int model_jac_col_vrs[NJC_ALLOC] = JAC_COL_VRS;
+const double model_sample_periods[NS_ALLOC] = SAMPLE_PERIODS;
+
+/* ---- registry of live instances: lets every call reject a freed or foreign pointer ---- */
+
+static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
+static Instance *registry = NULL;
+
+int inst_alive(const Instance *inst) {
+    int found = 0;
+    if (!inst) return 0;
+    pthread_mutex_lock(&registry_lock);
+    for (const Instance *p = registry; p; p = p->next_live) {
+        if (p == inst) {
+            found = 1;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&registry_lock);
+    return found;
+}
+
+static void registry_add(Instance *inst) {
+    pthread_mutex_lock(&registry_lock);
+    inst->next_live = registry;
+    registry = inst;
+    pthread_mutex_unlock(&registry_lock);
+}
+
+static int registry_remove(Instance *inst) {
+    int found = 0;
+    pthread_mutex_lock(&registry_lock);
+    for (Instance **p = &registry; *p; p = &(*p)->next_live) {
+        if (*p == inst) {
+            *p = inst->next_live;
+            found = 1;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&registry_lock);
+    return found;
+}
+
+/* ---- logging and the state machine ---- */
+
+static const char *mode_name(Mode mode) {
+    switch (mode) {
+    case MODE_INSTANTIATED: return "instantiated";
+    case MODE_INIT: return "initialization mode";
+    case MODE_EVENT: return "event mode";
+    case MODE_CONTINUOUS: return "continuous-time mode";
+    case MODE_STEP: return "step mode";
+    case MODE_TERMINATED: return "terminated";
+    }
+    return "unknown";
+}
+
+void inst_log(const Instance *inst, Status status, const char *category, const char *fmt, ...) {
+    char message[1024];
+    va_list args;
+    if (!inst || !inst->log) return;
+    if (status < ST_WARNING && !inst->logging_on) return;
+    va_start(args, fmt);
+    vsnprintf(message, sizeof message, fmt, args);
+    va_end(args);
+    inst->log(inst, status, category, message);
+}
+
+#define LOG_ERROR(inst, ...) inst_log((inst), ST_ERROR, "logStatusError", __VA_ARGS__)
+
+int inst_allowed(const Instance *inst, const char *fn, int allowed) {
+    if (inst->mode & allowed) return 1;
+    LOG_ERROR(inst, "%s: illegal call in %s", fn, mode_name(inst->mode));
+    return 0;
+}
+
+/* ---- life cycle ---- */
+
+static void set_defaults(Instance *inst) {
+    memset(&inst->m, 0, sizeof inst->m);
+    for (int i = 0; i < NV; i++) inst->m.v[i] = model_variables[i].start;
+    inst->mode = MODE_INSTANTIATED;
+    inst->dirty = 1;
+}
+
+Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
+                   LogFunction log, void *logger, void *env) {
+    Instance probe; /* for logging before allocation succeeds */
+    Instance *inst;
+    memset(&probe, 0, sizeof probe);
+    probe.name = (char *)(name ? name : "?");
+    probe.log = log;
+    probe.logger = logger;
+    probe.env = env;
+    if (!name || !name[0]) {
+        LOG_ERROR(&probe, "instantiate: missing instance name");
+        return NULL;
+    }
+    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+        LOG_ERROR(&probe, "instantiate: token \"%s\" does not match this FMU's \"%s\"",
+                  token ? token : "(null)", INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    inst = calloc(1, sizeof *inst);
+    if (!inst || !(inst->name = malloc(strlen(name) + 1))) {
+        free(inst);
+        LOG_ERROR(&probe, "instantiate: out of memory");
+        return NULL;
+    }
+    strcpy(inst->name, name);
+    inst->iface = iface;
+    inst->logging_on = logging_on;
+    inst->log = log;
+    inst->logger = logger;
+    inst->env = env;
+    set_defaults(inst);
+    registry_add(inst);
+    return inst;
+}
+
+void inst_free(Instance *inst) {
+    if (!registry_remove(inst)) return; /* not live: a double free or a foreign pointer */
+    while (inst->states) {
+        FmuStateNode *next = inst->states->next;
+        free(inst->states);
+        inst->states = next;
+    }
+    free(inst->name);
+    free(inst);
+}
+
+void inst_reset(Instance *inst) { set_defaults(inst); }
+
+/* ---- variables ---- */
+
+static void evaluate(Instance *inst) {
+    if (inst->dirty) {
+        model_evaluate(&inst->m);
+        inst->dirty = 0;
+    }
+}
+
+static int bad_vr(Instance *inst, const char *fn, unsigned int vr) {
+    if (vr < NV) return 0;
+    LOG_ERROR(inst, "%s: value reference %u is not a Float64 variable (valid: 0..%d)", fn, vr,
+              NV - 1);
+    return 1;
+}
+
+Status inst_get(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr,
+                double values[]) {
+    if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
+    if (nvr > 0 && (!vr || !values)) {
+        LOG_ERROR(inst, "%s: NULL array", fn);
+        return ST_ERROR;
+    }
+    for (size_t i = 0; i < nvr; i++)
+        if (bad_vr(inst, fn, vr[i])) return ST_ERROR;
+    evaluate(inst);
+    for (size_t i = 0; i < nvr; i++) values[i] = inst->m.v[vr[i]];
+    return ST_OK;
+}
+
+/* The modes in which a variable may be set, or 0 if it is never set through fmiSet. */
+static int settable_modes(const ModelVariable *var) {
+    switch (var->causality) {
+    case CAUSALITY_PARAMETER:
+        return var->variability == VARIABILITY_TUNABLE
+                   ? MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_STEP
+                   : MODE_INSTANTIATED | MODE_INIT;
+    case CAUSALITY_INPUT:
+        return MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_STEP;
+    case CAUSALITY_LOCAL:
+        return var->settable_start ? MODE_INSTANTIATED | MODE_INIT : 0;
+    default:
+        return 0;
+    }
+}
+
+static const char *causality_name(Causality c) {
+    switch (c) {
+    case CAUSALITY_INDEPENDENT: return "independent variable";
+    case CAUSALITY_PARAMETER: return "parameter";
+    case CAUSALITY_INPUT: return "input";
+    case CAUSALITY_OUTPUT: return "output";
+    case CAUSALITY_LOCAL: return "local variable";
+    }
+    return "variable";
+}
+
+Status inst_set(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr,
+                const double values[]) {
+    if (!inst_allowed(inst, fn, MODES_ANY & ~MODE_TERMINATED)) return ST_ERROR;
+    if (nvr > 0 && (!vr || !values)) {
+        LOG_ERROR(inst, "%s: NULL array", fn);
+        return ST_ERROR;
+    }
+    /* Check everything first so that a rejected call changes nothing. */
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelVariable *var;
+        int modes;
+        if (bad_vr(inst, fn, vr[i])) return ST_ERROR;
+        var = &model_variables[vr[i]];
+        modes = settable_modes(var);
+        if (!modes) {
+            LOG_ERROR(inst, "%s: %s \"%s\" (vr %u) cannot be set", fn,
+                      causality_name(var->causality), var->name, vr[i]);
+            return ST_ERROR;
+        }
+        if (!(inst->mode & modes)) {
+            LOG_ERROR(inst, "%s: %s \"%s\" (vr %u) is %s and cannot be set in %s", fn,
+                      causality_name(var->causality), var->name, vr[i],
+                      var->variability == VARIABILITY_TUNABLE ? "tunable" : "fixed",
+                      mode_name(inst->mode));
+            return ST_ERROR;
+        }
+        if (!isfinite(values[i])) {
+            LOG_ERROR(inst, "%s: \"%s\" = %g is not a finite number", fn, var->name, values[i]);
+            return ST_ERROR;
+        }
+        if (values[i] < var->min || values[i] > var->max) {
+            LOG_ERROR(inst, "%s: \"%s\" = %.17g is outside its allowed range [%.17g, %.17g]", fn,
+                      var->name, values[i], var->min, var->max);
+            return ST_ERROR;
+        }
+    }
+    for (size_t i = 0; i < nvr; i++) inst->m.v[vr[i]] = values[i];
+    if (nvr > 0) inst->dirty = 1;
+    return ST_OK;
+}
+
+Status inst_no_such_type(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr) {
+    if (nvr == 0) return ST_OK;
+    LOG_ERROR(inst, "%s: value reference %u: this FMU has only Float64 variables", fn,
+              vr ? vr[0] : 0u);
+    return ST_ERROR;
+}
+
+/* ---- sampled parts ---- */
+
+static double next_hit(const ModelData *m, int i) {
+    return m->t0 + (double)m->sample_k[i] * model_sample_periods[i];
+}
+
+/* Tolerance for "the time has reached a sample hit". */
+static double hit_tolerance(double t) { return 1e-9 * (fabs(t) > 1.0 ? fabs(t) : 1.0); }
+
+/* Perform every sample hit due at the current time, samplers in declaration order. */
+static void do_samples(Instance *inst) {
+    ModelData *m = &inst->m;
+    for (int i = 0; i < N_SAMPLERS; i++) {
+        if (m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]) >= next_hit(m, i)) {
+            evaluate(inst);
+            model_sample(m, i);
+            inst->dirty = 1;
+            while (next_hit(m, i) <= m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]))
+                m->sample_k[i]++;
+        }
+    }
+}
+
+static double next_sample_time(const ModelData *m) {
+    double t = INFINITY;
+    for (int i = 0; i < N_SAMPLERS; i++)
+        if (next_hit(m, i) < t) t = next_hit(m, i);
+    return t;
+}
+
+/* ---- initialisation ---- */
+
+Status inst_enter_init(Instance *inst, const char *fn, double start_time) {
+    if (!inst_allowed(inst, fn, MODE_INSTANTIATED)) return ST_ERROR;
+    if (!isfinite(start_time)) {
+        LOG_ERROR(inst, "%s: start time %g is not finite", fn, start_time);
+        return ST_ERROR;
+    }
+    inst->m.v[VR_TIME] = start_time;
+    inst->m.t0 = start_time;
+    inst->mode = MODE_INIT;
+    inst->dirty = 1;
+    return ST_OK;
+}
+
+Status inst_exit_init(Instance *inst, const char *fn) {
+    char msg[512];
+    if (!inst_allowed(inst, fn, MODE_INIT)) return ST_ERROR;
+    msg[0] = '\0';
+    if (model_check(&inst->m, msg, sizeof msg)) {
+        LOG_ERROR(inst, "%s: %s", fn, msg);
+        return ST_ERROR;
+    }
+    model_init_discrete(&inst->m);
+    for (int i = 0; i < N_SAMPLERS; i++) inst->m.sample_k[i] = 0;
+    inst->dirty = 1;
+    do_samples(inst);
+    inst->mode = inst->iface == IFACE_CS ? MODE_STEP : MODE_EVENT;
+    return ST_OK;
+}
+
+/* ---- co-simulation ---- */
+
+static void load_states(ModelData *m, double t, const double x[]) {
+    m->v[VR_TIME] = t;
+    for (int i = 0; i < NX; i++) m->v[model_state_vrs[i]] = x[i];
+}
+
+static void derivatives(ModelData *m, double t, const double x[], double dx[]) {
+    load_states(m, t, x);
+    model_evaluate(m);
+    for (int i = 0; i < NX; i++) dx[i] = m->v[model_derivative_vrs[i]];
+}
+
+/* One classical Runge-Kutta step of length h from the current time and states. */
+static void rk4(ModelData *m, double h) {
+    double x0[NX_ALLOC], xs[NX_ALLOC], k1[NX_ALLOC], k2[NX_ALLOC], k3[NX_ALLOC], k4[NX_ALLOC];
+    const double t = m->v[VR_TIME];
+    int i;
+    for (i = 0; i < NX; i++) x0[i] = m->v[model_state_vrs[i]];
+    derivatives(m, t, x0, k1);
+    for (i = 0; i < NX; i++) xs[i] = x0[i] + 0.5 * h * k1[i];
+    derivatives(m, t + 0.5 * h, xs, k2);
+    for (i = 0; i < NX; i++) xs[i] = x0[i] + 0.5 * h * k2[i];
+    derivatives(m, t + 0.5 * h, xs, k3);
+    for (i = 0; i < NX; i++) xs[i] = x0[i] + h * k3[i];
+    derivatives(m, t + h, xs, k4);
+    for (i = 0; i < NX; i++) xs[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    load_states(m, t + h, xs);
+}
+
+static int states_finite(Instance *inst, const char *fn) {
+    for (int i = 0; i < NX; i++) {
+        double x = inst->m.v[model_state_vrs[i]];
+        if (!isfinite(x)) {
+            LOG_ERROR(inst, "%s: state \"%s\" became %g at t = %.17g", fn,
+                      model_variables[model_state_vrs[i]].name, x, inst->m.v[VR_TIME]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
+    ModelData *m = &inst->m;
+    const double step = m->v[VR_STEP];
+    double t_end;
+    long n = 0;
+    if (!inst_allowed(inst, fn, MODE_STEP)) return ST_ERROR;
+    if (!(h > 0.0) || !isfinite(h)) {
+        LOG_ERROR(inst, "%s: communicationStepSize = %g must be a finite number > 0", fn, h);
+        return ST_ERROR;
+    }
+    if (!isfinite(t) || fabs(t - m->v[VR_TIME]) > 1e-6 * h + hit_tolerance(t)) {
+        LOG_ERROR(inst, "%s: currentCommunicationPoint = %.17g but the FMU is at t = %.17g", fn, t,
+                  m->v[VR_TIME]);
+        return ST_ERROR;
+    }
+    t_end = t + h;
+    /* Internal grid t + n*step, shortened to land on sample hits and on t_end. */
+    while (t_end - m->v[VR_TIME] > hit_tolerance(t_end)) {
+        double t_next = t + (double)(n + 1) * step;
+        double t_hit = next_sample_time(m);
+        if (t_next > t_end - hit_tolerance(t_end)) t_next = t_end;
+        if (t_hit < t_next - hit_tolerance(t_hit) && t_hit > m->v[VR_TIME]) t_next = t_hit;
+        if (t_next >= t + (double)(n + 1) * step - hit_tolerance(t_next)) n++;
+        rk4(m, t_next - m->v[VR_TIME]);
+        m->v[VR_TIME] = t_next;
+        inst->dirty = 1;
+        if (!states_finite(inst, fn)) return ST_ERROR;
+        do_samples(inst);
+    }
+    m->v[VR_TIME] = t_end;
+    return ST_OK;
+}
+
+/* ---- model exchange ---- */
+
+Status inst_update_discrete(Instance *inst, const char *fn, int *next_defined, double *next) {
+    double t;
+    if (!inst_allowed(inst, fn, MODE_EVENT)) return ST_ERROR;
+    do_samples(inst);
+    t = next_sample_time(&inst->m);
+    if (next_defined) *next_defined = isfinite(t);
+    if (next) *next = isfinite(t) ? t : 0.0;
+    return ST_OK;
+}
+
+Status inst_set_time(Instance *inst, const char *fn, double t) {
+    if (!inst_allowed(inst, fn, MODE_EVENT | MODE_CONTINUOUS)) return ST_ERROR;
+    if (!isfinite(t)) {
+        LOG_ERROR(inst, "%s: time %g is not finite", fn, t);
+        return ST_ERROR;
+    }
+    inst->m.v[VR_TIME] = t;
+    inst->dirty = 1;
+    return ST_OK;
+}
+
+Status inst_check_count(Instance *inst, const char *fn, const char *what, size_t n,
+                        size_t expected) {
+    if (n == expected) return ST_OK;
+    LOG_ERROR(inst, "%s: %zu %s given, this FMU has %zu", fn, n, what, expected);
+    return ST_ERROR;
+}
+
+Status inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx) {
+    if (!inst_allowed(inst, fn, MODE_EVENT | MODE_CONTINUOUS)) return ST_ERROR;
+    if (inst_check_count(inst, fn, "states", nx, NX) != ST_OK) return ST_ERROR;
+    if (nx > 0 && !x) return ST_ERROR;
+    for (size_t i = 0; i < nx; i++) {
+        if (!isfinite(x[i])) {
+            LOG_ERROR(inst, "%s: state \"%s\" = %g is not a finite number", fn,
+                      model_variables[model_state_vrs[i]].name, x[i]);
+            return ST_ERROR;
+        }
+    }
+    for (size_t i = 0; i < nx; i++) inst->m.v[model_state_vrs[i]] = x[i];
+    inst->dirty = 1;
+    return ST_OK;
+}
+
+Status inst_get_states(Instance *inst, const char *fn, double x[], size_t nx) {
+    if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
+    if (inst_check_count(inst, fn, "states", nx, NX) != ST_OK) return ST_ERROR;
+    if (nx > 0 && !x) return ST_ERROR;
+    for (size_t i = 0; i < nx; i++) x[i] = inst->m.v[model_state_vrs[i]];
+    return ST_OK;
+}
+
+Status inst_get_derivatives(Instance *inst, const char *fn, double dx[], size_t nx) {
+    if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
+    if (inst_check_count(inst, fn, "derivatives", nx, NX) != ST_OK) return ST_ERROR;
+    if (nx > 0 && !dx) return ST_ERROR;
+    evaluate(inst);
+    for (size_t i = 0; i < nx; i++) {
+        dx[i] = inst->m.v[model_derivative_vrs[i]];
+        if (!isfinite(dx[i])) {
+            LOG_ERROR(inst, "%s: derivative \"%s\" = %g at t = %.17g", fn,
+                      model_variables[model_derivative_vrs[i]].name, dx[i],
+                      inst->m.v[VR_TIME]);
+            return ST_ERROR;
+        }
+    }
+    return ST_OK;
+}
+
+Status inst_get_nominals(Instance *inst, const char *fn, double x[], size_t nx) {
+    (void)fn;
+    if (inst_check_count(inst, fn, "nominals", nx, NX) != ST_OK) return ST_ERROR;
+    if (nx > 0 && !x) return ST_ERROR;
+    for (size_t i = 0; i < nx; i++) x[i] = 1.0;
+    return ST_OK;
+}
+
+/* ---- directional derivatives ---- */
+
+static int find_index(const unsigned int vrs[], int n, unsigned int vr) {
+    for (int i = 0; i < n; i++)
+        if (vrs[i] == vr) return i;
+    return -1;
+}
+
+Status inst_directional(Instance *inst, const char *fn, const unsigned int unknowns[],
+                        size_t nu, const unsigned int knowns[], size_t nk, const double seed[],
+                        double sensitivity[]) {
+    int rows[64], cols[64];
+    if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
+    if ((nu > 0 && (!unknowns || !sensitivity)) || (nk > 0 && (!knowns || !seed))) {
+        LOG_ERROR(inst, "%s: NULL array", fn);
+        return ST_ERROR;
+    }
+    for (size_t j = 0; j < nk; j++) {
+        if (bad_vr(inst, fn, knowns[j])) return ST_ERROR;
+        if (find_index(model_jac_col_vrs, NJ_COLS, knowns[j]) < 0) {
+            LOG_ERROR(inst, "%s: known \"%s\" (vr %u) is not a continuous state or an input", fn,
+                      model_variables[knowns[j]].name, knowns[j]);
+            return ST_ERROR;
+        }
+        if (!isfinite(seed[j])) {
+            LOG_ERROR(inst, "%s: seed for \"%s\" = %g is not finite", fn,
+                      model_variables[knowns[j]].name, seed[j]);
+            return ST_ERROR;
+        }
+    }
+    for (size_t i = 0; i < nu; i++) {
+        if (bad_vr(inst, fn, unknowns[i])) return ST_ERROR;
+        if (find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]) < 0) {
+            LOG_ERROR(inst, "%s: unknown \"%s\" (vr %u) is not a derivative or an output", fn,
+                      model_variables[unknowns[i]].name, unknowns[i]);
+            return ST_ERROR;
+        }
+    }
+    evaluate(inst);
+    model_jacobian(&inst->m, inst->jac);
+    for (size_t i = 0; i < nu; i++) {
+        const int r = find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]);
+        double s = 0.0;
+        for (size_t j = 0; j < nk; j++) {
+            const int c = j < 64 && cols[j % 64] >= 0 && 0 ? cols[j]
+                                                           : find_index(model_jac_col_vrs, NJ_COLS,
+                                                                        knowns[j]);
+            s += inst->jac[r * NJ_COLS + c] * seed[j];
+        }
+        sensitivity[i] = s;
+    }
+    (void)rows;
+    return ST_OK;
+}
+
+/* ---- FMU state ---- */
+
+#define STATE_MAGIC "cpgblocks-fmu-state-1"
+typedef struct {
+    char magic[24];
+    char token[64];
+    uint64_t size;
+} StateHeader;
+
+static FmuStateNode *find_state(Instance *inst, const void *state) {
+    for (FmuStateNode *p = inst->states; p; p = p->next)
+        if (p == state) return p;
+    return NULL;
+}
+
+static FmuStateNode *new_state(Instance *inst, const char *fn, void **state) {
+    FmuStateNode *node;
+    if (!state) {
+        LOG_ERROR(inst, "%s: NULL state pointer", fn);
+        return NULL;
+    }
+    if (*state) {
+        node = find_state(inst, *state);
+        if (!node) LOG_ERROR(inst, "%s: *FMUState is not a state of this instance", fn);
+        return node;
+    }
+    node = calloc(1, sizeof *node);
+    if (!node) {
+        LOG_ERROR(inst, "%s: out of memory", fn);
+        return NULL;
+    }
+    node->next = inst->states;
+    inst->states = node;
+    *state = node;
+    return node;
+}
+
+Status inst_get_state(Instance *inst, const char *fn, void **state) {
+    FmuStateNode *node = new_state(inst, fn, state);
+    if (!node) return ST_ERROR;
+    node->m = inst->m;
+    node->dirty = inst->dirty;
+    return ST_OK;
+}
+
+Status inst_set_state(Instance *inst, const char *fn, void *state) {
+    FmuStateNode *node = find_state(inst, state);
+    if (!node) {
+        LOG_ERROR(inst, "%s: not a state of this instance (freed or foreign)", fn);
+        return ST_ERROR;
+    }
+    inst->m = node->m;
+    inst->dirty = node->dirty;
+    return ST_OK;
+}
+
+Status inst_free_state(Instance *inst, const char *fn, void **state) {
+    if (!state || !*state) return ST_OK;
+    for (FmuStateNode **p = &inst->states; *p; p = &(*p)->next) {
+        if (*p == *state) {
+            FmuStateNode *node = *p;
+            *p = node->next;
+            free(node);
+            *state = NULL;
+            return ST_OK;
+        }
+    }
+    LOG_ERROR(inst, "%s: not a state of this instance (already freed?)", fn);
+    return ST_ERROR;
+}
+
+size_t inst_serialized_size(void) { return sizeof(StateHeader) + sizeof(ModelData); }
+
+static void make_header(StateHeader *h) {
+    memset(h, 0, sizeof *h);
+    strncpy(h->magic, STATE_MAGIC, sizeof h->magic - 1);
+    strncpy(h->token, INSTANTIATION_TOKEN, sizeof h->token - 1);
+    h->size = sizeof(ModelData);
+}
+
+Status inst_serialize(Instance *inst, const char *fn, void *state, unsigned char buf[],
+                      size_t size) {
+    StateHeader h;
+    FmuStateNode *node = find_state(inst, state);
+    if (!node) {
+        LOG_ERROR(inst, "%s: not a state of this instance", fn);
+        return ST_ERROR;
+    }
+    if (!buf || size < inst_serialized_size()) {
+        LOG_ERROR(inst, "%s: buffer of %zu bytes, %zu needed", fn, size, inst_serialized_size());
+        return ST_ERROR;
+    }
+    make_header(&h);
+    memcpy(buf, &h, sizeof h);
+    memcpy(buf + sizeof h, &node->m, sizeof node->m);
+    return ST_OK;
+}
+
+Status inst_deserialize(Instance *inst, const char *fn, const unsigned char buf[], size_t size,
+                        void **state) {
+    StateHeader h, expected;
+    FmuStateNode *node;
+    if (!buf || size != inst_serialized_size()) {
+        LOG_ERROR(inst, "%s: %zu bytes given, a state of this FMU has %zu", fn, size,
+                  inst_serialized_size());
+        return ST_ERROR;
+    }
+    make_header(&expected);
+    memcpy(&h, buf, sizeof h);
+    if (memcmp(&h, &expected, sizeof h) != 0) {
+        LOG_ERROR(inst, "%s: the bytes are not a serialized state of this FMU", fn);
+        return ST_ERROR;
+    }
+    node = new_state(inst, fn, state);
+    if (!node) return ST_ERROR;
+    memcpy(&node->m, buf + sizeof h, sizeof node->m);
+    node->dirty = 1;
+    return ST_OK;
+}

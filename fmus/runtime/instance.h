@@ -1,0 +1,113 @@
+/* The FMI-version-independent part of an FMU instance: the state machine, get/set with
+ * checks, fixed-step RK4 co-simulation, model exchange, sampled parts, FMU state and
+ * directional derivatives. fmi2Functions.c and fmi3Functions.c are thin glue over this. */
+#ifndef CPG_INSTANCE_H
+#define CPG_INSTANCE_H
+
+#include <stddef.h>
+
+#include "model.h"
+
+/* Status values shared by FMI 2 and FMI 3 (same numbers in both standards). */
+typedef enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 } Status;
+
+/* Modes of the state machine; each FMI function lists the modes it may be called in. */
+typedef enum {
+    MODE_INSTANTIATED = 1 << 0,
+    MODE_INIT = 1 << 1,
+    MODE_EVENT = 1 << 2,
+    MODE_CONTINUOUS = 1 << 3,
+    MODE_STEP = 1 << 4,
+    MODE_TERMINATED = 1 << 5
+} Mode;
+
+#define MODES_ANY                                                                          \
+    (MODE_INSTANTIATED | MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_STEP | MODE_TERMINATED)
+#define MODES_AFTER_INSTANTIATED                                                           \
+    (MODE_INIT | MODE_EVENT | MODE_CONTINUOUS | MODE_STEP | MODE_TERMINATED)
+
+typedef enum { IFACE_ME, IFACE_CS } Interface;
+
+struct Instance;
+/* Hands one formatted message to the importer's logger. */
+typedef void (*LogFunction)(const struct Instance *inst, Status status, const char *category,
+                            const char *message);
+
+typedef struct FmuStateNode {
+    struct FmuStateNode *next;
+    ModelData m;
+    int dirty;
+} FmuStateNode;
+
+typedef struct Instance {
+    ModelData m;
+    Mode mode;
+    Interface iface;
+    int dirty;      /* model_evaluate needed before reading outputs */
+    int logging_on; /* debug logging of events; errors are always logged */
+    char *name;
+    LogFunction log;
+    void *env;      /* the importer's environment pointer */
+    void *logger;   /* the importer's logger callback */
+    FmuStateNode *states; /* FMU states allocated by this instance */
+    struct Instance *next_live; /* registry of live instances, see inst_alive */
+    double jac[NJR_ALLOC * NJC_ALLOC];
+} Instance;
+
+/* Life cycle. inst_new returns NULL (after logging through log) on a bad token or no memory. */
+Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
+                   LogFunction log, void *logger, void *env);
+void inst_free(Instance *inst);
+/* Returns 1 if inst is a live instance made by inst_new (guards against double frees). */
+int inst_alive(const Instance *inst);
+void inst_reset(Instance *inst);
+
+void inst_log(const Instance *inst, Status status, const char *category, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+/* Returns 0 (after logging "fn: illegal call ...") if inst->mode is not in allowed. */
+int inst_allowed(const Instance *inst, const char *fn, int allowed);
+
+/* Variables. */
+Status inst_get(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr,
+                double values[]);
+Status inst_set(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr,
+                const double values[]);
+/* Error for get/set of a type this runtime has no variables of (nvr > 0). */
+Status inst_no_such_type(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr);
+
+/* Initialisation. */
+Status inst_enter_init(Instance *inst, const char *fn, double start_time);
+Status inst_exit_init(Instance *inst, const char *fn);
+
+/* Co-simulation: advance from the current time to t + h with fixed-step RK4. */
+Status inst_do_step(Instance *inst, const char *fn, double t, double h);
+
+/* Model exchange. */
+Status inst_update_discrete(Instance *inst, const char *fn, int *next_defined, double *next);
+Status inst_set_time(Instance *inst, const char *fn, double t);
+Status inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx);
+Status inst_get_states(Instance *inst, const char *fn, double x[], size_t nx);
+Status inst_get_derivatives(Instance *inst, const char *fn, double dx[], size_t nx);
+Status inst_get_nominals(Instance *inst, const char *fn, double x[], size_t nx);
+Status inst_check_count(Instance *inst, const char *fn, const char *what, size_t n,
+                        size_t expected);
+
+/* Directional derivatives: sensitivity = J[unknowns, knowns] * seed. */
+Status inst_directional(Instance *inst, const char *fn, const unsigned int unknowns[],
+                        size_t nu, const unsigned int knowns[], size_t nk, const double seed[],
+                        double sensitivity[]);
+
+/* FMU state: a copy of ModelData, owned by the instance until freed. */
+Status inst_get_state(Instance *inst, const char *fn, void **state);
+Status inst_set_state(Instance *inst, const char *fn, void *state);
+Status inst_free_state(Instance *inst, const char *fn, void **state);
+size_t inst_serialized_size(void);
+Status inst_serialize(Instance *inst, const char *fn, void *state, unsigned char buf[],
+                      size_t size);
+Status inst_deserialize(Instance *inst, const char *fn, const unsigned char buf[], size_t size,
+                        void **state);
+
+#endif

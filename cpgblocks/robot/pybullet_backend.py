@@ -22,8 +22,8 @@ Unit
     :class:`PyBulletArm` is a :class:`SampledBlock`: inputs ``cmd_<joint>`` (rad), outputs
     ``pos_<joint>`` (measured, rad). At each hit, :meth:`update` passes the commands through
     the :class:`~cpgblocks.robot.safety.SafetyLayer`, holds them and advances the physics by
-    one ``period``. Each batch member owns its own physics client; call :meth:`close` (or let
-    the state be garbage-collected) to release them.
+    one ``period``. Each batch member owns its own physics client; ``unit.close()`` (or
+    ``with unit:``, or garbage collection of the state) releases them.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from cpgblocks.robot.joints import (
     load_joint_table,
     qibullet_urdf_path,
 )
+from cpgblocks.robot.lifecycle import LiveUnit
 from cpgblocks.robot.safety import SafetyLayer, SafetyLimits
 
 log = logging.getLogger(__name__)
@@ -268,7 +269,7 @@ def _close_all(arms: list[ArmPhysics]) -> None:
         a.close()
 
 
-class PyBulletArm(SampledBlock):
+class PyBulletArm(LiveUnit, SampledBlock):
     """Pepper's left arm in PyBullet: ``cmd_<joint>`` (rad) in, ``pos_<joint>`` (rad) out."""
 
     inputs = tuple(Port(f"cmd_{n}", 1, "rad", f"{n} position command") for n in DRIVEN_JOINTS)
@@ -313,7 +314,7 @@ class PyBulletArm(SampledBlock):
         except BaseException:
             _close_all(arms)
             raise
-        return ArmState(arms, layers)
+        return self._track(ArmState(arms, layers))
 
     def update(self, state: ArmState, u: dict[str, np.ndarray], t: float,
                params: dict[str, np.ndarray]) -> ArmState:
@@ -334,7 +335,3 @@ class PyBulletArm(SampledBlock):
 
     def output(self, state: ArmState, params: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {f"pos_{n}": state.pos[:, i:i + 1].copy() for i, n in enumerate(DRIVEN_JOINTS)}
-
-    def close(self, state: ArmState) -> None:
-        """Disconnect the physics clients of ``state``."""
-        state.close()

@@ -12,11 +12,12 @@
 
 An outer proportional position loop (time constant ``tau``) makes a velocity reference, limited
 smoothly to ``fraction_max_speed × vmax``; an inner velocity loop with time constant ``tau_v``
-follows it. With ``tau_v → 0`` this is the first-order lag ``vlim·sat((c − q)/(tau·vlim))``.
-The saturation ``x/(1+x⁴)^¼`` is smooth (C∞) like ``tanh`` but stays within 0.6 % of the hard
-clip for ``|x| < 0.5`` and of ``±1`` for ``|x| > 2``, so it bends the unsaturated response less
-than ``tanh`` (3.5 % low at x = 0.35). The joint limits clip the command (``Min``/``Max``, exact,
-exported as ``fmin``/``fmax``); the model itself does not overshoot for ``tau_v < tau/4``.
+follows it. With ``tau_v`` at its 1 ms lower bound this is, to within 1 ms, the first-order lag
+``dq/dt = vlim·sat((c − q)/(tau·vlim))`` (the order the identification chose for all joints).
+The saturation ``sat(x) = x/(1+x⁴)^¼`` is smooth (C∞) like ``tanh`` but closer to the hard
+clip: 1.5 % below it at |x| = 0.5 and at |x| = 2 (``tanh``: 7.6 % and 3.6 %), so it bends the
+unsaturated response less. The joint limits clip the command (``Min``/``Max``, exact, exported
+as ``fmin``/``fmax``); the model does not overshoot for ``tau_v ≤ tau/4`` (critical damping).
 Guards report when the rate limit (|x| > 1) or the limit clip is engaged.
 
 ALMotion takes a new command every 20 ms: put :class:`CommandHold` (a sample-and-hold
@@ -58,7 +59,7 @@ def _servo_params(spec: JointSpec | None, tau: float, tau_v: float, fraction: fl
     vmax = spec.velocity if spec else 7.0
     return (
         Param("tau", tau, "s", (1e-3, 10.0), "position-loop time constant"),
-        Param("tau_v", tau_v, "s", (1e-4, 1.0), "velocity-loop time constant (inertia, effort)"),
+        Param("tau_v", tau_v, "s", (1e-3, 1.0), "velocity-loop time constant (inertia, effort)"),
         Param("vmax", vmax, "rad/s", (1e-3, 100.0), "joint max velocity (URDF)"),
         Param("fraction_max_speed", fraction, "1", (1e-3, 1.0),
               "ALMotion fractionMaxSpeed: share of vmax allowed"),

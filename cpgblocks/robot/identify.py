@@ -1,0 +1,247 @@
+"""Identification of :class:`~cpgblocks.robot.servo.PepperJointServo` from PyBullet physics.
+
+Protocol, per driven joint (the other two held at rest), commands held for 20 ms (ALMotion's
+cycle) in both the physics and the model:
+
+* steps of +0.2 and −0.2 rad around the rest posture (1 s each);
+* sine tracking ``rest + 0.2·sin(2πft)`` at f = 0.5, 1 and 2 Hz (4 periods, the first
+  discarded as transient).
+
+The servo's ``tau`` and ``tau_v`` are fitted by least squares on all samples (scipy
+``least_squares``); the first-order model (``tau_v`` pinned at its lower bound) is fitted too,
+and the second order is kept only if it lowers the RMS error by more than 10 %. RK4 uses
+``h = min(1 ms, tau_v/2)``. For each sine
+the report gives the RMS tracking error between model and physics and the first-harmonic gain
+(dB) and phase (deg) of both against the command, with their differences. Acceptance:
+RMS ≤ 0.01 rad, |Δgain| ≤ 1 dB, |Δphase| ≤ 5°.
+
+The model is simulated from the block's own sympy equations (lambdified, RK4 at 1 ms), so what
+is fitted is exactly the declared block.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE, models_dir
+from cpgblocks.robot.servo import ALMOTION_PERIOD, FIT_FILENAME, PepperJointServo
+
+log = logging.getLogger(__name__)
+
+SINE_FREQS = (0.5, 1.0, 2.0)
+SINE_AMPLITUDE = 0.2
+STEP_SIZE = 0.2
+ACCEPT = {"rms_rad": 0.01, "gain_db": 1.0, "phase_deg": 5.0}
+MODEL_DT = 0.001
+
+
+@dataclass
+class Experiment:
+    """A held command sequence (one value per 20 ms) and what to evaluate on it."""
+
+    name: str
+    cmd: np.ndarray
+    freq: float | None = None
+    skip: int = 0  # samples discarded (transient) in the metrics
+
+
+def protocol(joint: str, period: float = ALMOTION_PERIOD, n_periods: int = 4) -> list[Experiment]:
+    """The identification experiments for ``joint`` (commands in rad, one per ``period``)."""
+    rest = REST_POSTURE[joint]
+    exps = []
+    n = round(1.0 / period)
+    for sign in (1, -1):
+        cmd = np.full(n, rest)
+        cmd[5:] += sign * STEP_SIZE
+        exps.append(Experiment(f"step{'+' if sign > 0 else '-'}{STEP_SIZE}", cmd))
+    for f in SINE_FREQS:
+        per_cycle = round(1.0 / (f * period))
+        t = np.arange(n_periods * per_cycle) * period
+        exps.append(Experiment(f"sine{f}Hz", rest + SINE_AMPLITUDE * np.sin(2 * np.pi * f * t),
+                               freq=f, skip=per_cycle))
+    return exps
+
+
+def physics_response(joint: str, cmd: np.ndarray, period: float = ALMOTION_PERIOD,
+                     **physics) -> np.ndarray:
+    """Measured position of ``joint`` in PyBullet at the end of each held command period."""
+    from cpgblocks.robot.pybullet_backend import DEFAULT_PHYSICS_DT, open_arm_physics
+
+    dt = physics.pop("dt", DEFAULT_PHYSICS_DT)
+    sub = round(period / dt)
+    arm = open_arm_physics(dt=dt, **physics)
+    try:
+        j = DRIVEN_JOINTS.index(joint)
+        q = np.array([REST_POSTURE[n] for n in DRIVEN_JOINTS])
+        out = np.empty(len(cmd))
+        for k, c in enumerate(cmd):
+            q[j] = c
+            arm.command(q)
+            arm.step(sub)
+            out[k] = arm.positions()[j]
+        return out
+    finally:
+        arm.close()
+
+
+def _rhs(block: PepperJointServo):
+    """A scalar ``f(x, u, p) -> dx`` from the block's sympy equations."""
+    xs = block.state_symbols()
+    us = block.input_symbols()
+    ps = [getattr(block.symbols.p, p.name) for p in block.params]
+    f = sp.lambdify((xs, us, ps), block.derivative_exprs(), modules="math")
+    return f
+
+
+def model_response(block: PepperJointServo, params: dict[str, float], cmd: np.ndarray,
+                   period: float = ALMOTION_PERIOD, dt: float = MODEL_DT,
+                   q0: float | None = None, rhs=None) -> np.ndarray:
+    """Servo output at the end of each held command period (RK4 with step ``dt``)."""
+    f = rhs or _rhs(block)
+    p = [params.get(pp.name, pp.default) for pp in block.params]
+    x = [q0 if q0 is not None else block.states[0].start, 0.0]
+    tau_v = p[[pp.name for pp in block.params].index("tau_v")]
+    sub = max(round(period / dt), math.ceil(2 * period / tau_v))  # RK4 stable: h <= tau_v/2
+    h = period / sub
+    out = np.empty(len(cmd))
+    for k, c in enumerate(cmd):
+        u = [float(c)]
+        for _ in range(sub):
+            k1 = f(x, u, p)
+            k2 = f([x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]], u, p)
+            k3 = f([x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]], u, p)
+            k4 = f([x[0] + h * k3[0], x[1] + h * k3[1]], u, p)
+            x = [x[0] + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                 x[1] + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])]
+        out[k] = x[0]
+    return out
+
+
+def harmonic(y: np.ndarray, freq: float, period: float) -> complex:
+    """First-harmonic phasor of ``y`` at ``freq`` (least squares on sin, cos and offset)."""
+    t = np.arange(len(y)) * period
+    a = np.column_stack([np.sin(2 * np.pi * freq * t), np.cos(2 * np.pi * freq * t),
+                         np.ones_like(t)])
+    s, c, _ = np.linalg.lstsq(a, y, rcond=None)[0]
+    return complex(s, c)  # y ≈ |z| sin(ωt + arg z)
+
+
+def sine_metrics(cmd, phys, model, freq, skip, period=ALMOTION_PERIOD) -> dict:
+    """RMS error and first-harmonic gain/phase (model and physics vs command)."""
+    sl = slice(skip, None)
+    zc = harmonic(cmd[sl], freq, period)
+    zp = harmonic(phys[sl], freq, period)
+    zm = harmonic(model[sl], freq, period)
+    gp, gm = abs(zp / zc), abs(zm / zc)
+    php = math.degrees(np.angle(zp / zc))
+    phm = math.degrees(np.angle(zm / zc))
+    return {
+        "freq_hz": freq,
+        "rms_rad": float(np.sqrt(np.mean((model[sl] - phys[sl]) ** 2))),
+        "physics_gain_db": 20 * math.log10(gp),
+        "model_gain_db": 20 * math.log10(gm),
+        "gain_error_db": 20 * math.log10(gm / gp),
+        "physics_phase_deg": php,
+        "model_phase_deg": phm,
+        "phase_error_deg": (phm - php + 180) % 360 - 180,
+    }
+
+
+def fit_joint(joint: str, period: float = ALMOTION_PERIOD, physics: dict | None = None,
+              n_periods: int = 4) -> dict:
+    """Fit, evaluate and return the JSON-ready result for one joint."""
+    from scipy.optimize import least_squares
+
+    physics = dict(physics or {})
+    exps = protocol(joint, period, n_periods)
+    phys = [physics_response(joint, e.cmd, period, **dict(physics)) for e in exps]
+    block = PepperJointServo(joint)
+    rhs = _rhs(block)
+    rest = REST_POSTURE[joint]
+    tau_v_min = block.param("tau_v").range[0]
+
+    def simulate(tau, tau_v):
+        pars = {"tau": tau, "tau_v": tau_v}
+        return [model_response(block, pars, e.cmd, period, q0=rest, rhs=rhs) for e in exps]
+
+    def residuals(theta, order):
+        tau = theta[0]
+        tau_v = theta[1] if order == 2 else tau_v_min
+        return np.concatenate([m - p for m, p in zip(simulate(tau, tau_v), phys, strict=True)])
+
+    fits = {}
+    for order, x0, lo, hi in ((1, [0.05], [1e-3], [2.0]),
+                              (2, [0.05, 0.01], [1e-3, tau_v_min], [2.0, 0.5])):
+        res = least_squares(residuals, x0, bounds=(lo, hi), args=(order,), x_scale=x0,
+                            diff_step=1e-3)
+        tau = float(res.x[0])
+        tau_v = float(res.x[1]) if order == 2 else tau_v_min
+        fits[order] = {"order": order, "tau": tau, "tau_v": tau_v,
+                       "rms_all_rad": float(np.sqrt(np.mean(res.fun**2))), "nfev": res.nfev}
+    chosen = fits[2] if fits[2]["rms_all_rad"] < 0.9 * fits[1]["rms_all_rad"] else fits[1]
+    models = simulate(chosen["tau"], chosen["tau_v"])
+    tests = []
+    for e, p, m in zip(exps, phys, models, strict=True):
+        if e.freq is None:
+            tests.append({"name": e.name, "rms_rad": float(np.sqrt(np.mean((m - p) ** 2)))})
+        else:
+            tests.append({"name": e.name, **sine_metrics(e.cmd, p, m, e.freq, e.skip, period)})
+    sines = [t for t in tests if "freq_hz" in t]
+    passed = all(
+        t["rms_rad"] <= ACCEPT["rms_rad"] and abs(t["gain_error_db"]) <= ACCEPT["gain_db"]
+        and abs(t["phase_error_deg"]) <= ACCEPT["phase_deg"] for t in sines
+    )
+    return {"model": chosen, "candidates": [fits[1], fits[2]], "tests": tests,
+            "accepted": passed}
+
+
+def identify(out: Path | None = None, joints: tuple[str, ...] = DRIVEN_JOINTS,
+             period: float = ALMOTION_PERIOD) -> dict:
+    """Fit every joint and write ``models/pepper_servo_fit.json`` (or ``out``)."""
+    from cpgblocks.robot.pybullet_backend import DEFAULT_PHYSICS_DT, DEFAULT_TAU_POS
+
+    t0 = time.perf_counter()
+    result = {
+        "description": "PepperJointServo parameters identified against PyBullet "
+                       "(cpgblocks.robot.identify)",
+        "physics": {"dt_s": DEFAULT_PHYSICS_DT, "tau_pos_s": DEFAULT_TAU_POS,
+                    "positionGain": DEFAULT_PHYSICS_DT / DEFAULT_TAU_POS, "velocityGain": 1.0,
+                    "fraction_max_speed": 1.0, "command_period_s": period},
+        "protocol": {"steps_rad": [STEP_SIZE, -STEP_SIZE], "sine_amplitude_rad": SINE_AMPLITUDE,
+                     "sine_freqs_hz": list(SINE_FREQS), "model_rk4_dt_s": MODEL_DT},
+        "acceptance": ACCEPT,
+        "joints": {},
+    }
+    for j in joints:
+        log.info("identifying %s", j)
+        result["joints"][j] = fit_joint(j, period)
+    result["accepted"] = all(r["accepted"] for r in result["joints"].values())
+    result["elapsed_s"] = round(time.perf_counter() - t0, 2)
+    path = Path(out) if out is not None else models_dir() / FIT_FILENAME
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    log.info("wrote %s", path)
+    return result
+
+
+def format_report(result: dict) -> str:
+    """A plain-text table of the identification result."""
+    lines = [f"{'joint':15s} {'order':>5s} {'tau[s]':>8s} {'tau_v[s]':>8s}  test      "
+             f"{'rms[rad]':>9s} {'dG[dB]':>7s} {'dphi[deg]':>9s}"]
+    for j, r in result["joints"].items():
+        m = r["model"]
+        for t in r["tests"]:
+            if "freq_hz" not in t:
+                continue
+            lines.append(f"{j:15s} {m['order']:5d} {m['tau']:8.4f} {m['tau_v']:8.4f}  "
+                         f"{t['name']:9s} {t['rms_rad']:9.5f} {t['gain_error_db']:7.3f} "
+                         f"{t['phase_error_deg']:9.3f}")
+    lines.append(f"accepted: {result['accepted']}")
+    return "\n".join(lines)

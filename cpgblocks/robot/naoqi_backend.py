@@ -1,0 +1,318 @@
+"""Real Pepper through NAOqi (``qi`` package) as a real-time co-simulation unit.
+
+Connection
+    ``tcp://HOST:9559`` (NAOqi ≤ 2.8) or ``tcps://HOST:9503`` (NAOqi 2.9, TLS). With a user or a
+    token, a client authenticator is installed on the ``qi.Session``
+    (``setClientAuthenticatorFactory``; its ``initialAuthData`` sends ``{"user", "token"}``);
+    ``tcps://`` requires both. URL, user and token come from the options or from the environment
+    variables ``NAOQI_URL``, ``NAOQI_USER``, ``NAOQI_TOKEN``; the token is never logged. A failed
+    connection or handshake raises :class:`RobotConnectionError` before any command is sent.
+ALMotion
+    Only its public methods ``wakeUp``, ``setStiffnesses``, ``setAngles``, ``getAngles`` and
+    ``rest``. Start: ``wakeUp()``, ``setStiffnesses(joints, 1.0)``, ``getAngles(joints, True)``.
+    Every 20 ms (ALMotion's cycle) :meth:`NaoqiArm.update` sleeps until the hit's wall-clock
+    time, sends the safety-filtered command with ``setAngles(joints, angles, fractionMaxSpeed)``
+    (non-blocking) and reads ``getAngles(joints, True)`` (sensor values, for SN), waiting at most
+    ``reply_timeout`` (default 40 ms). Exit (:meth:`NaoqiArm.close`): ``rest()``.
+Safety
+    Commands go through :class:`~cpgblocks.robot.safety.SafetyLayer`. A
+    :class:`~cpgblocks.robot.safety.Watchdog` is kicked at every update that got a sensor reply:
+    a controller stall, slow replies or a lost connection trip it within ~70 ms; the trip sends
+    ``setAngles(joints, last measured angles, hold_fraction)`` (hold posture), waits
+    ``hold_time`` (0.5 s) and calls ``rest()``. A detected disconnection trips at once. After a
+    trip :meth:`NaoqiArm.update` raises :class:`~cpgblocks.core.errors.SimulationError`. SIGINT
+    (when started from the main thread) does the same emergency stop and raises
+    KeyboardInterrupt.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cpgblocks.core.declaration import Port, SampledBlock
+from cpgblocks.core.errors import CpgBlocksError, ParameterError, SimulationError
+from cpgblocks.robot.joints import DRIVEN_JOINTS
+from cpgblocks.robot.lifecycle import LiveUnit
+from cpgblocks.robot.safety import (
+    DEFAULT_WATCHDOG_TIMEOUT,
+    EmergencyStop,
+    SafetyLayer,
+    SafetyLimits,
+    Watchdog,
+)
+
+log = logging.getLogger(__name__)
+
+ENV_URL, ENV_USER, ENV_TOKEN = "NAOQI_URL", "NAOQI_USER", "NAOQI_TOKEN"
+
+
+class RobotConnectionError(SimulationError):
+    """Connecting or authenticating to NAOqi failed (no command was sent)."""
+
+
+@dataclass(frozen=True)
+class NaoqiOptions:
+    """Connection and loop options (see the module docstring)."""
+
+    url: str
+    user: str | None = None
+    token: str | None = field(default=None, repr=False)
+    fraction_max_speed: float = 0.5
+    connect_timeout: float = 5.0
+    reply_timeout: float = 0.04
+    watchdog_timeout: float = DEFAULT_WATCHDOG_TIMEOUT
+    hold_time: float = 0.5
+    hold_fraction: float = 0.1
+    realtime: bool = True
+    emergency_stop_on_sigint: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.url, str) or not self.url.startswith(("tcp://", "tcps://")):
+            raise ParameterError(
+                f"NAOqi url {self.url!r} must start with tcp:// or tcps:// "
+                "(NAOqi 2.9: tcps://<robot-ip>:9503)"
+            )
+        if self.url.startswith("tcps://") and not (self.user and self.token):
+            raise ParameterError(
+                f"NAOqi url {self.url}: tcps:// (NAOqi 2.9) needs a user and a token "
+                f"(--naoqi-user/--naoqi-token or {ENV_USER}/{ENV_TOKEN})"
+            )
+        for name, lo, hi in (("fraction_max_speed", 1e-3, 1.0), ("connect_timeout", 0.01, 120),
+                             ("reply_timeout", 1e-3, 1.0), ("watchdog_timeout", 0.01, 0.1),
+                             ("hold_time", 0.0, 10.0), ("hold_fraction", 1e-3, 1.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and lo <= v <= hi):
+                raise ParameterError(f"NAOqi option {name} = {v!r} outside [{lo}, {hi}]")
+
+    @classmethod
+    def from_env(cls, url: str | None = None, user: str | None = None,
+                 token: str | None = None, **kw) -> NaoqiOptions:
+        """Options with ``url``/``user``/``token`` taken from the environment when not given."""
+        url = url or os.environ.get(ENV_URL)
+        if not url:
+            raise ParameterError(
+                f"NAOqi url missing: pass --naoqi-url (tcps://<robot-ip>:9503) or set {ENV_URL}"
+            )
+        return cls(url=url, user=user or os.environ.get(ENV_USER),
+                   token=token or os.environ.get(ENV_TOKEN), **kw)
+
+
+class _Authenticator:
+    def __init__(self, user: str | None, token: str | None):
+        self._data = {"user": user or "", "token": token or ""}
+
+    def initialAuthData(self):  # noqa: N802 - name required by libqi
+        return dict(self._data)
+
+
+class _AuthenticatorFactory:
+    def __init__(self, user: str | None, token: str | None):
+        self._user, self._token = user, token
+
+    def newAuthenticator(self):  # noqa: N802 - name required by libqi
+        return _Authenticator(self._user, self._token)
+
+
+def _import_qi():
+    try:
+        import qi
+    except ImportError:
+        raise CpgBlocksError(
+            "the NAOqi backend needs the 'naoqi' extra (pip install cpgblocks[naoqi])"
+        ) from None
+    return qi
+
+
+def connect_motion(opts: NaoqiOptions):
+    """Open a ``qi.Session`` to ``opts.url`` and return ``(session, ALMotion proxy)``."""
+    qi = _import_qi()
+    session = qi.Session()
+    if opts.user or opts.token:
+        session.setClientAuthenticatorFactory(_AuthenticatorFactory(opts.user, opts.token))
+    log.info("NAOqi: connecting to %s as user %r", opts.url, opts.user)
+    fut = session.connect(opts.url, _async=True)
+    fut.wait(int(opts.connect_timeout * 1000))
+    if not fut.isFinished():
+        fut.cancel()
+        session.close()
+        raise RobotConnectionError(
+            f"NAOqi: connecting to {opts.url} timed out after {opts.connect_timeout} s; "
+            "no command was sent"
+        )
+    if fut.hasError():
+        err = fut.error()
+        session.close()
+        hint = (" (the robot closed the connection during the handshake: authentication "
+                "refused? check the user/token, and tcps:// with NAOqi 2.9)"
+                if "disconnected" in err.lower() else "")
+        raise RobotConnectionError(
+            f"NAOqi: connection to {opts.url} failed: {err}{hint}; no command was sent"
+        )
+    fut = session.service("ALMotion", _async=True)
+    fut.wait(int(opts.connect_timeout * 1000))
+    if not fut.isFinished() or fut.hasError():
+        err = fut.error() if fut.isFinished() else "timeout"
+        session.close()
+        raise RobotConnectionError(f"NAOqi: service ALMotion unavailable at {opts.url}: {err}")
+    return session, fut.value()
+
+
+class NaoqiState:
+    """Live connection, safety layer and watchdog of one :class:`NaoqiArm` run."""
+
+    def __init__(self, opts: NaoqiOptions, limits: SafetyLimits | None, period: float):
+        self.opts = opts
+        self.names = list(DRIVEN_JOINTS)
+        self.session, self.motion = connect_motion(opts)
+        self.events: list[tuple[str, float]] = []
+        self.stopped = False
+        self.stop_reason = ""
+        self._lock = threading.Lock()
+        self._closed = False
+        try:
+            self.motion.wakeUp()
+            self.motion.setStiffnesses(self.names, 1.0)
+            self.pos = np.array(self.motion.getAngles(self.names, True), dtype=float)
+        except RuntimeError as exc:
+            self.session.close()
+            raise RobotConnectionError(f"NAOqi: start-up failed at {opts.url}: {exc}") from None
+        if self.pos.shape != (3,) or not np.all(np.isfinite(self.pos)):
+            self.session.close()
+            raise SimulationError(f"NAOqi: getAngles returned {self.pos!r} for {self.names}")
+        self.safety = SafetyLayer(limits or SafetyLimits.default(), initial=self.pos)
+        self.period = period
+        self.t_first: float | None = None
+        self.wall_first = 0.0
+        self.watchdog = Watchdog(self._on_trip, timeout=opts.watchdog_timeout, name="naoqi")
+        self._estop = EmergencyStop(self.emergency_stop) if opts.emergency_stop_on_sigint \
+            else None
+        if self._estop is not None:
+            self._estop.__enter__()
+
+    # -- safety actions -------------------------------------------------------------------------
+    def _on_trip(self, reason: str, latency: float) -> None:
+        with self._lock:
+            self.stopped = True
+            self.stop_reason = reason
+        hold = self.pos.tolist()
+        try:
+            self.motion.setAngles(self.names, hold, self.opts.hold_fraction, _async=True)
+            self.events.append(("hold", time.monotonic()))
+            log.warning("safety: holding posture %s", np.round(hold, 4).tolist())
+        except RuntimeError as exc:
+            log.error("safety: hold command failed (%s)", exc)
+        time.sleep(self.opts.hold_time)
+        self._rest()
+
+    def _rest(self) -> None:
+        try:
+            fut = self.motion.rest(_async=True)
+            fut.wait(int(max(self.opts.connect_timeout, 1.0) * 1000))
+            if fut.isFinished() and not fut.hasError():
+                self.events.append(("rest", time.monotonic()))
+                log.warning("safety: robot at rest")
+            else:
+                log.error("safety: rest() failed: %s",
+                          fut.error() if fut.isFinished() else "no reply")
+        except RuntimeError as exc:
+            log.error("safety: rest() failed (%s)", exc)
+
+    def emergency_stop(self, reason: str = "emergency stop") -> None:
+        self.watchdog.trip(reason)
+
+    # -- loop -----------------------------------------------------------------------------------
+    def step(self, cmd: np.ndarray, t: float) -> None:
+        if self.stopped:
+            raise SimulationError(f"NAOqi backend stopped by the safety layer: {self.stop_reason}")
+        if self.t_first is None:  # the watchdog runs from the first controller update on
+            self.t_first, self.wall_first = t, time.monotonic()
+            self.watchdog.start()
+        elif self.opts.realtime:
+            delay = self.wall_first + (t - self.t_first) - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        safe = self.safety.filter(cmd, self.period, t)
+        try:
+            self.motion.setAngles(self.names, safe.tolist(), self.opts.fraction_max_speed,
+                                  _async=True)
+            fut = self.motion.getAngles(self.names, True, _async=True)
+        except RuntimeError as exc:
+            self.watchdog.trip(f"connection lost: {exc}")
+            raise SimulationError(f"NAOqi: connection lost at t = {t:.3f} s: {exc}") from None
+        fut.wait(int(self.opts.reply_timeout * 1000))
+        if not fut.isFinished():
+            log.warning("NAOqi: getAngles reply slower than %.0f ms at t = %.3f s",
+                        1e3 * self.opts.reply_timeout, t)
+            return
+        if fut.hasError():
+            err = fut.error()
+            self.watchdog.trip(f"connection lost: {err}")
+            raise SimulationError(f"NAOqi: connection lost at t = {t:.3f} s: {err}")
+        pos = np.asarray(fut.value(), dtype=float)
+        if pos.shape == (3,) and np.all(np.isfinite(pos)):
+            self.pos = pos
+            if not self.stopped:
+                self.watchdog.kick()
+        else:
+            log.warning("NAOqi: getAngles returned %r; keeping last reading", pos)
+
+    def close(self) -> None:
+        """Stop the watchdog, go to rest (unless a trip already did) and close the session."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._estop is not None:
+            self._estop.__exit__(None, None, None)
+        self.watchdog.stop()
+        if self.watchdog.tripped and self.watchdog.trip_time is not None:
+            t = self.watchdog._thread
+            if t is not None and t is not threading.current_thread():
+                t.join(timeout=self.opts.hold_time + 2 * self.opts.connect_timeout)
+        else:
+            self._rest()
+        self.session.close()
+
+
+class NaoqiArm(LiveUnit, SampledBlock):
+    """Pepper's left arm through NAOqi: ``cmd_<joint>`` (rad) in, ``pos_<joint>`` (rad) out.
+
+    ``batch`` must be 1 (one robot). Build it with :meth:`from_env` or give
+    :class:`NaoqiOptions`. ``unit.close()`` (or ``with unit:``) sends ``rest()`` and disconnects.
+    """
+
+    inputs = tuple(Port(f"cmd_{n}", 1, "rad", f"{n} position command") for n in DRIVEN_JOINTS)
+    outputs = tuple(Port(f"pos_{n}", 1, "rad", f"{n} measured position") for n in DRIVEN_JOINTS)
+
+    def __init__(self, options: NaoqiOptions, period: float = 0.02,
+                 safety_limits: SafetyLimits | None = None):
+        super().__init__(period)
+        self.options = options
+        self.safety_limits = safety_limits
+
+    @classmethod
+    def from_env(cls, url=None, user=None, token=None, period=0.02, safety_limits=None, **kw):
+        return cls(NaoqiOptions.from_env(url, user, token, **kw), period, safety_limits)
+
+    def initial_state(self, params: dict[str, np.ndarray], batch: int) -> NaoqiState:
+        if batch != 1:
+            raise SimulationError(f"NaoqiArm: batch = {batch} not allowed (one robot: batch 1)")
+        return self._track(NaoqiState(self.options, self.safety_limits, self.period))
+
+    def update(self, state: NaoqiState, u: dict[str, np.ndarray], t: float,
+               params: dict[str, np.ndarray]) -> NaoqiState:
+        try:
+            cmd = np.array([float(np.asarray(u[f"cmd_{n}"]).reshape(-1)[0])
+                            for n in DRIVEN_JOINTS])
+        except KeyError as exc:
+            raise SimulationError(f"NaoqiArm: input {exc.args[0]} not given") from None
+        state.step(cmd, t)
+        return state
+
+    def output(self, state: NaoqiState, params: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {f"pos_{n}": np.array([[state.pos[i]]]) for i, n in enumerate(DRIVEN_JOINTS)}

@@ -1,0 +1,271 @@
+"""Synthetic camera video with ground truth, driven by the scenario generators.
+
+Reproduces the paper's setup (Jouaiti & Hénaff 2019, section IV.A): a dark backdrop, a
+skin-coloured hand at the end of a black sleeve, and Pepper's white hand in view. Each frame has
+sensor noise and lighting flicker; the white robot hand mirrors the human motion with a delay;
+the hand is hidden during ``hidden_intervals`` and on a fraction ``options.dropout`` of frames.
+
+The hand is a point-symmetric blob centred on the ground-truth position, so the centroid of its
+pixels is the ground truth. Positions map to pixels with
+:func:`cpgblocks.vision.geometry.to_pixels`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from cpgblocks.core.errors import CpgBlocksError, ParameterError
+from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+from cpgblocks.vision.geometry import to_pixels
+
+__all__ = [
+    "SIZES",
+    "TRUTH_COLUMNS",
+    "SyntheticConfig",
+    "read_truth",
+    "render_frames",
+    "scenario_video",
+    "write_video",
+]
+
+#: Resolutions of the synthetic suite (Pepper's cameras deliver 320x240 and 640x480).
+SIZES: tuple[tuple[int, int], ...] = ((320, 240), (640, 480))
+TRUTH_COLUMNS = ("frame", "time_s", "x", "y", "px_x", "px_y", "visible", "robot_px_x", "robot_px_y")
+_SHIFT = 4  # sub-pixel bits for cv2 drawing
+_BANK, _PAD = 4, 16  # noise bank: frames, and the margin giving random offsets
+
+
+@dataclass(frozen=True)
+class SyntheticConfig:
+    """Rendering options; levels in 0..255, sizes as fractions of the frame height."""
+
+    size: tuple[int, int] = (320, 240)
+    background_level: float = 20.0
+    background_texture: float = 6.0  # amplitude of a static low-frequency pattern
+    noise_std: float = 3.0  # sensor noise (grey levels, per pixel and channel)
+    flicker: float = 0.05  # relative std of the per-frame lighting gain
+    hand_color: tuple[int, int, int] = (95, 135, 205)  # BGR skin
+    hand_radii: tuple[float, float] = (0.055, 0.075)  # half-width, half-height / frame height
+    sleeve_level: float = 30.0  # black sleeve (below the tracker threshold)
+    robot_hand: bool = True
+    robot_delay_s: float = 0.5
+    robot_color: tuple[int, int, int] = (235, 235, 235)
+    hidden_intervals: tuple[tuple[float, float], ...] | None = None  # None: 1 s at 60 %
+    edge_margin: float = 0.2
+    codec: str = "MJPG"
+    quality: int = 95
+
+    def __post_init__(self) -> None:
+        if self.size not in SIZES and not (
+            isinstance(self.size, tuple)
+            and len(self.size) == 2
+            and all(isinstance(v, int) and 32 <= v <= 4096 for v in self.size)
+        ):
+            raise ParameterError(
+                f"SyntheticConfig.size={self.size!r} is not allowed: expected (width, height) "
+                f"integers in [32, 4096], e.g. {SIZES}"
+            )
+        for name in ("background_level", "noise_std", "sleeve_level", "background_texture"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 255):
+                raise ParameterError(
+                    f"SyntheticConfig.{name}={v!r} is not allowed: expected a number in [0, 255]"
+                )
+        if not (0.0 <= self.flicker <= 0.5):
+            raise ParameterError(
+                f"SyntheticConfig.flicker={self.flicker!r} is not allowed: expected [0, 0.5]"
+            )
+        if not (0.0 <= self.robot_delay_s <= 10.0):
+            raise ParameterError(
+                f"SyntheticConfig.robot_delay_s={self.robot_delay_s!r} is not allowed: "
+                "expected [0, 10] s"
+            )
+        if len(self.codec) != 4:
+            raise ParameterError(
+                f"SyntheticConfig.codec={self.codec!r} is not allowed: expected a FOURCC "
+                "such as 'MJPG' or 'FFV1'"
+            )
+
+    def hidden(self, duration: float) -> tuple[tuple[float, float], ...]:
+        if self.hidden_intervals is not None:
+            return self.hidden_intervals
+        start = 0.6 * duration
+        return ((start, start + 1.0),)
+
+
+def _blob(center: tuple[float, float], radii: tuple[float, float], angle: float) -> np.ndarray:
+    """Point-symmetric hand outline (an ellipse with four knuckle bumps), fixed-point coords."""
+    phi = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
+    r = 1.0 + 0.06 * np.cos(4.0 * phi)
+    ex, ey = radii[0] * r * np.cos(phi), radii[1] * r * np.sin(phi)
+    ca, sa = math.cos(angle), math.sin(angle)
+    xs = center[0] + ca * ex - sa * ey
+    ys = center[1] + sa * ex + ca * ey
+    return np.round(np.stack([xs, ys], axis=1) * (1 << _SHIFT)).astype(np.int32)
+
+
+def _background(size: tuple[int, int], cfg: SyntheticConfig) -> np.ndarray:
+    width, height = size
+    yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
+    pattern = np.sin(xx / width * 5.0 + 0.7) * np.cos(yy / height * 3.0 - 0.4)
+    bg = cfg.background_level + cfg.background_texture * pattern
+    return np.repeat(bg[:, :, None], 3, axis=2).astype(np.float32)
+
+
+def render_frames(
+    name: str,
+    options: ScenarioOptions | None = None,
+    config: SyntheticConfig | None = None,
+) -> Iterator[tuple[np.ndarray, dict]]:
+    """Yield ``(bgr_frame, truth_row)`` for each camera frame of scenario ``name``.
+
+    ``truth_row`` has the keys of :data:`TRUTH_COLUMNS`; ``x, y`` is the drawn hand position
+    (scenario trajectory plus ``options.noise``), also when the hand is hidden.
+    """
+    options = options if options is not None else ScenarioOptions()
+    config = config if config is not None else SyntheticConfig()
+    size = config.size
+    width, height = size
+    fps = float(options.camera_fps)
+    n = max(1, int(math.floor(options.duration * fps + 1e-9)))
+    times = np.arange(n) / fps
+    rng = np.random.default_rng(options.seed)
+    f_h, f_v = hand_trajectory(name, times, options)
+    if options.noise > 0:
+        f_h = np.clip(f_h + rng.normal(0.0, options.noise, n), -1.0, 1.0)
+        f_v = np.clip(f_v + rng.normal(0.0, options.noise, n), -1.0, 1.0)
+    px, py = to_pixels(f_h, f_v, size, config.edge_margin)
+    r_h, r_v = hand_trajectory(name, times - config.robot_delay_s, options)
+    rpx, rpy = to_pixels(-0.8 * r_h, 0.35 * r_v - 0.55, size, config.edge_margin)
+    visible = np.ones(n, dtype=bool)
+    for t0, t1 in config.hidden(options.duration):
+        visible &= ~((times >= t0) & (times < t1))
+    n_drop = int(round(options.dropout * n))
+    if n_drop:
+        visible[rng.choice(n, size=n_drop, replace=False)] = False
+    gains = 1.0 + config.flicker * (
+        0.6 * np.sin(2 * np.pi * 0.7 * times) + 0.4 * rng.standard_normal(n)
+    )
+    bg = _background(size, config)
+    radii = (config.hand_radii[0] * height, config.hand_radii[1] * height)
+    robot_radii = (0.8 * radii[0], 0.6 * radii[1])
+    sleeve_w = max(2, int(round(0.9 * radii[0])))
+    bank = None
+    if config.noise_std > 0:  # Gaussian sensor noise: random windows of a small bank
+        shape = (_BANK, height + _PAD, width + _PAD, 3)
+        bank = np.round(rng.standard_normal(shape, dtype=np.float32) * config.noise_std)
+        bank = bank.astype(np.int16)
+    for k in range(n):
+        gain = float(gains[k])
+        frame = cv2.convertScaleAbs(bg, alpha=gain)  # bg >= 0: saturating scale to uint8
+        if config.robot_hand:
+            cv2.fillPoly(
+                frame,
+                [_blob((rpx[k], rpy[k]), robot_radii, 0.0)],
+                tuple(min(255, round(c * gain)) for c in config.robot_color),
+                cv2.LINE_AA,
+                _SHIFT,
+            )
+        if visible[k]:
+            angle = 0.15 * math.sin(2 * math.pi * 0.3 * times[k])
+            elbow = (px[k] + 0.35 * width, height + radii[1] * 2)
+            sleeve = round(config.sleeve_level * gain)
+            cv2.line(
+                frame,
+                (int(px[k]), int(py[k] + radii[1])),
+                (int(elbow[0]), int(elbow[1])),
+                (sleeve, sleeve, sleeve),
+                sleeve_w * 2,
+                cv2.LINE_AA,
+            )
+            color = tuple(min(255, round(c * gain)) for c in config.hand_color)
+            cv2.fillPoly(frame, [_blob((px[k], py[k]), radii, angle)], color, cv2.LINE_AA, _SHIFT)
+        if bank is not None:
+            j, dy, dx = (int(v) for v in rng.integers(0, (len(bank), _PAD, _PAD)))
+            noisy = frame.astype(np.int16)
+            noisy += bank[j, dy : dy + height, dx : dx + width]
+            frame = np.clip(noisy, 0, 255).astype(np.uint8)
+        row = {
+            "frame": k,
+            "time_s": float(times[k]),
+            "x": float(f_h[k]),
+            "y": float(f_v[k]),
+            "px_x": float(px[k]),
+            "px_y": float(py[k]),
+            "visible": int(visible[k]),
+            "robot_px_x": float(rpx[k]) if config.robot_hand else float("nan"),
+            "robot_px_y": float(rpy[k]) if config.robot_hand else float("nan"),
+        }
+        yield frame, row
+
+
+def _fmt(v):
+    return f"{v:.4f}" if isinstance(v, float) else v
+
+
+def write_video(
+    name: str,
+    options: ScenarioOptions,
+    path: str | Path,
+    config: SyntheticConfig | None = None,
+) -> tuple[Path, Path]:
+    """Render scenario ``name`` to a video file and a ground-truth CSV (``<stem>_truth.csv``)."""
+    config = config if config is not None else SyntheticConfig()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    csv_path = path.with_name(path.stem + "_truth.csv")
+    writer = cv2.VideoWriter(
+        str(path), cv2.VideoWriter_fourcc(*config.codec), float(options.camera_fps), config.size
+    )
+    if not writer.isOpened():
+        raise CpgBlocksError(
+            f"cannot write video {str(path)!r} with codec {config.codec!r}: "
+            "use codec 'MJPG' with an .avi file"
+        )
+    writer.set(cv2.VIDEOWRITER_PROP_QUALITY, float(config.quality))
+    try:
+        with csv_path.open("w", newline="", encoding="utf-8") as fh:
+            out = csv.DictWriter(fh, fieldnames=TRUTH_COLUMNS)
+            out.writeheader()
+            for frame, row in render_frames(name, options, config):
+                writer.write(frame)
+                out.writerow({k: _fmt(v) for k, v in row.items()})
+    finally:
+        writer.release()
+    return path, csv_path
+
+
+def scenario_video(
+    name: str,
+    options: ScenarioOptions,
+    path: str | Path,
+    size: tuple[int, int] = (320, 240),
+) -> tuple[Path, Path]:
+    """Generate the synthetic video of one interaction: returns ``(video_path, truth_csv_path)``.
+
+    ``path`` is the video file (MJPG .avi), or an existing directory, in which case the file is
+    ``<name>_<W>x<H>.avi``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / f"{name}_{size[0]}x{size[1]}.avi"
+    return write_video(name, options, path, replace(SyntheticConfig(), size=tuple(size)))
+
+
+def read_truth(csv_path: str | Path) -> dict[str, np.ndarray]:
+    """Read a ground-truth CSV written by :func:`write_video` into arrays."""
+    with Path(csv_path).open(newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    out: dict[str, np.ndarray] = {}
+    for col in TRUTH_COLUMNS:
+        vals = [float(r[col]) for r in rows]
+        out[col] = np.asarray(vals, dtype=int if col in ("frame", "visible") else float)
+    out["visible"] = out["visible"].astype(bool)
+    return out

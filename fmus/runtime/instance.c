@@ -478,7 +478,6 @@ static int find_index(const unsigned int vrs[], int n, unsigned int vr) {
 Status inst_directional(Instance *inst, const char *fn, const unsigned int unknowns[],
                         size_t nu, const unsigned int knowns[], size_t nk, const double seed[],
                         double sensitivity[]) {
-    int rows[64], cols[64];
     if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
     if ((nu > 0 && (!unknowns || !sensitivity)) || (nk > 0 && (!knowns || !seed))) {
         LOG_ERROR(inst, "%s: NULL array", fn);
@@ -510,15 +509,11 @@ Status inst_directional(Instance *inst, const char *fn, const unsigned int unkno
     for (size_t i = 0; i < nu; i++) {
         const int r = find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]);
         double s = 0.0;
-        for (size_t j = 0; j < nk; j++) {
-            const int c = j < 64 && cols[j % 64] >= 0 && 0 ? cols[j]
-                                                           : find_index(model_jac_col_vrs, NJ_COLS,
-                                                                        knowns[j]);
-            s += inst->jac[r * NJ_COLS + c] * seed[j];
-        }
+        for (size_t j = 0; j < nk; j++)
+            s += inst->jac[r * NJ_COLS + find_index(model_jac_col_vrs, NJ_COLS, knowns[j])] *
+                 seed[j];
         sensitivity[i] = s;
     }
-    (void)rows;
     return ST_OK;
 }
 

@@ -1,0 +1,122 @@
+"""Compile an :class:`FmuSpec` with the system C compiler and pack the ``.fmu``.
+
+The archive holds ``modelDescription.xml``, the binary (``binaries/x86_64-linux/NAME.so`` for
+FMI 3, ``binaries/linux64/NAME.so`` for FMI 2) and every C source under ``sources/`` (with
+``buildDescription.xml`` for FMI 3). Builds are cached by a hash of everything that goes in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from functools import cache
+from pathlib import Path
+
+from cpgblocks.core.errors import FmuError
+from cpgblocks.fmi.build_description import LIBRARIES, build_description
+from cpgblocks.fmi.config_h import config_h
+from cpgblocks.fmi.model_description import model_description
+from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec
+
+log = logging.getLogger(__name__)
+
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
+PLATFORM = {2: "linux64", 3: "x86_64-linux"}
+DEFAULT_CACHE = FMUS_DIR / "build" / "cache"
+
+
+def runtime_files(fmi_version: int) -> list[Path]:
+    """The hand-written runtime and the standard's headers for one FMI version."""
+    rt, inc = FMUS_DIR / "runtime", FMUS_DIR / "include"
+    headers = sorted(inc.glob(f"fmi{fmi_version}*.h"))
+    return [rt / "model.h", rt / "instance.h", rt / "instance.c",
+            rt / f"fmi{fmi_version}Functions.c", *headers]
+
+
+@cache
+def _compiler_id(cc: str) -> str:
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, check=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        raise FmuError(f"C compiler {cc!r} is not usable: {exc}") from None
+    return out.stdout.splitlines()[0] if out.stdout else cc
+
+
+def _sources(spec: FmuSpec, fmi_version: int) -> dict[str, bytes]:
+    """File name in ``sources/`` -> content."""
+    files: dict[str, bytes] = {}
+    for p in runtime_files(fmi_version) + [Path(s) for s in spec.sources]:
+        if p.name in files:
+            raise FmuError(f"FMU {spec.name}: two source files named {p.name}")
+        files[p.name] = p.read_bytes()
+    files["config.h"] = config_h(spec).encode()
+    files["model.c"] = spec.model_c.encode()
+    return files
+
+
+def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gcc",
+              cache_dir: Path | str | None = DEFAULT_CACHE, strict: bool = True) -> Path:
+    """Build ``spec`` as an FMI ``fmi_version`` FMU at ``out``; returns ``out``.
+
+    ``strict`` turns compiler warnings into an :class:`FmuError`.
+    """
+    if fmi_version not in PLATFORM:
+        raise FmuError(f"FMU {spec.name}: FMI version {fmi_version!r} is not 2 or 3")
+    out = Path(out)
+    files = _sources(spec, fmi_version)
+    c_files = sorted(n for n in files if n.endswith(".c"))
+    md = model_description(spec, fmi_version, sorted(files))
+    extra = {}
+    if fmi_version == 3:
+        extra["sources/buildDescription.xml"] = build_description(spec.name, c_files).encode()
+
+    h = hashlib.sha256()
+    for key in (md, repr(CFLAGS), _compiler_id(cc), repr(LIBRARIES), str(strict)):
+        h.update(key.encode())
+    for name in sorted(files):
+        h.update(name.encode() + b"\0" + files[name])
+    digest = h.hexdigest()[:20]
+    cached = Path(cache_dir) / f"{spec.name}-fmi{fmi_version}-{digest}.fmu" if cache_dir else None
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if cached is not None and cached.exists():
+        shutil.copyfile(cached, out)
+        return out
+
+    with tempfile.TemporaryDirectory(prefix=f"fmu-{spec.name}-") as tmp:
+        src = Path(tmp) / "sources"
+        src.mkdir()
+        for name, data in files.items():
+            (src / name).write_bytes(data)
+        so = Path(tmp) / f"{spec.name}.so"
+        cmd = [cc, *CFLAGS, "-I", str(src), "-o", str(so),
+               *(str(src / c) for c in c_files), *(f"-l{lib}" for lib in LIBRARIES)]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compilation failed:\n"
+                           f"{res.stderr.strip()}")
+        if strict and res.stderr.strip():
+            raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compiler warnings:\n"
+                           f"{res.stderr.strip()}")
+        packed = Path(tmp) / "out.fmu"
+        with zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("modelDescription.xml", md)
+            zf.write(so, f"binaries/{PLATFORM[fmi_version]}/{spec.name}.so")
+            for name in sorted(files):
+                zf.writestr(f"sources/{name}", files[name])
+            for name, data in extra.items():
+                zf.writestr(name, data)
+        if cached is not None:
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            part = cached.with_suffix(f".{os.getpid()}.part")
+            shutil.copyfile(packed, part)
+            os.replace(part, cached)
+        part = out.with_suffix(f".{os.getpid()}.part")
+        shutil.copyfile(packed, part)
+        os.replace(part, out)
+    log.info("built %s", out)
+    return out

@@ -1,0 +1,220 @@
+"""``modelDescription.xml`` for FMI 2.0 and FMI 3.0, written from an :class:`FmuSpec`."""
+
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+
+from cpgblocks.core.errors import FmuError
+from cpgblocks.fmi.spec import FmuSpec, Variable
+
+GENERATION_TOOL = "cpgblocks"
+LOG_CATEGORIES = (
+    ("logEvents", "debug messages (enabled with loggingOn)"),
+    ("logStatusWarning", "warnings"),
+    ("logStatusDiscard", "discarded calls"),
+    ("logStatusError", "errors: misuse, bad values, non-finite states"),
+)
+
+#: SI base-unit exponents of the unit names the blocks use; ``deg`` adds a factor.
+_BASE = {"s": {"s": 1}, "rad": {"rad": 1}, "m": {"m": 1}, "kg": {"kg": 1}, "A": {"A": 1},
+         "K": {"K": 1}, "Hz": {"s": -1}, "N": {"kg": 1, "m": 1, "s": -2}, "1": {}}
+_FACTOR = {"deg": (math.pi / 180.0, {"rad": 1})}
+
+
+def base_unit(unit: str) -> tuple[float, dict[str, int]] | None:
+    """(factor, exponents) of a unit such as ``rad/s``, ``1/s``, ``N.m`` or ``deg``; None if
+    the unit is not understood (it is then declared without a base unit)."""
+    if unit in _FACTOR:
+        f, e = _FACTOR[unit]
+        return f, dict(e)
+    num, _, den = unit.partition("/")
+    factor, exps = 1.0, {}
+    for part, sign in ((num, 1), (den, -1)):
+        if not part:
+            continue
+        for tok in re.split(r"[.*]", part):
+            m = re.fullmatch(r"([A-Za-z]+|1)(\d*)", tok)
+            if not m:
+                return None
+            name, power = m.group(1), int(m.group(2) or 1)
+            if name in _FACTOR:
+                f, e = _FACTOR[name]
+                factor *= f ** (sign * power)
+            elif name in _BASE:
+                e = _BASE[name]
+            else:
+                return None
+            for k, v in e.items():
+                exps[k] = exps.get(k, 0) + sign * power * v
+    return factor, {k: v for k, v in exps.items() if v}
+
+
+def _num(x: float) -> str:
+    return repr(float(x))
+
+
+def _unit_definitions(root: ET.Element, spec: FmuSpec) -> None:
+    units = sorted({v.unit for v in spec.variables if v.unit})
+    if not units:
+        return
+    ud = ET.SubElement(root, "UnitDefinitions")
+    for u in units:
+        el = ET.SubElement(ud, "Unit", name=u)
+        bu = base_unit(u)
+        if bu is not None:
+            factor, exps = bu
+            attrs = {k: str(v) for k, v in exps.items()}
+            if factor != 1.0:
+                attrs["factor"] = _num(factor)
+            ET.SubElement(el, "BaseUnit", attrs)
+
+
+def _log_categories(root: ET.Element) -> None:
+    lc = ET.SubElement(root, "LogCategories")
+    for name, desc in LOG_CATEGORIES:
+        ET.SubElement(lc, "Category", name=name, description=desc)
+
+
+def _common_attrs(v: Variable, vr: int, version: int) -> dict[str, str]:
+    a = {"name": v.name, "valueReference": str(vr)}
+    if v.description:
+        a["description"] = v.description
+    a["causality"] = v.causality
+    a["variability"] = v.variability
+    if v.initial and not (version == 2 and v.causality == "parameter"):
+        a["initial"] = v.initial
+    return a
+
+
+def _type_attrs(spec: FmuSpec, v: Variable, version: int) -> dict[str, str]:
+    a: dict[str, str] = {}
+    if v.unit:
+        a["unit"] = v.unit
+    if math.isfinite(v.min):
+        a["min"] = _num(v.min)
+    if math.isfinite(v.max):
+        a["max"] = _num(v.max)
+    if v.derivative_of:
+        ref = spec.vr(v.derivative_of)
+        a["derivative"] = str(ref + 1 if version == 2 else ref)
+    if v.start is not None and v.initial != "calculated":
+        a["start"] = _num(v.start)
+    return a
+
+
+def _deps(spec: FmuSpec, name: str, version: int) -> dict[str, str]:
+    deps = spec.dependencies.get(name)
+    if deps is None:
+        return {}
+    refs = [spec.vr(d) + (1 if version == 2 else 0) for d in deps]
+    return {"dependencies": " ".join(str(r) for r in sorted(refs))}
+
+
+def _initial_unknowns(spec: FmuSpec) -> list[str]:
+    outs = [n for n in spec.outputs if spec.var(n).initial == "calculated"]
+    return outs + spec.derivatives
+
+
+def fmi2(spec: FmuSpec, source_files: list[str]) -> str:
+    """The FMI 2.0 ``modelDescription.xml`` text (ME and CS)."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": spec.name,
+        "guid": spec.token,
+        "description": spec.description,
+        "generationTool": GENERATION_TOOL,
+        "version": spec.version,
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0",
+    })
+    caps = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+            "providesDirectionalDerivative": "true"}
+    me = ET.SubElement(root, "ModelExchange", {"modelIdentifier": spec.name,
+                                                "completedIntegratorStepNotNeeded": "true",
+                                                **caps})
+    cs = ET.SubElement(root, "CoSimulation", {"modelIdentifier": spec.name,
+                                               "canHandleVariableCommunicationStepSize": "true",
+                                               **caps})
+    for el in (me, cs):
+        sf = ET.SubElement(el, "SourceFiles")
+        for f in source_files:
+            ET.SubElement(sf, "File", name=f)
+    _unit_definitions(root, spec)
+    _log_categories(root)
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0",
+                  stepSize=_num(spec.default_step))
+    mv = ET.SubElement(root, "ModelVariables")
+    for i, v in enumerate(spec.variables):
+        sv = ET.SubElement(mv, "ScalarVariable", _common_attrs(v, i, 2))
+        ET.SubElement(sv, "Real", _type_attrs(spec, v, 2))
+    ms = ET.SubElement(root, "ModelStructure")
+    if spec.outputs:
+        outs = ET.SubElement(ms, "Outputs")
+        for n in spec.outputs:
+            ET.SubElement(outs, "Unknown", {"index": str(spec.vr(n) + 1), **_deps(spec, n, 2)})
+    if spec.states:
+        ders = ET.SubElement(ms, "Derivatives")
+        for n in spec.derivatives:
+            ET.SubElement(ders, "Unknown", {"index": str(spec.vr(n) + 1), **_deps(spec, n, 2)})
+    init = _initial_unknowns(spec)
+    if init:
+        iu = ET.SubElement(ms, "InitialUnknowns")
+        for n in sorted(init, key=spec.vr):
+            ET.SubElement(iu, "Unknown", index=str(spec.vr(n) + 1))
+    return _serialize(root)
+
+
+def fmi3(spec: FmuSpec) -> str:
+    """The FMI 3.0 ``modelDescription.xml`` text (ME and CS)."""
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0",
+        "modelName": spec.name,
+        "instantiationToken": spec.token,
+        "description": spec.description,
+        "generationTool": GENERATION_TOOL,
+        "version": spec.version,
+        "variableNamingConvention": "structured",
+    })
+    caps = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
+            "providesDirectionalDerivatives": "true"}
+    ET.SubElement(root, "ModelExchange", {"modelIdentifier": spec.name,
+                                           "needsCompletedIntegratorStep": "false", **caps})
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": spec.name,
+        "canHandleVariableCommunicationStepSize": "true",
+        "fixedInternalStepSize": _num(spec.default_step),
+        "hasEventMode": "false",
+        **caps,
+    })
+    _unit_definitions(root, spec)
+    _log_categories(root)
+    ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="10.0",
+                  stepSize=_num(spec.default_step))
+    mv = ET.SubElement(root, "ModelVariables")
+    for i, v in enumerate(spec.variables):
+        ET.SubElement(mv, "Float64", {**_common_attrs(v, i, 3), **_type_attrs(spec, v, 3)})
+    ms = ET.SubElement(root, "ModelStructure")
+    for n in spec.outputs:
+        ET.SubElement(ms, "Output", {"valueReference": str(spec.vr(n)), **_deps(spec, n, 3)})
+    for n in spec.derivatives:
+        ET.SubElement(ms, "ContinuousStateDerivative",
+                      {"valueReference": str(spec.vr(n)), **_deps(spec, n, 3)})
+    for n in sorted(_initial_unknowns(spec), key=spec.vr):
+        ET.SubElement(ms, "InitialUnknown", valueReference=str(spec.vr(n)))
+    return _serialize(root)
+
+
+def model_description(spec: FmuSpec, fmi_version: int, source_files: list[str]) -> str:
+    if fmi_version == 2:
+        return fmi2(spec, source_files)
+    if fmi_version == 3:
+        return fmi3(spec)
+    raise FmuError(f"FMU {spec.name}: FMI version {fmi_version!r} is not 2 or 3")
+
+
+def _serialize(root: ET.Element) -> str:
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"

@@ -1,0 +1,152 @@
+"""What an FMU is made of, independent of FMI version: its variables and its C model code.
+
+An :class:`FmuSpec` is the single description from which ``config.h``, ``modelDescription.xml``
+and ``buildDescription.xml`` are written. Value reference ``i`` is ``variables[i]``; reference 0
+is the time and reference 1 the co-simulation internal step (the runtime relies on both).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cpgblocks.core.errors import FmuError
+
+CAUSALITIES = ("independent", "parameter", "input", "output", "local")
+VARIABILITIES = ("fixed", "tunable", "discrete", "continuous")
+
+#: The repository's ``fmus/`` folder: the hand-written C runtime, headers and sampled parts.
+FMUS_DIR = Path(__file__).resolve().parents[2] / "fmus"
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One Float64 variable of an FMU."""
+
+    name: str
+    causality: str
+    variability: str
+    start: float | None = None
+    unit: str = "1"
+    description: str = ""
+    min: float = -math.inf
+    max: float = math.inf
+    derivative_of: str | None = None  # for a derivative: the name of its state
+
+    def __post_init__(self):
+        if self.causality not in CAUSALITIES:
+            raise FmuError(f"variable {self.name}: causality {self.causality!r} not in "
+                           f"{CAUSALITIES}")
+        if self.variability not in VARIABILITIES:
+            raise FmuError(f"variable {self.name}: variability {self.variability!r} not in "
+                           f"{VARIABILITIES}")
+
+    @property
+    def initial(self) -> str | None:
+        """The FMI ``initial`` attribute (None: not written)."""
+        if self.causality in ("independent", "input"):
+            return None
+        if self.causality == "parameter":
+            return "exact"
+        if self.start is not None:
+            return "exact"
+        return "calculated"
+
+
+@dataclass
+class FmuSpec:
+    """An FMU: identifier, variables, structure, and C sources (see module docstring).
+
+    ``states``/``outputs``/``inputs`` list variable names; ``dependencies`` maps each output and
+    derivative name to the states and inputs it depends on (None: on all). ``model_c`` is the
+    text of ``model.c``; ``sources`` are further C files (sampled parts) copied next to it.
+    """
+
+    name: str
+    description: str
+    variables: list[Variable]
+    states: list[str]
+    outputs: list[str]
+    model_c: str
+    discrete_state: str = "double unused;"
+    sample_periods: list[float] = field(default_factory=list)
+    dependencies: dict[str, list[str] | None] = field(default_factory=dict)
+    sources: list[Path] = field(default_factory=list)
+    default_step: float = 1e-3
+    version: str = "0.1.0"
+
+    def __post_init__(self):
+        if not self.name.isidentifier():
+            raise FmuError(f"FMU name {self.name!r} must be a C identifier")
+        names = [v.name for v in self.variables]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise FmuError(f"FMU {self.name}: duplicate variable names {dup}")
+        if len(self.variables) < 2 or self.variables[0].name != "time" or \
+                self.variables[1].name != "internalStepSize":
+            raise FmuError(f"FMU {self.name}: variables 0 and 1 must be time and "
+                           "internalStepSize (use FmuSpec.make)")
+        for n in self.states + self.outputs:
+            if n not in names:
+                raise FmuError(f"FMU {self.name}: unknown variable {n!r}")
+        for p in self.sample_periods:
+            if not (math.isfinite(p) and p > 0):
+                raise FmuError(f"FMU {self.name}: sample period {p!r} must be > 0")
+
+    @classmethod
+    def make(cls, name: str, description: str, variables: list[Variable], **kw) -> FmuSpec:
+        """Build a spec, prepending ``time`` and ``internalStepSize`` to ``variables``."""
+        step = float(kw.get("default_step", 1e-3))
+        head = [
+            Variable("time", "independent", "continuous", unit="s",
+                     description="simulation time"),
+            Variable("internalStepSize", "parameter", "fixed", step, "s",
+                     "fixed internal step of the co-simulation RK4 integrator", 1e-9, 1e3),
+        ]
+        return cls(name, description, head + list(variables), **kw)
+
+    # -- lookups ---------------------------------------------------------------------------
+    def vr(self, name: str) -> int:
+        for i, v in enumerate(self.variables):
+            if v.name == name:
+                return i
+        raise FmuError(f"FMU {self.name} has no variable {name!r}")
+
+    def var(self, name: str) -> Variable:
+        return self.variables[self.vr(name)]
+
+    @property
+    def inputs(self) -> list[str]:
+        return [v.name for v in self.variables if v.causality == "input"]
+
+    @property
+    def derivatives(self) -> list[str]:
+        by_state = {v.derivative_of: v.name for v in self.variables if v.derivative_of}
+        missing = [s for s in self.states if s not in by_state]
+        if missing:
+            raise FmuError(f"FMU {self.name}: states without derivative: {missing}")
+        return [by_state[s] for s in self.states]
+
+    @property
+    def jac_rows(self) -> list[str]:
+        """Unknowns of the directional derivatives: derivatives, then outputs."""
+        return self.derivatives + self.outputs
+
+    @property
+    def jac_cols(self) -> list[str]:
+        """Knowns of the directional derivatives: states, then inputs."""
+        return self.states + self.inputs
+
+    @property
+    def token(self) -> str:
+        """The instantiation token (GUID): a hash of everything the binary depends on."""
+        h = hashlib.sha256()
+        h.update(repr((self.name, self.variables, self.states, self.outputs,
+                       self.sample_periods, self.discrete_state)).encode())
+        h.update(self.model_c.encode())
+        for p in self.sources:
+            h.update(Path(p).read_bytes())
+        return "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"

@@ -1,0 +1,295 @@
+"""Numeric views of a compiled diagram and its linearisation as a ``control.StateSpace``.
+
+The kernel's :meth:`FusedSystem.jacobians` gives the exact symbolic A, B, C, D of a whole
+diagram. :class:`NumericSystem` turns them (and the derivatives and outputs) into numpy
+functions of ``(t, x, u, p)`` with sympy's ``lambdify`` (the kernel has no numeric Jacobian
+function; this is the analysis-side one). Parameters stay arguments, so one compilation serves a
+whole parameter sweep.
+
+``u`` is the vector of every external input followed by every held value (outputs of sampled
+blocks, constant between their hits); linearisation inputs and outputs are chosen by name.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import control
+import numpy as np
+import sympy as sp
+
+from cpgblocks.core.compile import CompiledDiagram
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import DiagramError, ParameterError, SimulationError
+
+log = logging.getLogger(__name__)
+
+
+def _compiled(diagram: Diagram | CompiledDiagram) -> CompiledDiagram:
+    if isinstance(diagram, CompiledDiagram):
+        return diagram
+    if isinstance(diagram, Diagram):
+        return diagram.compile()
+    raise DiagramError(f"expected a Diagram or CompiledDiagram, got {type(diagram).__name__}")
+
+
+def _names_hint(names: Sequence[str]) -> str:
+    shown = ", ".join(list(names)[:12])
+    return shown + (" …" if len(names) > 12 else "")
+
+
+class NumericSystem:
+    """Numpy functions of a compiled diagram: ``f``, ``g`` and their exact Jacobians.
+
+    ``outputs`` names the signals for ``g`` (exposed output names or ``"block.port"``); the
+    default is the exposed outputs, or every signal when none is exposed.
+    """
+
+    def __init__(self, diagram: Diagram | CompiledDiagram, outputs: Sequence[str] | None = None):
+        self.compiled = _compiled(diagram)
+        sysm = self.compiled.system
+        self.system = sysm
+        self.state_names = [s.name for s in sysm.states]
+        self.input_names = [s.name for s in sysm.inputs + sysm.held]
+        self.param_names = [p.name for p in sysm.params]
+        self._x = [s.symbol for s in sysm.states]
+        self._u = [s.symbol for s in sysm.inputs + sysm.held]
+        self._p = [p.symbol for p in sysm.params]
+        if outputs is None:
+            outputs = list(sysm.aliases) or [s.name for s in sysm.signals]
+        self.output_names = list(outputs)
+        self._y = [self._signal_symbol(n) for n in self.output_names]
+
+    # -- name resolution -----------------------------------------------------------------------
+    def _signal_symbol(self, name: str) -> sp.Symbol:
+        sysm = self.system
+        target = sysm.aliases.get(name, name)
+        for s in sysm.signals + sysm.inputs + sysm.held:
+            if s.name == target:
+                return s.symbol
+        for s in sysm.states:
+            if s.name == target:
+                return s.symbol
+        known = list(sysm.aliases) + [s.name for s in sysm.signals]
+        raise DiagramError(f"no signal {name!r} to use as an output (signals: "
+                           f"{_names_hint(known)})")
+
+    def state_index(self, name: str) -> int:
+        """Index of state ``name`` (``"block.state"``) in the state vector."""
+        try:
+            return self.state_names.index(name)
+        except ValueError:
+            raise DiagramError(f"no state {name!r} (states: {_names_hint(self.state_names)})") \
+                from None
+
+    def input_index(self, name: str) -> int:
+        """Index of input ``name`` (external input or held value) in ``u``."""
+        try:
+            return self.input_names.index(name)
+        except ValueError:
+            raise DiagramError(
+                f"no input {name!r} (inputs: {_names_hint(self.input_names) or 'none'})"
+            ) from None
+
+    def output_index(self, name: str) -> int:
+        try:
+            return self.output_names.index(name)
+        except ValueError:
+            raise DiagramError(f"no output {name!r} (outputs: {_names_hint(self.output_names)})")\
+                from None
+
+    # -- vectors from dictionaries ---------------------------------------------------------------
+    def x_vector(self, x: Mapping[str, float] | Sequence[float] | np.ndarray | None) -> np.ndarray:
+        """A state vector from a mapping (missing states take their start values) or a sequence."""
+        if x is None:
+            return np.array([s.start for s in self.system.states], dtype=float)
+        if isinstance(x, Mapping):
+            out = np.array([s.start for s in self.system.states], dtype=float)
+            for k, v in x.items():
+                out[self.state_index(k)] = float(v)
+            return out
+        arr = np.asarray(x, dtype=float).reshape(-1)
+        if arr.shape[0] != len(self.state_names):
+            raise ParameterError(
+                f"state vector has {arr.shape[0]} entries; the diagram has "
+                f"{len(self.state_names)} states ({_names_hint(self.state_names)})"
+            )
+        return arr
+
+    def u_vector(self, u: Mapping[str, float] | Sequence[float] | np.ndarray | None) -> np.ndarray:
+        """An input vector from a mapping (missing inputs are 0) or a sequence."""
+        if u is None:
+            return np.zeros(len(self.input_names))
+        if isinstance(u, Mapping):
+            out = np.zeros(len(self.input_names))
+            for k, v in u.items():
+                out[self.input_index(k)] = float(v)
+            return out
+        arr = np.asarray(u, dtype=float).reshape(-1)
+        if arr.shape[0] != len(self.input_names):
+            raise ParameterError(
+                f"input vector has {arr.shape[0]} entries; the diagram has "
+                f"{len(self.input_names)} inputs ({_names_hint(self.input_names) or 'none'})"
+            )
+        return arr
+
+    def p_vector(self, params: Mapping[str, float] | None = None) -> np.ndarray:
+        """Parameter vector: the diagram's values, overridden by ``params`` (checked)."""
+        out = []
+        for info in self.system.params:
+            v = info.value
+            if np.ndim(v):
+                raise ParameterError(f"parameter {info.name} is batched; analysis needs scalars")
+            out.append(float(v))
+        out = np.array(out, dtype=float)
+        for name, v in (params or {}).items():
+            if name not in self.param_names:
+                raise ParameterError(
+                    f"unknown parameter {name!r} (parameters: {_names_hint(self.param_names)})"
+                )
+            i = self.param_names.index(name)
+            spec = self.system.params[i].spec
+            out[i] = float(spec.check(name.rsplit(".", 1)[0], v))
+        return out
+
+    # -- lambdified functions ------------------------------------------------------------------
+    def _lambdify(self, expr):
+        args = [self.system.t, self._x, self._u, self._p]
+        return sp.lambdify(args, expr, modules="numpy", cse=True)
+
+    @cached_property
+    def _f(self):
+        f, _ = self.system.expanded
+        return self._lambdify(sp.Matrix(f) if f else sp.zeros(0, 1))
+
+    @cached_property
+    def _g(self):
+        _, sub = self.system.expanded
+        return self._lambdify(sp.Matrix([sub.get(y, y) for y in self._y]))
+
+    @cached_property
+    def symbolic_jacobians(self) -> dict[str, sp.Matrix]:
+        """Exact A, B, C, D (sympy) with respect to every input, for the chosen outputs."""
+        return self.system.jacobians(self._u, self._y)
+
+    @cached_property
+    def _jac(self):
+        J = self.symbolic_jacobians
+        return {k: self._lambdify(m) for k, m in J.items()}
+
+    def f(self, t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """dx/dt."""
+        return np.asarray(self._f(t, x, u, p), dtype=float).reshape(-1)
+
+    def g(self, t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The chosen outputs."""
+        return np.asarray(self._g(t, x, u, p), dtype=float).reshape(-1)
+
+    def jacobian(self, which: str, t: float, x, u, p) -> np.ndarray:
+        """Numeric value of the exact Jacobian ``which`` in A, B, C, D."""
+        shape = self.symbolic_jacobians[which].shape
+        return np.asarray(self._jac[which](t, x, u, p), dtype=float).reshape(shape)
+
+    def A(self, t, x, u, p) -> np.ndarray:
+        return self.jacobian("A", t, x, u, p)
+
+    def matrices(self, t, x, u, p) -> dict[str, np.ndarray]:
+        return {k: self.jacobian(k, t, x, u, p) for k in "ABCD"}
+
+
+@dataclass
+class JacobianCheck:
+    """Largest absolute and relative gap between exact and central-difference Jacobians."""
+
+    max_abs: dict[str, float]
+    max_rel: float
+
+    def ok(self, tol: float) -> bool:
+        return self.max_rel <= tol
+
+
+def finite_difference_jacobians(num: NumericSystem, t, x, u, p, h: float = 1e-6) -> dict:
+    """Central finite differences of ``f`` and ``g`` in ``x`` and ``u`` (relative step ``h``)."""
+    x = np.asarray(x, float)
+    u = np.asarray(u, float)
+    n, m = len(x), len(u)
+    ny = len(num.output_names)
+    out = {"A": np.zeros((n, n)), "B": np.zeros((n, m)), "C": np.zeros((ny, n)),
+           "D": np.zeros((ny, m))}
+    for j in range(n):
+        dx = np.zeros(n)
+        dx[j] = h * max(1.0, abs(x[j]))
+        out["A"][:, j] = (num.f(t, x + dx, u, p) - num.f(t, x - dx, u, p)) / (2 * dx[j])
+        out["C"][:, j] = (num.g(t, x + dx, u, p) - num.g(t, x - dx, u, p)) / (2 * dx[j])
+    for j in range(m):
+        du = np.zeros(m)
+        du[j] = h * max(1.0, abs(u[j]))
+        out["B"][:, j] = (num.f(t, x, u + du, p) - num.f(t, x, u - du, p)) / (2 * du[j])
+        out["D"][:, j] = (num.g(t, x, u + du, p) - num.g(t, x, u - du, p)) / (2 * du[j])
+    return out
+
+
+def check_jacobians(num: NumericSystem, t, x, u, p, h: float = 1e-6) -> JacobianCheck:
+    """Compare the exact Jacobians with central finite differences at one point."""
+    exact = num.matrices(t, x, u, p)
+    fd = finite_difference_jacobians(num, t, x, u, p, h)
+    max_abs, rel = {}, 0.0
+    for k in "ABCD":
+        if exact[k].size == 0:
+            max_abs[k] = 0.0
+            continue
+        gap = np.abs(exact[k] - fd[k])
+        max_abs[k] = float(gap.max())
+        scale = np.maximum(1.0, np.abs(exact[k]))
+        rel = max(rel, float((gap / scale).max()))
+    return JacobianCheck(max_abs, rel)
+
+
+def linearize(
+    diagram: Diagram | CompiledDiagram | NumericSystem,
+    x0: Mapping[str, float] | Sequence[float] | None = None,
+    u0: Mapping[str, float] | Sequence[float] | None = None,
+    *,
+    inputs: Sequence[str] | None = None,
+    outputs: Sequence[str] | None = None,
+    params: Mapping[str, float] | None = None,
+    t: float = 0.0,
+    check: bool = True,
+    tol: float = 1e-5,
+) -> control.StateSpace:
+    """Linearise ``diagram`` at ``(x0, u0)`` into a ``control.StateSpace`` (exact Jacobians).
+
+    ``inputs`` picks the external inputs or held values (default: the external inputs);
+    ``outputs`` picks exposed outputs or ``"block.port"`` signals (default: exposed outputs).
+    With ``check`` the Jacobians are compared with central finite differences and a relative
+    gap above ``tol`` raises :class:`SimulationError` (non-smooth points such as a ``Max`` kink
+    fail this check on purpose).
+    """
+    if isinstance(diagram, NumericSystem):
+        same = outputs is None or list(outputs) == diagram.output_names
+        num = diagram if same else NumericSystem(diagram.compiled, outputs)
+    else:
+        num = NumericSystem(diagram, outputs)
+    x = num.x_vector(x0)
+    u = num.u_vector(u0)
+    p = num.p_vector(params)
+    if inputs is None:
+        inputs = [s.name for s in num.system.inputs]
+    cols = [num.input_index(n) for n in inputs]
+    M = num.matrices(t, x, u, p)
+    if check:
+        chk = check_jacobians(num, t, x, u, p)
+        if not chk.ok(tol):
+            raise SimulationError(
+                f"exact and finite-difference Jacobians differ by {chk.max_rel:.3g} (relative) "
+                f"at this operating point, more than tol = {tol}; per matrix: {chk.max_abs}"
+            )
+    B = M["B"][:, cols] if cols else np.zeros((len(x), 0))
+    D = M["D"][:, cols] if cols else np.zeros((len(num.output_names), 0))
+    return control.ss(M["A"], B, M["C"], D, states=list(num.state_names),
+                      inputs=list(inputs), outputs=list(num.output_names),
+                      name=num.compiled.diagram.name)
+

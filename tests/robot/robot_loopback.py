@@ -1,0 +1,232 @@
+"""Loopback NAOqi for the tests: a qi service implementing ALMotion's methods on 127.0.0.1,
+backed by the identified servo model, and a TCP/TLS proxy that can drop connections or refuse
+the authentication handshake."""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import socket
+import ssl
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import qi
+
+from cpgblocks.robot.identify import _rhs
+from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE
+from cpgblocks.robot.servo import servo_for
+
+ALLOWED = {"wakeUp", "setStiffnesses", "setAngles", "getAngles", "rest"}
+
+
+@qi.multiThreaded()
+class FakeALMotion:
+    """ALMotion's five public methods; joint motion integrates the servo model in wall time."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self.calls: list[tuple[str, float, tuple]] = []
+        self.reply_delay = 0.0  # seconds added to getAngles (slow replies)
+        self._blocks = [servo_for(n) for n in DRIVEN_JOINTS]
+        self._f = [_rhs(b) for b in self._blocks]
+        self._p = [[p.default for p in b.params] for b in self._blocks]
+        self.q = np.array([REST_POSTURE[n] for n in DRIVEN_JOINTS]) + 0.01
+        self.qd = np.zeros(3)
+        self.target = self.q.copy()
+        self.frac = 1.0
+        self._t = time.monotonic()
+
+    def _advance(self):
+        now = time.monotonic()
+        n = int((now - self._t) / 1e-3)
+        for _ in range(n):
+            for i, f in enumerate(self._f):
+                p = list(self._p[i])
+                p[3] = self.frac  # fraction_max_speed
+                dq, dqd = f([self.q[i], self.qd[i]], [self.target[i]], p)
+                self.q[i] += 1e-3 * dq
+                self.qd[i] += 1e-3 * dqd
+        self._t += n * 1e-3
+
+    def _record(self, name, *args):
+        with self._lock:
+            self.calls.append((name, time.monotonic(), args))
+
+    def wakeUp(self):  # noqa: N802
+        self._record("wakeUp")
+
+    def rest(self):
+        self._record("rest")
+
+    def setStiffnesses(self, names, stiffness):  # noqa: N802
+        self._record("setStiffnesses", list(names), stiffness)
+
+    def setAngles(self, names, angles, fraction):  # noqa: N802
+        self._record("setAngles", list(names), list(angles), fraction)
+        with self._lock:
+            self._advance()
+            order = [list(names).index(n) for n in DRIVEN_JOINTS]
+            self.target = np.array([angles[i] for i in order], dtype=float)
+            self.frac = float(fraction)
+
+    def getAngles(self, names, use_sensors):  # noqa: N802
+        if self.reply_delay:
+            time.sleep(self.reply_delay)
+        self._record("getAngles", list(names), use_sensors)
+        with self._lock:
+            self._advance()
+            return [float(self.q[DRIVEN_JOINTS.index(n)]) for n in names]
+
+    def named(self, name):
+        with self._lock:
+            return [c for c in self.calls if c[0] == name]
+
+
+class LoopbackRobot:
+    """A plain qi service directory on 127.0.0.1 hosting :class:`FakeALMotion`."""
+
+    def __init__(self):
+        self.motion = FakeALMotion()
+        self.session = qi.Session()
+        self.session.listenStandalone("tcp://127.0.0.1:0")
+        self.session.registerService("ALMotion", self.motion)
+        self.url = next(u for u in self.session.endpoints() if u.startswith("tcp://"))
+        self.port = int(self.url.rsplit(":", 1)[1])
+
+    def close(self):
+        with contextlib.suppress(Exception):
+            self.session.close()
+
+
+class Proxy:
+    """TCP (or TLS-terminating) forwarder to ``port`` on 127.0.0.1.
+
+    ``require_token``: drop the connection during the handshake unless the client's first
+    bytes carry that token (simulates NAOqi 2.9 refusing the credentials). ``drop()`` closes
+    every connection and refuses new ones. ``client_bytes`` keeps what clients sent (plaintext).
+    """
+
+    def __init__(self, port: int, tls: ssl.SSLContext | None = None,
+                 require_token: str | None = None):
+        self.target = port
+        self.tls = tls
+        self.require_token = require_token
+        self.client_bytes = bytearray()
+        self.refused = 0
+        self.accepted = 0
+        self._socks: list[socket.socket] = []
+        self._dropped = threading.Event()
+        self._lsock = socket.socket()
+        self._lsock.bind(("127.0.0.1", 0))
+        self._lsock.listen(8)
+        self.port = self._lsock.getsockname()[1]
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self):
+        while not self._dropped.is_set():
+            try:
+                conn, _ = self._lsock.accept()
+            except OSError:
+                return
+            if self._dropped.is_set():
+                conn.close()
+                return
+            threading.Thread(target=self._handle, args=(conn,), daemon=True).start()
+
+    def _handle(self, conn):
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            if self.tls is not None:
+                conn = self.tls.wrap_socket(conn, server_side=True)
+            first = conn.recv(65536)
+        except (OSError, ssl.SSLError):
+            conn.close()
+            return
+        self.client_bytes.extend(first)
+        if self.require_token is not None and self.require_token.encode() not in first:
+            self.refused += 1
+            conn.close()
+            return
+        up = socket.create_connection(("127.0.0.1", self.target))
+        up.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        up.sendall(first)
+        self.accepted += 1
+        self._socks += [conn, up]
+        threading.Thread(target=self._pump, args=(conn, up, True), daemon=True).start()
+        threading.Thread(target=self._pump, args=(up, conn, False), daemon=True).start()
+
+    def _pump(self, a, b, from_client):
+        try:
+            while True:
+                data = a.recv(65536)
+                if not data:
+                    break
+                if from_client:
+                    self.client_bytes.extend(data)
+                b.sendall(data)
+        except (OSError, ssl.SSLError):
+            pass
+        for s in (a, b):
+            with contextlib.suppress(OSError):
+                s.shutdown(socket.SHUT_RDWR)
+            with contextlib.suppress(OSError):
+                s.close()
+
+    def drop(self):
+        """Cut every connection now and refuse new ones."""
+        self._dropped.set()
+        with contextlib.suppress(OSError):
+            self._lsock.close()
+        for s in list(self._socks):
+            with contextlib.suppress(OSError):
+                s.shutdown(socket.SHUT_RDWR)
+            with contextlib.suppress(OSError):
+                s.close()
+
+    close = drop
+
+
+def self_signed_tls(tmp: Path) -> ssl.SSLContext:
+    """A server TLS context with a fresh self-signed certificate for 127.0.0.1.
+
+    Uses the ``cryptography`` package if installed, else the ``openssl`` command line.
+    """
+    cert, key = tmp / "cert.pem", tmp / "key.pem"
+    try:
+        _cert_with_cryptography(cert, key)
+    except ImportError:
+        exe = shutil.which("openssl")
+        if exe is None:
+            raise RuntimeError("neither cryptography nor openssl available") from None
+        subprocess.run(
+            [exe, "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key),
+             "-out", str(cert), "-days", "1", "-subj", "/CN=127.0.0.1"],
+            check=True, capture_output=True,
+        )
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    ctx.load_cert_chain(str(cert), str(key))
+    return ctx
+
+
+def _cert_with_cryptography(cert: Path, key: Path) -> None:
+    import datetime
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import rsa
+    from cryptography.x509.oid import NameOID
+
+    k = rsa.generate_private_key(public_exponent=65537, key_size=2048)
+    name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "127.0.0.1")])
+    now = datetime.datetime.now(datetime.timezone.utc)
+    c = (x509.CertificateBuilder().subject_name(name).issuer_name(name).public_key(k.public_key())
+         .serial_number(x509.random_serial_number()).not_valid_before(now)
+         .not_valid_after(now + datetime.timedelta(days=1)).sign(k, hashes.SHA256()))
+    cert.write_bytes(c.public_bytes(serialization.Encoding.PEM))
+    key.write_bytes(k.private_bytes(serialization.Encoding.PEM,
+                                    serialization.PrivateFormat.TraditionalOpenSSL,
+                                    serialization.NoEncryption()))

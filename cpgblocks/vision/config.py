@@ -43,7 +43,7 @@ class TrackerConfig:
     polarity: str = "brighter"  # hand brighter than the background (black backdrop), or absdiff
     threshold: int = 25  # grey-level difference (or absolute level for background="none")
     mog2_history: int = 100
-    mog2_var_threshold: float = 16.0
+    mog2_var_threshold: float = 100.0  # squared Mahalanobis distance; 16 picks up the sleeves
     relearn_after: int = 10  # frames in a row with too much foreground before relearning
     # morphology
     morphology: bool = True

@@ -1,0 +1,80 @@
+"""Acceptance of issue 6 on the synthetic suite: 4 interactions x 320x240 and 640x480.
+
+RMS position error <= 2 px at 320x240 and <= 3 px at 640x480 on detected frames, detection rate
+>= 98 % on frames where the hand is visible, recovery within 1 s of the hand's return.
+Videos (MJPG .avi, with sensor noise, flicker, the white robot hand and a 1 s gap without the
+hand) are generated at run time; 8 s clips keep the suite fast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cpgblocks.experiments.scenarios import SCENARIOS, ScenarioOptions, camera_samples
+from cpgblocks.vision.synthetic import SIZES, read_truth, scenario_video
+from cpgblocks.vision.track import track_file, track_video
+
+OPTIONS = ScenarioOptions(duration=8.0, t_change=4.0, seed=1)
+RMS_LIMIT = {(320, 240): 2.0, (640, 480): 3.0}
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    root = tmp_path_factory.mktemp("vision_suite")
+    out = {}
+    for size in SIZES:
+        for name in SCENARIOS:
+            video, truth = scenario_video(name, OPTIONS, root, size=size)
+            out[name, size] = (video, read_truth(truth), track_file(video))
+    return out
+
+
+@pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_accuracy_and_detection(suite, name, size):
+    _, truth, log = suite[name, size]
+    assert log.frame.size == truth["frame"].size == 80
+    visible = truth["visible"]
+    assert 0 < np.sum(~visible) < 20  # the suite does contain frames without the hand
+    rate = np.mean(log.detected[visible])
+    assert rate >= 0.98, f"detection rate {rate:.3f} on visible frames"
+    assert not np.any(log.detected[~visible]), "a hidden hand was 'detected'"
+    ok = log.detected & visible
+    err = np.hypot(log.px_x[ok] - truth["px_x"][ok], log.px_y[ok] - truth["px_y"][ok])
+    rms = float(np.sqrt(np.mean(err**2)))
+    assert rms <= RMS_LIMIT[size], f"RMS error {rms:.2f} px"
+    # normalised output tracks the scenario's own normalised position
+    assert np.max(np.abs(log.x[ok] - truth["x"][ok])) < 0.05
+    assert np.max(np.abs(log.y[ok] - truth["y"][ok])) < 0.05
+
+
+@pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+def test_recovers_within_one_second(suite, size):
+    _, truth, log = suite["amplitude", size]
+    visible = truth["visible"]
+    back = np.flatnonzero(visible[1:] & ~visible[:-1]) + 1
+    assert back.size >= 1
+    for k in back:
+        window = slice(k, k + 10)  # 1 s at 10 fps
+        assert log.detected[window].any()
+        first = k + int(np.argmax(log.detected[window]))
+        assert truth["time_s"][first] - truth["time_s"][k] <= 1.0
+    # while hidden, the last detected value is held and flagged
+    hidden = np.flatnonzero(~visible)
+    assert np.all(log.x[hidden] == log.x[hidden[0] - 1])
+    assert {log.status[i] for i in hidden} == {"no_hand"}
+
+
+def test_track_video_matches_camera_samples_layout(suite):
+    video, truth, _ = suite["frequency", (320, 240)]
+    got = track_video(video)
+    ref = camera_samples("frequency", OPTIONS)
+    assert set(got) == set(ref)
+    for key in ref:
+        assert got[key].shape == ref[key].shape
+        assert got[key].dtype.kind == ref[key].dtype.kind
+    np.testing.assert_allclose(got["time"], ref["time"])
+    vis = truth["visible"]
+    assert np.max(np.abs(got["F_H"][vis] - ref["F_H"][vis])) < 0.05
+    assert np.max(np.abs(got["F_V"][vis] - ref["F_V"][vis])) < 0.05

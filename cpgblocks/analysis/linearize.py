@@ -62,6 +62,8 @@ class NumericSystem:
             outputs = list(sysm.aliases) or [s.name for s in sysm.signals]
         self.output_names = list(outputs)
         self._y = [self._signal_symbol(n) for n in self.output_names]
+        #: How many NaN Jacobian entries were replaced by finite differences (see jacobian()).
+        self.nan_fallbacks = 0
 
     # -- name resolution -----------------------------------------------------------------------
     def _signal_symbol(self, name: str) -> sp.Symbol:
@@ -189,9 +191,23 @@ class NumericSystem:
         return np.asarray(self._g(t, x, u, p), dtype=float).reshape(-1)
 
     def jacobian(self, which: str, t: float, x, u, p) -> np.ndarray:
-        """Numeric value of the exact Jacobian ``which`` in A, B, C, D."""
+        """Numeric value of the exact Jacobian ``which`` in A, B, C, D.
+
+        Entries that evaluate to NaN (0/0 at a guarded singular point, e.g. r = 0 in eq. (7))
+        are replaced by central finite differences; :attr:`nan_fallbacks` counts them.
+        """
         shape = self.symbolic_jacobians[which].shape
-        return np.asarray(self._jac[which](t, x, u, p), dtype=float).reshape(shape)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            M = np.asarray(self._jac[which](t, x, u, p), dtype=float).reshape(shape)
+        bad = ~np.isfinite(M)
+        if bad.any():
+            self.nan_fallbacks += int(bad.sum())
+            log.debug("%s: %d non-finite Jacobian entries in %s replaced by central differences",
+                      self.compiled.diagram.name, int(bad.sum()), which)
+            fd = finite_difference_jacobians(self, t, np.asarray(x, float),
+                                             np.asarray(u, float), p)[which]
+            M[bad] = fd[bad]
+        return M
 
     def A(self, t, x, u, p) -> np.ndarray:
         return self.jacobian("A", t, x, u, p)

@@ -43,3 +43,90 @@ def have(module: str) -> bool:
     except ImportError:
         return False
     return True
+
+
+#: States of the plasticity rules (7)–(9) inside a :func:`joint_cpg_diagram`, per cell.
+PLASTIC_STATES = tuple(f"{rule}_{c}.{state}" for c in ("E", "F")
+                       for rule, state in (("fl", "sigma_s"), ("al", "A_f"), ("wl", "eps")))
+RS_STATES = ("E.V", "E.y", "Fl.V", "Fl.y")
+
+
+def joint_cpg_diagram(weighted: bool = False, **values) -> Diagram:
+    """The paper's JointCPG (the CPG engineer's :func:`cpgblocks.controllers.joint_cpg`).
+
+    Inputs ``F`` and ``pos_mes`` (rad), output ``offset`` (rad). ``weighted=False`` (default
+    here) uses eq. (6) without the sampled 1 s range weight of eq. (10), which is a pure gain
+    (≈ 2 × input amplitude) for a steady sine and would only slow the scheduler down.
+    Keyword ``values`` override its DEFAULTS (``sigma_f``, ``sigma_s0``, ``eps0`` …).
+    """
+    from cpgblocks.controllers.joint_cpg import joint_cpg
+
+    d = joint_cpg("cpg", weighted=weighted, **values)
+    if not weighted and "rng" in d.blocks and not any(
+        ("rng", "u") in targets for _, targets in d.inputs_exposed.values()
+    ) and ("rng", "u") not in d.connections:
+        # The unweighted JointCPG may still carry its (then unused, unconnected) range block.
+        for table in (d.blocks, d.values, d.starts):
+            table.pop("rng", None)
+    return d
+
+
+def servo_diagram(joint: str = "LShoulderRoll") -> Diagram:
+    """The joint servo alone, ``cmd`` → ``pos`` (rad): the robot engineer's identified model."""
+    from cpgblocks.robot.servo import servo_for
+
+    d = Diagram("servo", f"{joint} servo")
+    d.add("servo", servo_for(joint))
+    d.expose_input("cmd", "servo.cmd", unit="rad")
+    d.expose_output("pos", "servo.pos")
+    return d
+
+
+def _rest_and_limits(joint: str) -> tuple[float, float, float]:
+    from cpgblocks.robot.joints import REST_POSTURE, joint_spec
+
+    spec = joint_spec(joint)
+    return float(REST_POSTURE[joint]), float(spec.lower), float(spec.upper)
+
+
+def loop_diagram(joint: str = "LShoulderRoll", open_at_servo: bool = False, weighted=False,
+                 **values) -> Diagram:
+    """CPG + joint command (rest + offset, clipped) + servo + SN position feedback.
+
+    ``F`` → cpg → cmd → servo → pos → cpg.pos_mes. With ``open_at_servo`` the loop is cut at
+    the servo input: external input ``cmd_in`` drives the servo and output ``cmd_out`` is the
+    command the CPG would send, so the loop transfer is L(s) = −∂cmd_out/∂cmd_in.
+    Outputs: ``offset``, ``pos``, ``cmd_out`` (and ``sigma_s``).
+    """
+    from cpgblocks.blocks.output import JointCommand
+    from cpgblocks.robot.servo import servo_for
+
+    rest, lo, hi = _rest_and_limits(joint)
+    d = Diagram("loop_open" if open_at_servo else "loop", f"{joint} CPG–servo loop")
+    d.add("cpg", joint_cpg_diagram(weighted=weighted, **values))
+    d.add("cmd", JointCommand(), rest=rest, lower=lo, upper=hi)
+    d.add("servo", servo_for(joint, q0=rest))
+    d.expose_input("F", "cpg.F", description="normalised input")
+    d.connect("cpg.offset", "cmd.offset")
+    if open_at_servo:
+        d.expose_input("cmd_in", "servo.cmd", unit="rad")
+    else:
+        d.connect("cmd.cmd", "servo.cmd")
+    d.connect("servo.pos", "cpg.pos_mes")
+    d.expose_output("offset", "cpg.offset")
+    d.expose_output("pos", "servo.pos")
+    d.expose_output("cmd_out", "cmd.cmd")
+    return d
+
+
+def frozen_params(prefix: str = "") -> dict[str, float]:
+    """Parameter overrides that freeze learning in a JointCPG: σs (sign 0), A_f (μ 0), ε (λ 0).
+
+    ``prefix`` is the JointCPG's path inside a larger diagram (``"cpg."`` in :func:`loop_diagram`).
+    """
+    out = {}
+    for c in ("E", "F"):
+        out[f"{prefix}fl_{c}.sign"] = 0.0
+        out[f"{prefix}al_{c}.mu"] = 0.0
+        out[f"{prefix}wl_{c}.lam"] = 0.0
+    return out

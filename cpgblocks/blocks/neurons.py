@@ -68,3 +68,54 @@ class RSCell(SymbolicBlock):
             out={"V": x.V, "y": x.y},
             guards={"A_f_floor": u.A_f < p.A_min},
         )
+
+
+class PatternFormation(SymbolicBlock):
+    """Pattern-formation neuron, eq. (3): PF = 1 / (1 + e^(−k·V)), k = 1/2 in the paper."""
+
+    params = (Param("k", 0.5, "1", (1e-6, 100.0), "slope of the sigmoid (1/2 in eq. 3)"),)
+    inputs = (Port("V", description="membrane potential of the RS cell"),)
+    outputs = (Port("PF", description="pattern-formation activity in (0, 1)"),)
+
+    def equations(self, s):
+        return Equations(der={}, out={"PF": 1 / (1 + sp.exp(-s.p.k * s.u.V))})
+
+
+#: Degrees per radian: the unit conversion at the SN boundary (eq. 4 works in degrees).
+DEG_PER_RAD = 180.0 / 3.141592653589793
+
+
+class SensoryNeuron(SymbolicBlock):
+    """Sensory neuron, eq. (4): SN = 1 / (1 + e^(α_s · pos_mes)).
+
+    Unit: the port ``pos`` takes the measured joint angle in **rad** (SI, as the servo gives it);
+    the block converts it to **degrees** before eq. (4), because α_s = −0.061342 is per degree
+    (MODEL_NOTES.md point 8: in degrees SN spans a useful range, 0.5 at 0°, 0.18/0.82 at ±25°).
+    ``deg_per_unit`` is that conversion factor (180/π); set it to 1 to feed degrees directly.
+    """
+
+    params = (
+        Param("alpha_s", -0.061342, "1/deg", (-10.0, 10.0), "SN sigmoid slope α_s (eq. 4)"),
+        Param("deg_per_unit", DEG_PER_RAD, "deg/rad", (1e-6, 1e6),
+              "degrees per unit of the pos input (180/π for rad)"),
+    )
+    inputs = (Port("pos", unit="rad", description="measured joint position pos_mes"),)
+    outputs = (Port("SN", description="sensory activity in (0, 1)"),)
+
+    def equations(self, s):
+        deg = s.p.deg_per_unit * s.u.pos
+        return Equations(der={}, out={"SN": 1 / (1 + sp.exp(s.p.alpha_s * deg))})
+
+
+class Motoneuron(SymbolicBlock):
+    """Motoneuron, eq. (5): MN = 1 / (1 + e^(α_m · (PF − SN))), α_m = 3."""
+
+    params = (Param("alpha_m", 3.0, "1", (-100.0, 100.0), "MN sigmoid slope α_m (eq. 5)"),)
+    inputs = (
+        Port("PF", description="pattern-formation activity"),
+        Port("SN", description="sensory activity"),
+    )
+    outputs = (Port("MN", description="motoneuron activity in (0, 1)"),)
+
+    def equations(self, s):
+        return Equations(der={}, out={"MN": 1 / (1 + sp.exp(s.p.alpha_m * (s.u.PF - s.u.SN)))})

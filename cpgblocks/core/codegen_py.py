@@ -98,27 +98,56 @@ def _namespace(flavour: str) -> dict:
     return ns
 
 
-def _lines(finals: list[tuple[str, sp.Expr]], printer, tag: str,
-           invariant: set) -> tuple[list[str], list[str]]:
-    """CSE over fully expanded ``finals``; returns (loop-invariant lines, per-step lines).
+class _Invariants:
+    """Loop-invariant code motion: parameter-only subexpressions become hoisted ``q`` names."""
 
-    A temporary whose free symbols are all in ``invariant`` (parameters) is hoisted.
-    """
-    gen = sp.numbered_symbols(f"c{tag}_")
-    reps, reduced = sp.cse([e for _, e in finals], symbols=gen, optimizations=None)
-    hoisted_syms = set(invariant)
-    hoist, step = [], []
-    for sym, e in reps:
-        line = f"{sym} = {printer.doprint(e)}"
-        if e.free_symbols <= hoisted_syms:
-            hoist.append(line)
-            hoisted_syms.add(sym)
+    def __init__(self, invariant: set):
+        self.invariant = set(invariant)
+        self.defs: dict[sp.Expr, sp.Symbol] = {}
+        self.memo: dict[sp.Expr, sp.Expr] = {}
+
+    def _inv(self, e) -> bool:
+        return e.free_symbols <= self.invariant
+
+    def _name(self, e) -> sp.Symbol:
+        if e not in self.defs:
+            self.defs[e] = sp.Symbol(f"q{len(self.defs)}", real=True)
+        return self.defs[e]
+
+    def __call__(self, e: sp.Expr) -> sp.Expr:
+        if e in self.memo:
+            return self.memo[e]
+        if e.is_Atom:
+            out = e
+        elif self._inv(e):
+            out = self._name(e)
+        elif isinstance(e, (sp.Add, sp.Mul)):
+            inv = [a for a in e.args if self._inv(a)]
+            var = [self(a) for a in e.args if not self._inv(a)]
+            if len(inv) > 1 or (inv and not inv[0].is_Atom):
+                inv = [self._name(e.func(*inv))]
+            out = e.func(*(inv + var))
         else:
-            step.append(line)
-    for (name, _), e in zip(finals, reduced, strict=True):
-        line = f"{name} = {printer.doprint(e)}"
-        (hoist if e.free_symbols <= hoisted_syms else step).append(line)
-    return hoist, step
+            out = e.func(*[self(a) for a in e.args])
+        self.memo[e] = out
+        return out
+
+    def lines(self, printer) -> list[str]:
+        return [f"{s} = {printer.doprint(e)}" for e, s in self.defs.items()]
+
+
+def _lines(finals: list[tuple[str, sp.Expr]], printer, tag: str,
+           hoist: _Invariants | None = None) -> list[str]:
+    """CSE over fully expanded ``finals``, after hoisting parameter-only parts into ``hoist``."""
+    exprs = [e for _, e in finals]
+    if hoist is not None:
+        exprs = [hoist(e) for e in exprs]
+    gen = sp.numbered_symbols(f"c{tag}_")
+    reps, reduced = sp.cse(exprs, symbols=gen, optimizations=None)
+    out = [f"{sym} = {printer.doprint(e)}" for sym, e in reps]
+    out += [f"{name} = {printer.doprint(e)}" for (name, _), e in
+            zip(finals, reduced, strict=True)]
+    return out
 
 
 def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | None = None) -> dict:
@@ -147,38 +176,55 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     sig_finals = [(s.symbol.name, expanded[s.symbol]) for s in system.signals
                   if s.symbol.name in rec_set]
 
+    hoist = _Invariants(invariant)
+    ind = "        "
     hoisted: list[str] = []
     body: list[str] = []
     uses_t = any(system.t in e.free_symbols for e in
                  derivs + [g for _, g in system.guards] + [e for _, e in sig_finals])
-    ind = "        "
+    stage_lines = None
+    main = {s.symbol: sp.Symbol(f"X{i}", real=True) for i, s in enumerate(system.states)}
+    rec_main = [f"X{xs.index(r)}" if r in xs else r for r in rec]
+    last_j = None
+    invariant_guards = []
     for si, (c, incs) in enumerate(stages):
         if uses_t:
             body.append(f"{ind}t = (k + {c}) * dt")
-        body += [f"{ind}{e} = E{i}[2 * k + {int(round(2 * c))}]" for i, e in enumerate(es)]
-        for i, x in enumerate(xs):
-            inc = " + ".join(f"w{s}_{si} * d{s}_{i}" for s, w in incs)
-            hoisted += [f"w{s}_{si} = dt * {w!r}" for s, w in incs]
-            body.append(f"{ind}{x} = X{i}" + (f" + {inc}" if inc else ""))
-        finals = [(f"d{si}_{i}", d) for i, d in enumerate(derivs)]
+        j = int(round(2 * c))
+        if j != last_j:
+            body += [f"{ind}{e} = E{i}[2 * k + {j}]" for i, e in enumerate(es)]
+            last_j = j
         if si == 0:
-            gfin = [(f"g_{i}", g.xreplace(expanded)) for i, (_, g) in enumerate(system.guards)]
-            h, st = _lines(sig_finals + finals + gfin, printer, str(si), invariant)
-            hoisted += h
-            body += [ind + ln for ln in st]
-            if not uses_t:
-                body.append(f"{ind}t = k * dt")
-            body.append(f"{ind}if k % rec_every == 0:")
-            body.append(f"{ind}    rec_append(({', '.join(['t'] + rec)},))")
-            for i in range(len(system.guards)):
-                if flavour == "scalar":
-                    body += [f"{ind}if g_{i}:", f"{ind}    G[{i}] += 1"]
+            # The first stage reads the step's state X directly.
+            finals = [(f"d0_{i}", d.xreplace(main)) for i, d in enumerate(derivs)]
+            sfin = [(n, e.xreplace(main)) for n, e in sig_finals]
+            gfin = []
+            for i, (_, g) in enumerate(system.guards):
+                ge = g.xreplace(expanded).xreplace(main)
+                if ge.free_symbols <= invariant:
+                    invariant_guards.append((i, ge))
                 else:
-                    body.append(f"{ind}G[{i}] += count_nonzero(g_{i})")
+                    gfin.append((f"g_{i}", ge))
+            body += [ind + ln for ln in _lines(sfin + finals + gfin, printer, "0", hoist)]
+            body.append(f"{ind}if k % rec_every == 0:")
+            if not uses_t:
+                body.append(f"{ind}    t = k * dt")
+            body.append(f"{ind}    rec_append(({', '.join(['t'] + rec_main)},))")
+            for name, _ in gfin:
+                i = name[2:]
+                if flavour == "scalar":
+                    body += [f"{ind}if {name}:", f"{ind}    G[{i}] += 1"]
+                else:
+                    body.append(f"{ind}G[{i}] += count_nonzero({name})")
         else:
-            h, st = _lines(finals, printer, str(si), invariant)
-            hoisted += h
-            body += [ind + ln for ln in st]
+            for i, x in enumerate(xs):
+                inc = " + ".join(f"w{s}_{si} * d{s}_{i}" for s, w in incs)
+                hoisted += [f"w{s}_{si} = dt * {w!r}" for s, w in incs]
+                body.append(f"{ind}{x} = X{i} + {inc}")
+            if stage_lines is None:  # every later stage evaluates the same derivative code
+                stage_lines = _lines([(f"dS_{i}", d) for i, d in enumerate(derivs)], printer,
+                                     "s", hoist)
+            body += [ind + ln.replace("dS_", f"d{si}_") for ln in stage_lines]
     hoisted += [f"b{s} = dt * {w!r}" for s, w in enumerate(weights)]
     for i in range(n):
         acc = " + ".join(f"b{s} * d{s}_{i}" for s in range(len(weights)))
@@ -190,9 +236,12 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     src += unpack(ps, "P", "    ")
     src += unpack([f"E{i}" for i in range(len(es))], "E", "    ")
     src += unpack(hs, "H", "    ")
-    src += ["    " + ln for ln in dict.fromkeys(hoisted)]
+    src += ["    " + ln for ln in dict.fromkeys(hoist.lines(printer) + hoisted)]
     src.append("    for k in range(k0, k1):")
     src += body if body else ["        pass"]
+    for i, ge in invariant_guards:  # parameter-only guards: engaged on every step or none
+        cnt = "bool" if flavour == "scalar" else "count_nonzero"
+        src.append(f"    G[{i}] += (k1 - k0) * int({cnt}({printer.doprint(ge)}))")
     src.append(f"    return [{', '.join(f'X{i}' for i in range(n))}]")
 
     # evaluate(): every signal at one instant.
@@ -201,9 +250,8 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     ev += unpack(ps, "P", "    ")
     ev += unpack(es, "EV", "    ")
     ev += unpack(hs, "H", "    ")
-    h, st = _lines([(s.symbol.name, expanded[s.symbol]) for s in system.signals], printer, "e",
-                   invariant)
-    ev += ["    " + ln for ln in h + st]
+    ev += ["    " + ln for ln in _lines([(s.symbol.name, expanded[s.symbol])
+                                         for s in system.signals], printer, "e")]
     ev.append(f"    return [{', '.join(sig)}]")
 
     code = "\n".join(src) + "\n\n" + "\n".join(ev) + "\n"

@@ -29,6 +29,7 @@ import numpy as np
 import sympy as sp
 
 from cpgblocks.core.errors import DiagramError, ParameterError
+from cpgblocks.core.functions import fast_minmax
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,8 @@ class Equations:
 
     ``der`` maps each state name to dx/dt; ``out`` maps each output name to its expression (a list
     for a vector port); ``guards`` maps a guard name to a sympy relational that is true while the
-    guard is engaged (a numeric safeguard such as ``r < r_min``), so runs can report it.
+    guard is engaged (a numeric safeguard such as ``r < r_min``), so runs can report it
+    (one count per integration step).
     """
 
     der: dict[str, sp.Expr]
@@ -171,6 +173,12 @@ class SymbolicBlock(Block):
     def eqs(self) -> Equations:
         """The validated equations (cached)."""
         e = self.equations(self.symbols)
+        e = Equations(
+            der={k: fast_minmax(sp.sympify(v)) for k, v in e.der.items()},
+            out={k: [fast_minmax(sp.sympify(x)) for x in v] if isinstance(v, (list, tuple))
+                 else fast_minmax(sp.sympify(v)) for k, v in e.out.items()},
+            guards={k: fast_minmax(sp.sympify(v)) for k, v in e.guards.items()},
+        )
         names = {x.name for x in self.states}
         if set(e.der) != names:
             raise DiagramError(

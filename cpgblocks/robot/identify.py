@@ -10,7 +10,7 @@ cycle) in both the physics and the model:
 The servo's ``tau`` and ``tau_v`` are fitted by least squares on all samples (scipy
 ``least_squares``); the first-order model (``tau_v`` pinned at its lower bound) is fitted too,
 and the second order is kept only if it lowers the RMS error by more than 10 %. RK4 uses
-``h = min(1 ms, tau_v/2)``. For each sine
+``h = min(1 ms, tau_v)``. For each sine
 the report gives the RMS tracking error between model and physics and the first-harmonic gain
 (dB) and phase (deg) of both against the command, with their differences. Acceptance:
 RMS ≤ 0.01 rad, |Δgain| ≤ 1 dB, |Δphase| ≤ 5°.
@@ -109,7 +109,7 @@ def model_response(block: PepperJointServo, params: dict[str, float], cmd: np.nd
     p = [params.get(pp.name, pp.default) for pp in block.params]
     x = [q0 if q0 is not None else block.states[0].start, 0.0]
     tau_v = p[[pp.name for pp in block.params].index("tau_v")]
-    sub = max(round(period / dt), math.ceil(2 * period / tau_v))  # RK4 stable: h <= tau_v/2
+    sub = max(round(period / dt), math.ceil(period / tau_v))  # RK4: h <= tau_v
     h = period / sub
     out = np.empty(len(cmd))
     for k, c in enumerate(cmd):
@@ -156,8 +156,8 @@ def sine_metrics(cmd, phys, model, freq, skip, period=ALMOTION_PERIOD) -> dict:
 
 
 def fit_joint(joint: str, period: float = ALMOTION_PERIOD, physics: dict | None = None,
-              n_periods: int = 4) -> dict:
-    """Fit, evaluate and return the JSON-ready result for one joint."""
+              n_periods: int = 4, orders: tuple[int, ...] = (1, 2)) -> dict:
+    """Fit, evaluate and return the JSON-ready result for one joint (candidate ``orders``)."""
     from scipy.optimize import least_squares
 
     physics = dict(physics or {})
@@ -180,13 +180,17 @@ def fit_joint(joint: str, period: float = ALMOTION_PERIOD, physics: dict | None 
     fits = {}
     for order, x0, lo, hi in ((1, [0.05], [1e-3], [2.0]),
                               (2, [0.05, 0.01], [1e-3, tau_v_min], [2.0, 0.5])):
+        if order not in orders:
+            continue
         res = least_squares(residuals, x0, bounds=(lo, hi), args=(order,), x_scale=x0,
                             diff_step=1e-3)
         tau = float(res.x[0])
         tau_v = float(res.x[1]) if order == 2 else tau_v_min
         fits[order] = {"order": order, "tau": tau, "tau_v": tau_v,
                        "rms_all_rad": float(np.sqrt(np.mean(res.fun**2))), "nfev": res.nfev}
-    chosen = fits[2] if fits[2]["rms_all_rad"] < 0.9 * fits[1]["rms_all_rad"] else fits[1]
+    chosen = fits.get(1) or fits[2]
+    if 2 in fits and fits[2]["rms_all_rad"] < 0.9 * chosen["rms_all_rad"]:
+        chosen = fits[2]
     models = simulate(chosen["tau"], chosen["tau_v"])
     tests = []
     for e, p, m in zip(exps, phys, models, strict=True):
@@ -199,7 +203,7 @@ def fit_joint(joint: str, period: float = ALMOTION_PERIOD, physics: dict | None 
         t["rms_rad"] <= ACCEPT["rms_rad"] and abs(t["gain_error_db"]) <= ACCEPT["gain_db"]
         and abs(t["phase_error_deg"]) <= ACCEPT["phase_deg"] for t in sines
     )
-    return {"model": chosen, "candidates": [fits[1], fits[2]], "tests": tests,
+    return {"model": chosen, "candidates": list(fits.values()), "tests": tests,
             "accepted": passed}
 
 

@@ -131,7 +131,7 @@ class SafetyLayer:
             )
         when = "" if t is None else f" at t = {t:.3f} s"
         if not np.all(np.isfinite(raw)):
-            bad = [f"{n}={v!r}" for n, v in zip(lim.names, raw, strict=True)
+            bad = [f"{n}={float(v)!r}" for n, v in zip(lim.names, raw, strict=True)
                    if not np.isfinite(v)]
             self.counts["nonfinite"] += 1
             log.warning("safety: rejected non-finite command %s%s; holding %s",

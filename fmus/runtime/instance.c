@@ -322,7 +322,7 @@ static void load_states(ModelData *m, double t, const double x[]) {
 
 static void derivatives(ModelData *m, double t, const double x[], double dx[]) {
     load_states(m, t, x);
-    model_evaluate(m);
+    model_derivatives(m);
     for (int i = 0; i < NX; i++) dx[i] = m->v[model_derivative_vrs[i]];
 }
 

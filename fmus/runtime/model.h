@@ -71,6 +71,9 @@ extern const double model_sample_periods[NS_ALLOC];
 /* Initialise the discrete state from the parameters (called when initialisation ends). */
 void model_init_discrete(ModelData *m);
 
+/* Compute the derivatives only (called at every integrator stage); outputs may be stale. */
+void model_derivatives(ModelData *m);
+
 /* Compute outputs, derivatives and locals from time, parameters, inputs, states and the
  * values held by the sampled parts. */
 void model_evaluate(ModelData *m);

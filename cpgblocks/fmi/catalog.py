@@ -1,0 +1,151 @@
+"""The registry of exportable blocks and composites, by FMU name.
+
+Every symbolic block of the library (that builds with its default arguments), the sampled
+blocks with a C twin, and the composites ``JointCPG``, ``PepperLeftArm`` and
+``PepperJointServo``. Each entry makes a :class:`~cpgblocks.core.diagram.Diagram`; a single
+block is wrapped in a diagram that exposes all its ports under their own names, so its
+parameters and states are ``NAME.param`` and ``NAME.state``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from cpgblocks.core.declaration import Block, SampledBlock, SymbolicBlock
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import CpgBlocksError, FmuError
+from cpgblocks.fmi.codegen_c import SAMPLED_TWINS
+
+log = logging.getLogger(__name__)
+
+#: Modules whose block classes are exported one FMU each.
+BLOCK_MODULES = (
+    "cpgblocks.blocks.basic",
+    "cpgblocks.blocks.conditioning",
+    "cpgblocks.blocks.neurons",
+    "cpgblocks.blocks.output",
+    "cpgblocks.blocks.plasticity",
+    "cpgblocks.blocks.servo_simple",
+)
+COMPOSITES = ("JointCPG", "PepperLeftArm", "PepperJointServo")
+
+
+@dataclass(frozen=True)
+class Entry:
+    name: str
+    kind: str  # "block" or "composite"
+    make: Callable[[], Diagram]
+    description: str = ""
+
+
+def wrap_block(name: str, block: Block, description: str = "") -> Diagram:
+    """A diagram holding ``block`` as ``name`` with every port exposed under its own name."""
+    d = Diagram(name, description or (inspect.getdoc(type(block)) or name).splitlines()[0])
+    d.add(name, block)
+    for p in block.inputs:
+        d.expose_input(p.name, f"{name}.{p.name}", size=p.size, unit=p.unit,
+                       description=p.description)
+    for p in block.outputs:
+        d.expose_output(p.name, f"{name}.{p.name}")
+    return d
+
+
+def _block_entries() -> dict[str, Entry]:
+    out: dict[str, Entry] = {}
+    for modname in BLOCK_MODULES:
+        try:
+            mod = importlib.import_module(modname)
+        except ImportError as exc:  # a library module still being written
+            log.info("catalog: skipping %s (%s)", modname, exc)
+            continue
+        for cname, cls in vars(mod).items():
+            if not (inspect.isclass(cls) and cls.__module__ == modname):
+                continue
+            sampled = issubclass(cls, SampledBlock)
+            if not (issubclass(cls, SymbolicBlock) or (sampled and cname in SAMPLED_TWINS)):
+                continue
+            try:
+                cls()
+            except (TypeError, CpgBlocksError, ValueError):
+                log.info("catalog: %s needs constructor arguments, not exported", cname)
+                continue
+
+            def make(cls=cls, cname=cname):
+                return wrap_block(cname, cls())
+
+            out[cname] = Entry(cname, "block", make,
+                               (inspect.getdoc(cls) or cname).splitlines()[0])
+    return out
+
+
+def _pepper_joint_servo() -> Diagram:
+    from cpgblocks.robot.servo import ALMOTION_PERIOD, CommandHold, PepperJointServo
+
+    d = Diagram("PepperJointServo", "Pepper joint servo behind ALMotion's 20 ms command hold")
+    d.add("hold", CommandHold(ALMOTION_PERIOD))
+    d.add("servo", PepperJointServo())
+    d.expose_input("cmd", "hold.u", unit="rad", description="position command")
+    d.connect("hold.y", "servo.cmd")
+    d.expose_output("pos", "servo.pos")
+    return d
+
+
+def _from_controllers(names: tuple[str, ...]) -> Callable[[], Diagram] | None:
+    """The first factory found among ``cpgblocks.controllers.*`` under one of ``names``."""
+    import pkgutil
+
+    import cpgblocks.controllers as pkg
+
+    for info in pkgutil.iter_modules(pkg.__path__):
+        try:
+            mod = importlib.import_module(f"cpgblocks.controllers.{info.name}")
+        except ImportError:
+            continue
+        for n in names:
+            obj = getattr(mod, n, None)
+            if callable(obj):
+                return obj
+    return None
+
+
+def _composite_entries() -> dict[str, Entry]:
+    out = {"PepperJointServo": Entry("PepperJointServo", "composite", _pepper_joint_servo,
+                                     "Pepper joint servo behind the 20 ms command hold")}
+    for name, candidates in (("JointCPG", ("JointCPG", "joint_cpg")),
+                             ("PepperLeftArm", ("PepperLeftArm", "pepper_left_arm"))):
+        factory = _from_controllers(candidates)
+        if factory is None:
+            log.info("catalog: composite %s not available yet", name)
+            continue
+
+        def make(factory=factory, name=name):
+            obj = factory()
+            if not isinstance(obj, Diagram):
+                obj = getattr(obj, "diagram", obj)
+            if isinstance(obj, Block):
+                return wrap_block(name, obj)
+            if not isinstance(obj, Diagram):
+                raise FmuError(f"composite {name}: factory returned {type(obj).__name__}")
+            return obj
+
+        out[name] = Entry(name, "composite", make, name)
+    return out
+
+
+def catalog() -> dict[str, Entry]:
+    """Every exportable FMU by name (blocks first, then composites)."""
+    entries = _block_entries()
+    entries.update(_composite_entries())
+    return entries
+
+
+def entry(name: str) -> Entry:
+    cat = catalog()
+    if name not in cat:
+        raise FmuError(f"no exportable block or composite named {name!r}; "
+                       f"known: {', '.join(cat)}")
+    return cat[name]

@@ -1,0 +1,381 @@
+"""C model code (``model.c``) and the :class:`FmuSpec` of a compiled diagram.
+
+The fused system's ordered assignments become straight-line C: one local per signal, each with
+its own common subexpressions eliminated. ``model_derivatives`` keeps only the assignments the
+derivatives need (it runs at every RK4 stage); ``model_evaluate`` computes everything. The exact
+Jacobian is generated in forward mode: every assignment's partial derivatives (sympy) are
+chained along the assignment order, so no expression is ever expanded. Sampled blocks map to
+the hand-written C twins in ``fmus/sampled/`` (see :data:`SAMPLED_TWINS`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from cpgblocks.core.compile import CompiledDiagram, SampledInfo
+from cpgblocks.core.errors import FmuError
+from cpgblocks.fmi.config_h import c_double
+from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec, Variable
+
+
+class _Printer(C99CodePrinter):
+    """C99 with small integer powers as products and constants as double literals."""
+
+    def __init__(self):
+        super().__init__({"math_macros": {}})
+
+    def _print_Pi(self, expr):
+        return repr(math.pi)
+
+    def _print_Exp1(self, expr):
+        return repr(math.e)
+
+    def _print_Pow(self, expr):
+        if expr.exp.is_Integer and 2 <= int(expr.exp) <= 4:
+            base = self.parenthesize(expr.base, 100)
+            return "(" + "*".join([base] * int(expr.exp)) + ")"
+        if expr.exp.is_Integer and int(expr.exp) == -2:
+            base = self.parenthesize(expr.base, 100)
+            return f"(1.0/({base}*{base}))"
+        return super()._print_Pow(expr)
+
+
+def derivative_unit(unit: str) -> str:
+    """The unit of d(unit)/dt."""
+    if unit in ("", "1"):
+        return "1/s"
+    num, _, den = unit.partition("/")
+    if not den:
+        return f"{num}/s"
+    m = re.fullmatch(r"s(\d*)", den)
+    if m:
+        return f"{num}/s{int(m.group(1) or 1) + 1}"
+    return f"{unit}.s-1"
+
+
+@dataclass
+class _Loc:
+    """Where a symbol's value is read in C, and whether it has a variable of its own."""
+
+    c: str
+    vr: int | None = None
+
+
+class _Builder:
+    def __init__(self, compiled: CompiledDiagram, name: str, description: str,
+                 default_step: float):
+        self.compiled = compiled
+        self.sys = compiled.system
+        self.name = name
+        self.description = description
+        self.default_step = default_step
+        self.variables: list[Variable] = []
+        self.loc: dict[sp.Symbol, _Loc] = {}
+        self.printer = _Printer()
+        self.vr_base = 2  # time, internalStepSize
+        self.signal_vars: dict[sp.Symbol, int] = {}
+        self.output_vr: dict[str, int] = {}
+
+    # -- variables -----------------------------------------------------------------------------
+    def add(self, var: Variable, sym: sp.Symbol | None = None) -> int:
+        vr = self.vr_base + len(self.variables)
+        self.variables.append(var)
+        if sym is not None:
+            self.loc[sym] = _Loc(f"v[{vr}]", vr)
+        return vr
+
+    def build_variables(self) -> None:
+        s = self.sys
+        self.loc[s.t] = _Loc("v[0]", 0)
+        for p in s.params:
+            lo, hi = p.spec.range
+            value = np.asarray(p.value, dtype=float)
+            if value.ndim:
+                raise FmuError(f"FMU {self.name}: parameter {p.name} has a batch of values; "
+                               "export one parameter set")
+            self.add(Variable(p.name, "parameter", "fixed", float(value), p.spec.unit,
+                              p.spec.description, lo, hi), p.symbol)
+        self.state_names = []
+        self.der_vrs = []
+        for st in s.states:
+            self.add(Variable(st.name, "local", "continuous", st.start, st.unit, st.description),
+                     st.symbol)
+            self.der_vrs.append(self.add(Variable(
+                f"der({st.name})", "local", "continuous", None, derivative_unit(st.unit),
+                f"derivative of {st.name}", derivative_of=st.name)))
+            self.state_names.append(st.name)
+        self.input_names = []
+        for e in s.inputs:
+            self.add(Variable(e.name, "input", "continuous", 0.0, e.unit, e.description),
+                     e.symbol)
+            self.input_names.append(e.name)
+        taken = {v.name for v in self.variables}
+        # Outputs of sampled blocks: discrete, held between hits.
+        for h in s.held:
+            self.add(Variable(h.name, "local", "discrete", None, h.unit, h.description),
+                     h.symbol)
+            taken.add(h.name)
+        # Signals: a local each, unless the signal is just another symbol (an alias).
+        assigned = dict(s.assignments)
+        for sig in s.signals:
+            expr = assigned[sig.symbol]
+            if isinstance(expr, sp.Symbol) and expr in self.loc:
+                self.loc[sig.symbol] = self.loc[expr]
+                continue
+            name = sig.name if sig.name not in taken else f"{sig.name}_out"
+            self.signal_vars[sig.symbol] = self.add(
+                Variable(name, "local", "continuous", None, sig.unit, sig.description),
+                sig.symbol)
+            taken.add(name)
+        # Exposed outputs.
+        by_port: dict[str, list] = {}
+        for sig in s.signals + s.held:
+            by_port.setdefault(sig.port, []).append(sig)
+        self.outputs: list[tuple[str, sp.Symbol]] = []
+        exposed = s.aliases or {}
+        if not exposed:
+            raise FmuError(f"FMU {self.name}: the diagram exposes no outputs")
+        for out_name, ref in exposed.items():
+            elems = sorted(by_port.get(ref, []), key=lambda q: q.index)
+            if not elems:
+                raise FmuError(f"FMU {self.name}: exposed output {out_name} -> {ref} not found")
+            for sig in elems:
+                oname = out_name if len(elems) == 1 else f"{out_name}[{sig.index}]"
+                held = sig.symbol in {h.symbol for h in s.held}
+                vr = self.add(Variable(oname, "output", "discrete" if held else "continuous",
+                                       None, sig.unit, sig.description))
+                self.outputs.append((oname, sig.symbol))
+                self.output_vr[oname] = vr
+
+    # -- C expressions -------------------------------------------------------------------------
+    def c_expr(self, expr: sp.Expr, local: dict[sp.Symbol, str]) -> str:
+        rep = {}
+        for sym in expr.free_symbols:
+            if sym in local:
+                rep[sym] = sp.Symbol(local[sym])
+            elif sym in self.loc:
+                rep[sym] = sp.Symbol(self.loc[sym].c)
+            else:
+                raise FmuError(f"FMU {self.name}: symbol {sym} has no value in C")
+        return self.printer.doprint(expr.xreplace(rep))
+
+    def emit(self, target: str, expr: sp.Expr, local: dict[sp.Symbol, str], tag: str,
+             lines: list[str]) -> None:
+        """``target = expr;`` with the expression's own common subexpressions hoisted."""
+        reps, (red,) = sp.cse([sp.sympify(expr)], symbols=sp.numbered_symbols(f"{tag}_"),
+                              optimizations=None)
+        loc = dict(local)
+        for sym, e in reps:
+            lines.append(f"    const double {sym} = {self.c_expr(e, loc)};")
+            loc[sym] = str(sym)
+        lines.append(f"    {target} = {self.c_expr(red, loc)};")
+
+    def needed_assignments(self, roots: list[sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
+        assigned = dict(self.sys.assignments)
+        need: set[sp.Symbol] = set()
+        stack = [sym for r in roots for sym in sp.sympify(r).free_symbols]
+        while stack:
+            sym = stack.pop()
+            if sym in assigned and sym not in need:
+                need.add(sym)
+                stack.extend(assigned[sym].free_symbols)
+        return [(s, e) for s, e in self.sys.assignments if s in need]
+
+    def body(self, assignments, write_signals: bool, with_outputs: bool) -> list[str]:
+        lines: list[str] = []
+        local: dict[sp.Symbol, str] = {}
+        for i, (sym, expr) in enumerate(assignments):
+            cname = f"s{i}"
+            lines.append(f"    double {cname};")
+            self.emit(cname, expr, local, f"c{i}", lines)
+            local[sym] = cname
+            if write_signals and sym in self.signal_vars:
+                lines.append(f"    v[{self.signal_vars[sym]}] = {cname};")
+        for k, d in enumerate(self.sys.derivatives):
+            self.emit(f"v[{self.der_vrs[k]}]", d, local, f"d{k}", lines)
+        if with_outputs:
+            for oname, sym in self.outputs:
+                src = local.get(sym) or self.loc[sym].c
+                lines.append(f"    v[{self.output_vr[oname]}] = {src}; /* {oname} */")
+        return lines
+
+    # -- Jacobian, forward mode ----------------------------------------------------------------
+    def jacobian(self) -> tuple[list[str], dict[str, list[str]]]:
+        """C lines filling ``jac`` and the structural dependencies of each row."""
+        s = self.sys
+        cols = [st.symbol for st in s.states] + [e.symbol for e in s.inputs]
+        ncols = len(cols)
+        # dvec[sym] = {col index: C expression of d sym / d col}
+        dvec: dict[sp.Symbol, dict[int, str]] = {c: {j: "1.0"} for j, c in enumerate(cols)}
+        lines: list[str] = []
+        local: dict[sp.Symbol, str] = {}
+        roots = list(s.derivatives) + [sym for _, sym in self.outputs]
+        assignments = self.needed_assignments(roots)
+        counter = [0]
+
+        def chain(expr: sp.Expr, tag: str) -> dict[int, str]:
+            out: dict[int, list[str]] = {}
+            for a in sorted(expr.free_symbols, key=str):
+                if not dvec.get(a):
+                    continue  # parameters, time, held values: constant
+                part = sp.diff(expr, a)
+                if part == 0:
+                    continue
+                pname = f"{tag}_p{counter[0]}"
+                counter[0] += 1
+                lines.append(f"    double {pname};")
+                self.emit(pname, part, local, f"{pname}c", lines)
+                for j, dj in dvec[a].items():
+                    out.setdefault(j, []).append(pname if dj == "1.0" else f"{pname} * {dj}")
+            result = {}
+            for j, terms in out.items():
+                dname = f"{tag}_d{j}"
+                lines.append(f"    const double {dname} = {' + '.join(terms)};")
+                result[j] = dname
+            return result
+
+        for i, (sym, expr) in enumerate(assignments):
+            cname = f"s{i}"
+            lines.append(f"    double {cname};")
+            self.emit(cname, expr, local, f"c{i}", lines)
+            local[sym] = cname
+            lines.append(f"    (void){cname};")
+            dvec[sym] = chain(expr, f"a{i}")
+        deps: dict[str, list[str]] = {}
+        col_names = self.state_names + self.input_names
+        rows = [(f"der({n})", d) for n, d in zip(self.state_names, s.derivatives, strict=True)]
+        rows += [(oname, sym) for oname, sym in self.outputs]
+        lines.append(f"    for (int i = 0; i < {len(rows) * ncols}; i++) jac[i] = 0.0;")
+        for r, (rname, expr) in enumerate(rows):
+            dr = chain(sp.sympify(expr), f"r{r}")
+            for j, dname in sorted(dr.items()):
+                lines.append(f"    jac[{r * ncols + j}] = {dname};")
+            deps[rname] = [col_names[j] for j in sorted(dr)]
+        return lines, deps
+
+    # -- sampled parts -------------------------------------------------------------------------
+    def sampled(self) -> tuple[list[str], list[str], list[str], list[float], list]:
+        fields, init, update, periods, sources = [], [], [], [], set()
+        for i, info in enumerate(self.sys.sampled):
+            key = type(info.block).__name__
+            twin = SAMPLED_TWINS.get(key)
+            if twin is None:
+                raise FmuError(
+                    f"FMU {self.name}: sampled block {info.path} ({key}) has no C twin; "
+                    f"exportable sampled blocks: {', '.join(sorted(SAMPLED_TWINS))}"
+                )
+            f, ini, upd = twin(self, i, info)
+            fields += f
+            init.append(f"    /* {info.path} ({key}) */")
+            init += ini
+            update.append(f"    case {i}: /* {info.path} ({key}) */")
+            update += upd
+            update.append("        break;")
+            periods.append(float(info.block.period))
+            sources.add("sampled")
+        return fields, init, update, periods, sorted(sources)
+
+    def read(self, sym: sp.Symbol) -> str:
+        return self.loc[sym].c
+
+    def param_c(self, info: SampledInfo, pname: str) -> str:
+        for p in self.sys.params:
+            if p.name == f"{info.path}.{pname}":
+                return self.loc[p.symbol].c
+        raise FmuError(f"FMU {self.name}: no parameter {info.path}.{pname}")
+
+
+# -- the C twins of sampled blocks ---------------------------------------------------------------
+
+def _hold_twin(b: _Builder, i: int, info: SampledInfo):
+    (inp,) = info.inputs.values()
+    (out,) = info.outputs.values()
+    n = len(out)
+    y0 = b.param_c(info, "y0")
+    fields = [f"double hold{i}[{n}];"]
+    init = [f"    hold_init(m->d.hold{i}, {n}, {y0});"]
+    init += [f"    {b.read(o)} = m->d.hold{i}[{k}];" for k, o in enumerate(out)]
+    upd = [f"        {{ const double u[{n}] = {{{', '.join(b.read(u) for u in inp)}}};",
+           f"          hold_update(m->d.hold{i}, {n}, u); }}"]
+    upd += [f"        {b.read(o)} = m->d.hold{i}[{k}];" for k, o in enumerate(out)]
+    return fields, init, upd
+
+
+def _window_twin(b: _Builder, i: int, info: SampledInfo):
+    (u,) = info.inputs["u"]
+    n = info.block.n
+    fields = [f"double win{i}_buf[{n}];", f"int win{i}_count;", f"int win{i}_head;"]
+    outs = [b.read(info.outputs[k][0]) for k in ("range", "max", "min")]
+    st = f"m->d.win{i}_buf, {n}"
+    set_out = (f"window_range_output({st}, m->d.win{i}_count, m->d.win{i}_head, &{outs[0]}, "
+               f"&{outs[1]}, &{outs[2]});")
+    init = [f"    window_range_init({st}, &m->d.win{i}_count, &m->d.win{i}_head);",
+            "    " + set_out]
+    upd = [f"        window_range_update({st}, &m->d.win{i}_count, &m->d.win{i}_head, "
+           f"{b.read(u)});", "        " + set_out]
+    return fields, init, upd
+
+
+#: SampledBlock class name -> generator of (DiscreteState fields, init lines, update lines).
+SAMPLED_TWINS: dict[str, Callable] = {
+    "SampleHold": _hold_twin,
+    "CommandHold": _hold_twin,
+    "WindowRange": _window_twin,
+}
+
+
+def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
+             default_step: float = 1e-3) -> FmuSpec:
+    """The :class:`FmuSpec` (variables and generated ``model.c``) of ``compiled``."""
+    if not (math.isfinite(default_step) and default_step > 0):
+        raise FmuError(f"FMU {name}: internal step {default_step!r} must be > 0")
+    b = _Builder(compiled, name, description, default_step)
+    b.build_variables()
+    fields, init, update, periods, twins = b.sampled()
+    roots = list(b.sys.derivatives)
+    deriv_body = b.body(b.needed_assignments(roots), write_signals=False, with_outputs=False)
+    eval_body = b.body(b.sys.assignments, write_signals=True, with_outputs=True)
+    jac_lines, deps = b.jacobian()
+    head = [
+        f"/* model.c of {name}: generated by cpgblocks from the symbolic declaration. */",
+        "/* Value references: " + ", ".join(
+            f"{i + 2} {v.name}" for i, v in enumerate(b.variables)) + " */",
+        "#include <math.h>",
+        "#include <stdio.h>",
+        "",
+        '#include "model.h"',
+        '#include "sampled.h"',
+        "",
+    ]
+    src = head + ["void model_init_discrete(ModelData *m) {", "    double *v = m->v;",
+                  "    (void)v;", *init, "}", "",
+                  "void model_derivatives(ModelData *m) {", "    double *v = m->v;",
+                  "    (void)v;", *deriv_body, "}", "",
+                  "void model_evaluate(ModelData *m) {", "    double *v = m->v;", "    (void)v;",
+                  *eval_body, "}", "",
+                  "void model_sample(ModelData *m, int i) {", "    double *v = m->v;",
+                  "    (void)v;", "    switch (i) {", *update, "    default:", "        break;",
+                  "    }", "}", "",
+                  "int model_check(const ModelData *m, char *msg, size_t size) {",
+                  "    (void)m;", "    (void)msg;", "    (void)size;", "    return 0;", "}", "",
+                  "void model_jacobian(const ModelData *m, double *jac) {",
+                  "    const double *v = m->v;", "    (void)v;", *jac_lines, "}", ""]
+    sources = [FMUS_DIR / "sampled" / "sampled.h", FMUS_DIR / "sampled" / "sampled.c"]
+    del twins
+    outputs = [o for o, _ in b.outputs]
+    return FmuSpec.make(
+        name, description or compiled.diagram.description or name, b.variables,
+        states=b.state_names, outputs=outputs, model_c="\n".join(src) + "\n",
+        discrete_state="\n".join(fields) or "double unused;", sample_periods=periods,
+        dependencies=deps, sources=sources, default_step=default_step,
+    )
+
+
+__all__ = ["fmu_spec", "derivative_unit", "SAMPLED_TWINS", "c_double"]

@@ -229,14 +229,31 @@ def simulate(
     sig_index = {s.symbol: i for i, s in enumerate(sysm.signals)}
     e_index = {s.symbol: i for i, s in enumerate(sysm.inputs)}
 
+    # Which held outputs each sampled block's inputs depend on (directly or through
+    # direct-feedthrough signals): it needs a fresh evaluation only if one of those changed.
+    _, expanded = sysm.expanded
+    held_syms = set(held_index)
+    depends = []
+    for s in sysm.sampled:
+        dep = set()
+        for syms in s.inputs.values():
+            for sym in syms:
+                dep |= expanded[sym].free_symbols & held_syms if sym in expanded else (
+                    {sym} & held_syms)
+        depends.append(dep)
+
     def update_hits(k: int):
         t = k * dt
-        for entry in sampled:
+        ev = None
+        changed: set = set()
+        for idx, entry in enumerate(sampled):
             s, m, state = entry
             if k % m:
                 continue
-            ev = [e[2 * k] for e in E]
-            sig = evaluate(X, P, ev, H, t)
+            if ev is None or depends[idx] & changed:
+                ev = [e[2 * k] for e in E]
+                sig = evaluate(X, P, ev, H, t)
+                changed = set()
             u = {}
             for port, syms in s.inputs.items():
                 cols = []
@@ -253,6 +270,7 @@ def simulate(
                 u[port] = np.stack(cols, axis=-1)
             entry[2] = s.block.update(state, u, t, s.params)
             _store_held(s, s.block.output(entry[2], s.params), H, held_index, flavour)
+            changed |= {sym for syms in s.outputs.values() for sym in syms}
 
     REC: list = []
     G = [0] * len(sysm.guards)

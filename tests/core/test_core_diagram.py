@@ -271,3 +271,17 @@ def test_jacobians_and_latex_of_rs_cell():
     assert J["C"].shape == (2, 2) and J["D"].shape == (2, 5)
     lines = cell.latex()
     assert lines[0].startswith(r"\dot{V} =") and r"\tau_{m}" in lines[1]
+
+
+def test_sampled_chain_through_feedthrough_sees_fresh_values():
+    d = Diagram("chain2")
+    d.add("h1", Hold(period=0.1))
+    d.add("g", Gain(), k=2.0)
+    d.add("h2", Hold(period=0.1))
+    d.connect("h1.y", "g.u")
+    d.connect("g.y", "h2.u")
+    d.expose_input("u", "h1.u")
+    r = d.compile().simulate(0.5, 0.05, inputs={"u": lambda t: t})
+    # at each hit h2 holds 2 × the value h1 took at that same hit
+    np.testing.assert_allclose(r["h2.y"], 2 * r["h1.y"], atol=1e-12)
+    assert r["h2.y"][-1] == pytest.approx(1.0)

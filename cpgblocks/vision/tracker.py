@@ -222,7 +222,7 @@ class HandTracker:
                 white = cv2.inRange(img, cfg.white_threshold, 255)
             if self._white_kernel is not None:
                 white = cv2.dilate(white, self._white_kernel)
-            mask = cv2.bitwise_and(mask, cv2.bitwise_not(white))
+            mask = cv2.subtract(mask, white)
         lap("white")
 
         if cfg.morphology:
@@ -276,11 +276,14 @@ class HandTracker:
         self._learn = []
 
     def _blobs(self, mask: np.ndarray) -> TrackResult:
+        """Largest blob by external contour; its centroid from the exact pixel moments.
+
+        (External contours are much cheaper than ``connectedComponentsWithStats`` here; blob
+        sizes are ranked by contour area + half the perimeter, ~ the pixel count.)
+        """
         cfg = self.config
         height, width = mask.shape
-        n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        total = int(areas.sum())
+        total = cv2.countNonZero(mask)
         if total > cfg.max_area_frac * width * height:
             self._too_large_run += 1
             if self._too_large_run >= cfg.relearn_after:
@@ -290,25 +293,37 @@ class HandTracker:
                 self._too_large_run = 0
             return self._hold(Status.TOO_LARGE)
         self._too_large_run = 0
+        if total == 0:
+            return self._hold(Status.NO_HAND)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         min_area = max(1.0, cfg.min_area_frac * width * height)
-        big = np.flatnonzero(areas >= min_area)
+        sizes = np.array(
+            [cv2.contourArea(c) + 0.5 * cv2.arcLength(c, True) + 1.0 for c in contours]
+        )
+        big = np.flatnonzero(sizes >= min_area)
         if big.size == 0:
-            return self._hold(Status.NO_HAND, n_blobs=0)
-        order = big[np.argsort(areas[big])[::-1]]
-        best = int(order[0])
-        area = int(areas[best])
-        valid_total = int(areas[big].sum())
-        confidence = area / valid_total
+            return self._hold(Status.NO_HAND)
+        order = big[np.argsort(sizes[big])[::-1]]
+        best = contours[int(order[0])]
+        confidence = float(sizes[order[0]] / sizes[big].sum())
         status = Status.OK
-        if order.size > 1 and areas[order[1]] >= cfg.second_blob_ratio * area:
+        if order.size > 1 and sizes[order[1]] >= cfg.second_blob_ratio * sizes[order[0]]:
             status = Status.TWO_BLOBS
             if cfg.reject_two_blobs:
                 return self._hold(Status.TWO_BLOBS, n_blobs=int(big.size))
-        px_x, px_y = (float(v) for v in centroids[best + 1])
+        bx, by, bw, bh = cv2.boundingRect(best)
+        blob = np.zeros((bh, bw), np.uint8)
+        cv2.drawContours(blob, [best], -1, 255, cv2.FILLED, offset=(-bx, -by))
+        blob = cv2.bitwise_and(blob, mask[by : by + bh, bx : bx + bw])
+        m = cv2.moments(blob, binaryImage=True)
+        if m["m00"] <= 0:  # pragma: no cover - a contour always holds pixels
+            return self._hold(Status.NO_HAND)
+        px_x = bx + m["m10"] / m["m00"]
+        px_y = by + m["m01"] / m["m00"]
         x, y = to_normalised(px_x, px_y, (width, height), cfg.edge_margin)
         self._held = _Held(float(x), float(y), px_x, px_y)
         return TrackResult(
-            float(x), float(y), px_x, px_y, True, float(confidence), status, area, int(big.size)
+            float(x), float(y), px_x, px_y, True, confidence, status, int(m["m00"]), int(big.size)
         )
 
     def _hold(self, status: Status, n_blobs: int = 0) -> TrackResult:

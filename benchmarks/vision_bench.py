@@ -1,7 +1,7 @@
 """Hand-tracker speed: median ms per frame for each stage and in total (issue 6).
 
     .venv/bin/python benchmarks/vision_bench.py [--frames N] [--configs default,mog2,clahe]
-                                                [--threads N] [--json FILE]
+                                                [--threads N] [--json FILE] [--accuracy 30]
 
 Frames are rendered in memory (the synthetic ``infinity`` interaction with noise, flicker and
 the white robot hand), so decoding is excluded; MJPG decoding is timed separately. Each stage
@@ -17,14 +17,23 @@ import os
 import platform
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import cv2
+import numpy as np
 
-from cpgblocks.experiments.scenarios import ScenarioOptions
+from cpgblocks.experiments.scenarios import SCENARIOS, ScenarioOptions
 from cpgblocks.vision.config import TrackerConfig
-from cpgblocks.vision.synthetic import SIZES, SyntheticConfig, render_frames
+from cpgblocks.vision.synthetic import (
+    SIZES,
+    SyntheticConfig,
+    read_truth,
+    render_frames,
+    scenario_video,
+)
+from cpgblocks.vision.track import track_file
 from cpgblocks.vision.tracker import STAGES, HandTracker
 
 CONFIGS = {
@@ -71,6 +80,33 @@ def bench(size, config, n_frames, repeat):
     return ms
 
 
+def accuracy(duration: float, workdir: Path) -> list[dict]:
+    """The synthetic suite (4 interactions x 2 sizes, MJPG videos): RMS error, detection."""
+    rows = []
+    opts = ScenarioOptions(duration=duration, t_change=duration / 2)
+    for size in SIZES:
+        for name in SCENARIOS:
+            video, truth_csv = scenario_video(name, opts, workdir, size=size)
+            truth = read_truth(truth_csv)
+            out = track_file(video)
+            vis = truth["visible"]
+            ok = out.detected & vis
+            err = np.hypot(out.px_x[ok] - truth["px_x"][ok], out.px_y[ok] - truth["px_y"][ok])
+            rows.append(
+                {
+                    "scenario": name,
+                    "size": f"{size[0]}x{size[1]}",
+                    "frames": int(vis.size),
+                    "hidden": int(np.sum(~vis)),
+                    "detection_rate": float(np.mean(out.detected[vis])),
+                    "false_detections": int(np.sum(out.detected[~vis])),
+                    "rms_px": float(np.sqrt(np.mean(err**2))),
+                    "max_px": float(err.max()),
+                }
+            )
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--frames", type=int, default=300, help="frames per run (300 = 30 s)")
@@ -78,6 +114,13 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5, help="runs; per-frame minimum is kept")
     ap.add_argument("--threads", type=int, default=None, help="cv2.setNumThreads (default: cv2's)")
     ap.add_argument("--json", help="also write the numbers here")
+    ap.add_argument(
+        "--accuracy",
+        type=float,
+        metavar="SECONDS",
+        default=None,
+        help="also run the accuracy suite with clips of this length (30 = the paper's)",
+    )
     args = ap.parse_args(argv)
     if args.threads is not None:
         cv2.setNumThreads(args.threads)
@@ -114,6 +157,24 @@ def main(argv=None) -> int:
         "pre-emption on a loaded machine); mjpg_decode (not part of the tracker) for scale"
     )
     print(f"# load average: {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    if args.accuracy:
+        with tempfile.TemporaryDirectory() as tmp:
+            acc = accuracy(args.accuracy, Path(tmp))
+        print(f"# accuracy on the synthetic suite, {args.accuracy:g} s clips (MJPG q95)")
+        print(
+            f"{'scenario':10s} {'size':>8s} {'frames':>6s} {'hidden':>6s} {'detect%':>8s} "
+            f"{'false':>5s} {'rms_px':>7s} {'max_px':>7s}"
+        )
+        for r in acc:
+            limit = 2.0 if r["size"] == "320x240" else 3.0
+            good = r["rms_px"] <= limit and r["detection_rate"] >= 0.98
+            failed |= not good
+            print(
+                f"{r['scenario']:10s} {r['size']:>8s} {r['frames']:6d} {r['hidden']:6d} "
+                f"{100 * r['detection_rate']:8.2f} {r['false_detections']:5d} "
+                f"{r['rms_px']:7.3f} {r['max_px']:7.3f}  {'OK' if good else 'FAIL'}"
+            )
+        results.append({"accuracy": acc})
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 1 if failed else 0

@@ -7,13 +7,13 @@ cycle) in both the physics and the model:
 * sine tracking ``rest + 0.2·sin(2πft)`` at f = 0.5, 1 and 2 Hz (4 periods, the first
   discarded as transient).
 
-The servo's ``tau`` and ``tau_v`` are fitted by least squares on all samples (scipy
-``least_squares``); the first-order model (``tau_v`` pinned at its lower bound) is fitted too,
-and the second order is kept only if it lowers the RMS error by more than 10 %. RK4 uses
-``h = min(1 ms, tau_v)``. For each sine
-the report gives the RMS tracking error between model and physics and the first-harmonic gain
-(dB) and phase (deg) of both against the command, with their differences. Acceptance:
-RMS ≤ 0.01 rad, |Δgain| ≤ 1 dB, |Δphase| ≤ 5°.
+The first-order servo (``tau``) and the second-order one (``tau``, ``tau_v``) are fitted by
+least squares on all samples (scipy ``least_squares``); the second order is kept only if it
+lowers the RMS error by more than 25 % (:data:`ORDER2_GAIN`): its extra velocity state, with a
+``tau_v`` of a few ms, makes the block stiff at the controller's 10 ms RK4 step. RK4 uses ``h =
+min(1 ms, tau_v)``. For each sine the report gives the RMS tracking error between model and
+physics and the first-harmonic gain (dB) and phase (deg) of both against the command, with their
+differences. Acceptance: RMS ≤ 0.01 rad, |Δgain| ≤ 1 dB, |Δphase| ≤ 5°.
 
 The model is simulated from the block's own sympy equations (lambdified, RK4 at 1 ms), so what
 is fitted is exactly the declared block.
@@ -41,6 +41,8 @@ SINE_AMPLITUDE = 0.2
 STEP_SIZE = 0.2
 ACCEPT = {"rms_rad": 0.01, "gain_db": 1.0, "phase_deg": 5.0}
 MODEL_DT = 0.001
+#: Order 2 is kept only if it lowers the overall RMS error by more than this fraction.
+ORDER2_GAIN = 0.25
 
 
 @dataclass
@@ -104,24 +106,29 @@ def _rhs(block: PepperJointServo):
 def model_response(block: PepperJointServo, params: dict[str, float], cmd: np.ndarray,
                    period: float = ALMOTION_PERIOD, dt: float = MODEL_DT,
                    q0: float | None = None, rhs=None) -> np.ndarray:
-    """Servo output at the end of each held command period (RK4 with step ``dt``)."""
+    """Servo output at the end of each held command period (RK4, step ``min(dt, tau_v)``)."""
     f = rhs or _rhs(block)
+    names = [pp.name for pp in block.params]
     p = [params.get(pp.name, pp.default) for pp in block.params]
-    x = [q0 if q0 is not None else block.states[0].start, 0.0]
-    tau_v = p[[pp.name for pp in block.params].index("tau_v")]
-    sub = max(round(period / dt), math.ceil(period / tau_v))  # RK4: h <= tau_v
+    x = np.array([st.start for st in block.states], dtype=float)
+    if q0 is not None:
+        x[0] = q0
+    sub = round(period / dt)
+    if "tau_v" in names:  # RK4 stable and accurate on the fast mode: h <= tau_v
+        sub = max(sub, math.ceil(period / p[names.index("tau_v")]))
     h = period / sub
     out = np.empty(len(cmd))
+    xs = x.tolist()
+    n = len(xs)
     for k, c in enumerate(cmd):
         u = [float(c)]
         for _ in range(sub):
-            k1 = f(x, u, p)
-            k2 = f([x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]], u, p)
-            k3 = f([x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]], u, p)
-            k4 = f([x[0] + h * k3[0], x[1] + h * k3[1]], u, p)
-            x = [x[0] + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-                 x[1] + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])]
-        out[k] = x[0]
+            k1 = f(xs, u, p)
+            k2 = f([xs[i] + 0.5 * h * k1[i] for i in range(n)], u, p)
+            k3 = f([xs[i] + 0.5 * h * k2[i] for i in range(n)], u, p)
+            k4 = f([xs[i] + h * k3[i] for i in range(n)], u, p)
+            xs = [xs[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]) for i in range(n)]
+        out[k] = xs[0]
     return out
 
 
@@ -163,35 +170,35 @@ def fit_joint(joint: str, period: float = ALMOTION_PERIOD, physics: dict | None 
     physics = dict(physics or {})
     exps = protocol(joint, period, n_periods)
     phys = [physics_response(joint, e.cmd, period, **dict(physics)) for e in exps]
-    block = PepperJointServo(joint)
-    rhs = _rhs(block)
     rest = REST_POSTURE[joint]
-    tau_v_min = block.param("tau_v").range[0]
+    blocks = {o: PepperJointServo(joint, order=o) for o in orders}
+    rhs = {o: _rhs(b) for o, b in blocks.items()}
 
-    def simulate(tau, tau_v):
-        pars = {"tau": tau, "tau_v": tau_v}
-        return [model_response(block, pars, e.cmd, period, q0=rest, rhs=rhs) for e in exps]
+    def simulate(order, theta):
+        pars = dict(zip(("tau", "tau_v"), theta, strict=False))
+        return [model_response(blocks[order], pars, e.cmd, period, q0=rest, rhs=rhs[order])
+                for e in exps]
 
     def residuals(theta, order):
-        tau = theta[0]
-        tau_v = theta[1] if order == 2 else tau_v_min
-        return np.concatenate([m - p for m, p in zip(simulate(tau, tau_v), phys, strict=True)])
+        return np.concatenate([m - p for m, p in zip(simulate(order, theta), phys, strict=True)])
 
     fits = {}
     for order, x0, lo, hi in ((1, [0.05], [1e-3], [2.0]),
-                              (2, [0.05, 0.01], [1e-3, tau_v_min], [2.0, 0.5])):
+                              (2, [0.05, 0.01], [1e-3, 1e-3], [2.0, 0.5])):
         if order not in orders:
             continue
         res = least_squares(residuals, x0, bounds=(lo, hi), args=(order,), x_scale=x0,
                             diff_step=1e-3)
-        tau = float(res.x[0])
-        tau_v = float(res.x[1]) if order == 2 else tau_v_min
-        fits[order] = {"order": order, "tau": tau, "tau_v": tau_v,
+        fits[order] = {"order": order, "tau": float(res.x[0]),
+                       "tau_v": float(res.x[1]) if order == 2 else None,
+                       "theta": [float(v) for v in res.x],
                        "rms_all_rad": float(np.sqrt(np.mean(res.fun**2))), "nfev": res.nfev}
     chosen = fits.get(1) or fits[2]
-    if 2 in fits and fits[2]["rms_all_rad"] < 0.9 * chosen["rms_all_rad"]:
+    if 2 in fits and fits[2]["rms_all_rad"] < (1 - ORDER2_GAIN) * chosen["rms_all_rad"]:
         chosen = fits[2]
-    models = simulate(chosen["tau"], chosen["tau_v"])
+    models = simulate(chosen["order"], chosen.pop("theta"))
+    for f in fits.values():
+        f.pop("theta", None)
     tests = []
     for e, p, m in zip(exps, phys, models, strict=True):
         if e.freq is None:
@@ -244,7 +251,8 @@ def format_report(result: dict) -> str:
         for t in r["tests"]:
             if "freq_hz" not in t:
                 continue
-            lines.append(f"{j:15s} {m['order']:5d} {m['tau']:8.4f} {m['tau_v']:8.4f}  "
+            tau_v = f"{m['tau_v']:8.4f}" if m["tau_v"] is not None else f"{'-':>8s}"
+            lines.append(f"{j:15s} {m['order']:5d} {m['tau']:8.4f} {tau_v}  "
                          f"{t['name']:9s} {t['rms_rad']:9.5f} {t['gain_error_db']:7.3f} "
                          f"{t['phase_error_deg']:9.3f}")
     lines.append(f"accepted: {result['accepted']}")

@@ -6,19 +6,22 @@
     vlim  = fraction_max_speed * vmax                # ALMotion's rate limit
     x     = (c - q) / (tau * vlim)
     vref  = vlim * x / (1 + x**4)**(1/4)             # smooth saturation of (c - q)/tau at ±vlim
-    dq/dt  = qd
-    dqd/dt = (vref - qd) / tau_v                     # velocity loop (inertia + effort limit)
+    order 1:  dq/dt = vref                           # (the order identified for every joint)
+    order 2:  dq/dt = qd,  dqd/dt = (vref - qd) / tau_v
     pos   = q
 
-An outer proportional position loop (time constant ``tau``) makes a velocity reference, limited
-smoothly to ``fraction_max_speed × vmax``; an inner velocity loop with time constant ``tau_v``
-follows it. With ``tau_v`` at its 1 ms lower bound this is, to within 1 ms, the first-order lag
-``dq/dt = vlim·sat((c − q)/(tau·vlim))`` (the order the identification chose for all joints).
-The saturation ``sat(x) = x/(1+x⁴)^¼`` is smooth (C∞) like ``tanh`` but closer to the hard
-clip: 1.5 % below it at |x| = 0.5 and at |x| = 2 (``tanh``: 7.6 % and 3.6 %), so it bends the
-unsaturated response less. The joint limits clip the command (``Min``/``Max``, exact, exported
-as ``fmin``/``fmax``); the model does not overshoot for ``tau_v ≤ tau/4`` (critical damping).
-Guards report when the rate limit (|x| > 1) or the limit clip is engaged.
+A proportional position loop (time constant ``tau``) makes a velocity reference, limited
+smoothly to ``fraction_max_speed × vmax``. Order 1 follows it at once: the first-order lag
+``dq/dt = vlim·sat((c − q)/(tau·vlim))``. Order 2 adds an inner velocity loop with time constant
+``tau_v`` (the arm's inertia under the effort limit); it does not overshoot for ``tau_v ≤
+tau/4`` (critical damping). The identification fits both and keeps order 2 only if it lowers the
+RMS error by more than 25 %; it never did (at most 10 %, LShoulderPitch), so :func:`servo_for`
+gives order 1, which also stays stable with RK4 at the controller's 10 ms step (order 2 with the
+fitted 3–7 ms ``tau_v`` would not). The saturation ``sat(x) = x/(1+x⁴)^¼`` is smooth (C∞) like
+``tanh`` but closer to the hard clip: 1.5 % below it at |x| = 0.5 and at |x| = 2 (``tanh``: 7.6
+% and 3.6 %), so it bends the unsaturated response less. The joint limits clip the command
+(``Min``/``Max``, exact, exported as ``fmin``/``fmax``). Guards report when the rate limit (|x|
+> 1) or the limit clip is engaged.
 
 ALMotion takes a new command every 20 ms: put :class:`CommandHold` (a sample-and-hold
 :class:`SampledBlock`, period 0.02 s) before the servo. The parameters of each joint come from the
@@ -54,18 +57,22 @@ DEFAULT_TAU_V = 0.01
 FIT_FILENAME = "pepper_servo_fit.json"
 
 
-def _servo_params(spec: JointSpec | None, tau: float, tau_v: float, fraction: float):
+def _servo_params(spec: JointSpec | None, order: int, tau: float, tau_v: float,
+                  fraction: float) -> tuple[Param, ...]:
     lo, hi = (spec.lower, spec.upper) if spec else (-np.pi, np.pi)
     vmax = spec.velocity if spec else 7.0
-    return (
+    params = (
         Param("tau", tau, "s", (1e-3, 10.0), "position-loop time constant"),
-        Param("tau_v", tau_v, "s", (1e-3, 1.0), "velocity-loop time constant (inertia, effort)"),
         Param("vmax", vmax, "rad/s", (1e-3, 100.0), "joint max velocity (URDF)"),
         Param("fraction_max_speed", fraction, "1", (1e-3, 1.0),
               "ALMotion fractionMaxSpeed: share of vmax allowed"),
         Param("lower", lo, "rad", (-2 * np.pi, 2 * np.pi), "lower joint limit"),
         Param("upper", hi, "rad", (-2 * np.pi, 2 * np.pi), "upper joint limit"),
     )
+    if order == 2:
+        params += (Param("tau_v", tau_v, "s", (1e-3, 1.0),
+                         "velocity-loop time constant (inertia, effort)"),)
+    return params
 
 
 class PepperJointServo(SymbolicBlock):
@@ -81,19 +88,22 @@ class PepperJointServo(SymbolicBlock):
         tau_v: float = DEFAULT_TAU_V,
         fraction_max_speed: float = 1.0,
         q0: float | None = None,
+        order: int = 1,
     ):
         spec = joint_spec(joint) if isinstance(joint, str) else joint
         self.joint = spec
-        self.params = _servo_params(spec, tau, tau_v, fraction_max_speed)
+        if order not in (1, 2):
+            raise ParameterError(f"PepperJointServo: order = {order!r} must be 1 or 2")
+        self.order = order
+        self.params = _servo_params(spec, order, tau, tau_v, fraction_max_speed)
         for p in self.params:
             p.check(self.type_name, p.default)
         start = q0 if q0 is not None else (spec.rest if spec else 0.0)
         if spec is not None:
             spec.check_angle(f"{self.type_name} start q0", start)
-        self.states = (
-            State("q", start, "rad", "joint position"),
-            State("qd", 0.0, "rad/s", "joint velocity"),
-        )
+        self.states = (State("q", start, "rad", "joint position"),)
+        if order == 2:
+            self.states += (State("qd", 0.0, "rad/s", "joint velocity"),)
 
     @property
     def type_name(self) -> str:
@@ -106,7 +116,8 @@ class PepperJointServo(SymbolicBlock):
         r = (c - x.q) / (p.tau * vlim)
         vref = vlim * r / (1 + r**4) ** sp.Rational(1, 4)
         return Equations(
-            der={"q": x.qd, "qd": (vref - x.qd) / p.tau_v},
+            der={"q": vref} if self.order == 1 else
+                {"q": x.qd, "qd": (vref - x.qd) / p.tau_v},
             out={"pos": x.q},
             guards={
                 "rate_limit": sp.Abs(r) > 1,
@@ -157,9 +168,10 @@ def servo_for(joint_name: str, fraction_max_speed: float = 1.0,
     """A :class:`PepperJointServo` for one joint with its URDF limits and identified lag."""
     spec = joint_spec(joint_name)
     fit = load_fit() if fit is None else fit
-    tau, tau_v = DEFAULT_TAU, DEFAULT_TAU_V
+    tau, tau_v, order = DEFAULT_TAU, DEFAULT_TAU_V, 1
     if fit is not None and joint_name in fit.get("joints", {}):
         chosen = fit["joints"][joint_name]["model"]
-        tau, tau_v = chosen["tau"], chosen["tau_v"]
-    return PepperJointServo(spec, tau=tau, tau_v=tau_v,
+        tau, order = chosen["tau"], chosen["order"]
+        tau_v = chosen.get("tau_v") or DEFAULT_TAU_V
+    return PepperJointServo(spec, tau=tau, tau_v=tau_v, order=order,
                             fraction_max_speed=fraction_max_speed, q0=q0)

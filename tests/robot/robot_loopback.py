@@ -34,8 +34,8 @@ class FakeALMotion:
         self._blocks = [servo_for(n) for n in DRIVEN_JOINTS]
         self._f = [_rhs(b) for b in self._blocks]
         self._p = [[p.default for p in b.params] for b in self._blocks]
+        self._ifrac = [p.name for p in self._blocks[0].params].index("fraction_max_speed")
         self.q = np.array([REST_POSTURE[n] for n in DRIVEN_JOINTS]) + 0.01
-        self.qd = np.zeros(3)
         self.target = self.q.copy()
         self.frac = 1.0
         self._t = time.monotonic()
@@ -43,13 +43,11 @@ class FakeALMotion:
     def _advance(self):
         now = time.monotonic()
         n = int((now - self._t) / 1e-3)
-        for _ in range(n):
+        for _ in range(n):  # explicit Euler, 1 ms (first-order servo)
             for i, f in enumerate(self._f):
                 p = list(self._p[i])
-                p[3] = self.frac  # fraction_max_speed
-                dq, dqd = f([self.q[i], self.qd[i]], [self.target[i]], p)
-                self.q[i] += 1e-3 * dq
-                self.qd[i] += 1e-3 * dqd
+                p[self._ifrac] = self.frac
+                self.q[i] += 1e-3 * f([self.q[i]], [self.target[i]], p)[0]
         self._t += n * 1e-3
 
     def _record(self, name, *args):

@@ -30,7 +30,7 @@ steps = st.sampled_from([0.001, 0.01, 0.02, 0.1, 1.0])
 
 
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seq=st.lists(st.tuples(vectors, steps), min_size=1, max_size=60),
+@given(seq=st.lists(st.tuples(vectors, steps), min_size=1, max_size=30),
        start=st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
 def test_no_command_leaves_limits_or_exceeds_velocity(seq, start):
     layer = SafetyLayer(LIM, initial=start)

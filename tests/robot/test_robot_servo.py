@@ -110,3 +110,30 @@ def test_servo_factory_from_make_backend():
     assert [b.joint.name for b in blocks] == ["LShoulderRoll", "LShoulderPitch", "LElbowYaw"]
     assert all(b.param("fraction_max_speed").default == 0.5 for b in blocks)
     assert f.hold().period == 0.02
+
+
+def test_second_order_servo_is_critically_damped_and_matches_first_order_slowly():
+    s2 = PepperJointServo("LElbowYaw", tau=0.05, tau_v=0.0125, order=2)  # tau_v = tau/4
+    assert [st.name for st in s2.states] == ["q", "qd"]
+    q0 = s2.states[0].start
+    r = _sim(s2, q0 + 0.05, t_end=0.6, hold=False)
+    q = r["servo.pos"]
+    assert q.max() <= q0 + 0.05 + 1e-6  # no overshoot at critical damping
+    assert q[-1] == pytest.approx(q0 + 0.05, abs=1e-4)
+    s1 = PepperJointServo("LElbowYaw", tau=0.05)
+    assert [st.name for st in s1.states] == ["q"]
+    with pytest.raises(ParameterError, match="no parameter 'tau_v'"):
+        s1.param("tau_v")
+    with pytest.raises(ParameterError, match="order = 3"):
+        PepperJointServo("LElbowYaw", order=3)
+
+
+def test_identified_servo_is_stable_at_the_controller_step():
+    """RK4 at 10 ms (the controller's step) with the identified servo: no blow-up."""
+    for j in ("LShoulderRoll", "LShoulderPitch", "LElbowYaw"):
+        s = servo_for(j)
+        q0 = s.states[0].start
+        r = _sim(s, lambda t, q0=q0: q0 + 0.3 * np.sin(2 * np.pi * np.asarray(t)), t_end=3.0,
+                 dt=0.01)
+        q = r["servo.pos"][r.time > 1.0]
+        assert np.ptp(q) == pytest.approx(0.6 * 10 ** (-0.39 / 20), rel=0.05)

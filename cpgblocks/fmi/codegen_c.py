@@ -30,6 +30,13 @@ class _Printer(C99CodePrinter):
 
     def __init__(self):
         super().__init__({"math_macros": {}})
+        self.names: dict[sp.Symbol, str] = {}
+
+    def _print_Symbol(self, expr):
+        name = self.names.get(expr)
+        if name is None:
+            raise FmuError(f"symbol {expr} has no value in C")
+        return name
 
     def _print_Pi(self, expr):
         return repr(math.pi)
@@ -156,15 +163,10 @@ class _Builder:
 
     # -- C expressions -------------------------------------------------------------------------
     def c_expr(self, expr: sp.Expr, local: dict[sp.Symbol, str]) -> str:
-        rep = {}
-        for sym in expr.free_symbols:
-            if sym in local:
-                rep[sym] = sp.Symbol(local[sym])
-            elif sym in self.loc:
-                rep[sym] = sp.Symbol(self.loc[sym].c)
-            else:
-                raise FmuError(f"FMU {self.name}: symbol {sym} has no value in C")
-        return self.printer.doprint(expr.xreplace(rep))
+        names = {sym: loc.c for sym, loc in self.loc.items()}
+        names.update(local)
+        self.printer.names = names
+        return self.printer.doprint(expr)
 
     def emit(self, target: str, expr: sp.Expr, local: dict[sp.Symbol, str], tag: str,
              lines: list[str]) -> None:
@@ -241,20 +243,32 @@ class _Builder:
                 result[j] = dname
             return result
 
+        def pieces(expr: sp.Expr, tag: str) -> sp.Expr:
+            """Common subexpressions as C temporaries with their own derivatives (small
+            pieces keep sympy's differentiation cheap); returns the reduced expression."""
+            reps, (red,) = sp.cse([sp.sympify(expr)], symbols=sp.numbered_symbols(f"{tag}_"),
+                                  optimizations=None)
+            for sym, e in reps:
+                lines.append(f"    const double {sym} = {self.c_expr(e, local)};")
+                lines.append(f"    (void){sym};")
+                local[sym] = str(sym)
+                dvec[sym] = chain(e, str(sym))
+            return red
+
         for i, (sym, expr) in enumerate(assignments):
             cname = f"s{i}"
-            lines.append(f"    double {cname};")
-            self.emit(cname, expr, local, f"c{i}", lines)
-            local[sym] = cname
+            red = pieces(expr, f"c{i}")
+            lines.append(f"    const double {cname} = {self.c_expr(red, local)};")
             lines.append(f"    (void){cname};")
-            dvec[sym] = chain(expr, f"a{i}")
+            local[sym] = cname
+            dvec[sym] = chain(red, f"a{i}")
         deps: dict[str, list[str]] = {}
         col_names = self.state_names + self.input_names
         rows = [(f"der({n})", d) for n, d in zip(self.state_names, s.derivatives, strict=True)]
         rows += [(oname, sym) for oname, sym in self.outputs]
         lines.append(f"    for (int i = 0; i < {len(rows) * ncols}; i++) jac[i] = 0.0;")
         for r, (rname, expr) in enumerate(rows):
-            dr = chain(sp.sympify(expr), f"r{r}")
+            dr = chain(pieces(expr, f"q{r}"), f"r{r}")
             for j, dname in sorted(dr.items()):
                 lines.append(f"    jac[{r * ncols + j}] = {dname};")
             deps[rname] = [col_names[j] for j in sorted(dr)]

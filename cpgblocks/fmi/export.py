@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+import os
+import pickle
 from pathlib import Path
 
 from cpgblocks.core.diagram import Diagram
@@ -10,20 +13,65 @@ from cpgblocks.fmi.catalog import entry
 from cpgblocks.fmi.codegen_c import fmu_spec
 from cpgblocks.fmi.spec import FmuSpec
 
+_CODEGEN_FILES = ("codegen_c.py", "spec.py")
+
 DEFAULT_OUT = Path("build") / "fmus"
 
 
-def diagram_spec(diagram: Diagram, name: str | None = None, step: float = 1e-3) -> FmuSpec:
-    """The :class:`FmuSpec` of ``diagram`` (compiled here) with internal step ``step``."""
+def _fingerprint(compiled, name: str, step: float) -> str:
+    """A cheap hash of everything :func:`fmu_spec` reads (and of the generator itself)."""
+    sysm = compiled.system
+    h = hashlib.sha256()
+    for f in _CODEGEN_FILES:
+        h.update((Path(__file__).parent / f).read_bytes())
+    parts = [name, repr(step), compiled.diagram.description]
+    parts += [f"{a}={e}" for a, e in sysm.assignments]
+    parts += [str(d) for d in sysm.derivatives]
+    parts += [repr((p.name, p.symbol.name, p.value.tolist(), p.spec)) for p in sysm.params]
+    parts += [repr((x.name, x.symbol.name, x.start, x.unit, x.description))
+              for x in sysm.states]
+    parts += [repr((q.name, q.symbol.name, q.port, q.index, q.unit, q.description))
+              for q in sysm.inputs + sysm.held + sysm.signals]
+    parts += [repr(sorted(sysm.aliases.items()))]
+    parts += [repr((q.path, type(q.block).__name__, q.block.period, vars(q.block),
+                    sorted((k, [str(s) for s in v]) for k, v in q.inputs.items()),
+                    sorted((k, [str(s) for s in v]) for k, v in q.outputs.items())))
+              for q in sysm.sampled]
+    h.update("\n".join(parts).encode())
+    return h.hexdigest()[:24]
+
+
+def diagram_spec(diagram: Diagram, name: str | None = None, step: float = 1e-3,
+                 cache_dir: Path | str | None = DEFAULT_CACHE) -> FmuSpec:
+    """The :class:`FmuSpec` of ``diagram`` (compiled here) with internal step ``step``.
+
+    Generated specs are cached in ``cache_dir`` under a hash of the fused system.
+    """
     compiled = diagram.compile(dt=step)
-    return fmu_spec(compiled, name or diagram.name, diagram.description, step)
+    name = name or diagram.name
+    cached = None
+    if cache_dir is not None:
+        cached = Path(cache_dir) / f"spec-{name}-{_fingerprint(compiled, name, step)}.pickle"
+        if cached.exists():
+            try:
+                return pickle.loads(cached.read_bytes())
+            except (pickle.UnpicklingError, EOFError, AttributeError):
+                pass
+    spec = fmu_spec(compiled, name, diagram.description, step)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        part = cached.with_suffix(f".{os.getpid()}.part")
+        part.write_bytes(pickle.dumps(spec))
+        os.replace(part, cached)
+    return spec
 
 
 def export_diagram(diagram: Diagram, fmi_version: int, out: Path | str, *,
                    name: str | None = None, step: float = 1e-3,
                    cache_dir: Path | str | None = DEFAULT_CACHE) -> Path:
     """Build ``diagram`` as an FMU file ``out``."""
-    return build_fmu(diagram_spec(diagram, name, step), fmi_version, out, cache_dir=cache_dir)
+    spec = diagram_spec(diagram, name, step, cache_dir=cache_dir)
+    return build_fmu(spec, fmi_version, out, cache_dir=cache_dir)
 
 
 def export_named(name: str, fmi_version: int, out_dir: Path | str = DEFAULT_OUT, *,

@@ -1,0 +1,108 @@
+"""Validate and simulate built FMUs with fmpy, and compare them with the project's simulation.
+
+Agreement is measured for the same step and method: co-simulation (the FMU's RK4 at internal
+step h, communication step h) against :meth:`CompiledDiagram.simulate` with ``method="rk4"``,
+and model exchange (fmpy's fixed-step Euler at step h) against ``method="euler"``. Inputs are
+constants, because co-simulation holds an input over a communication step while the project's
+RK4 reads it at every stage.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cpgblocks.core.compile import CompiledDiagram
+from cpgblocks.core.errors import FmuError
+
+log = logging.getLogger(__name__)
+
+#: Constant input used for the agreement runs (every external input).
+INPUT_VALUE = 0.4
+
+
+@dataclass
+class CheckResult:
+    name: str
+    fmi_version: int
+    problems: list[str] = field(default_factory=list)
+    cs_error: float = float("nan")  # max |FMU - project| over outputs and time, CS vs RK4
+    me_error: float = float("nan")  # ME (fmpy Euler) vs project Euler
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def fmu_outputs(path: Path | str) -> list[str]:
+    import fmpy
+
+    md = fmpy.read_model_description(str(path))
+    return [v.name for v in md.modelVariables if v.causality == "output"]
+
+
+def _project_column(res, name: str) -> np.ndarray:
+    if name.endswith("]") and "[" in name:
+        base, idx = name[:-1].split("[")
+        return np.asarray(res[base])[:, int(idx)]
+    return np.asarray(res[name])
+
+
+def simulate_fmu(path: Path | str, mode: str, t_end: float, h: float,
+                 inputs: dict[str, float] | None = None):
+    """fmpy run: ``mode`` is ``"cs"`` (communication step h) or ``"me"`` (Euler step h)."""
+    import fmpy
+
+    kw = dict(stop_time=t_end, output_interval=h, start_values=dict(inputs or {}),
+              output=fmu_outputs(path), validate=False)
+    if mode == "cs":
+        return fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", **kw)
+    if mode == "me":
+        return fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="Euler",
+                                 step_size=h, record_events=False, **kw)
+    raise FmuError(f"mode {mode!r} is not 'cs' or 'me'")
+
+
+def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: float = 1.0,
+              h: float = 1e-3, input_value: float = INPUT_VALUE) -> float:
+    """Max absolute difference over every output and recorded instant."""
+    inputs = {n: input_value for n in compiled.flat.ext_inputs}
+    fmu_inputs = {s.name: input_value for s in compiled.system.inputs}
+    fres = simulate_fmu(path, mode, t_end, h, fmu_inputs)
+    pres = compiled.simulate(t_end, h, inputs=inputs, method="rk4" if mode == "cs" else "euler")
+    n = min(len(fres), len(pres.time))
+    if n < 2 or not np.allclose(fres["time"][:n], pres.time[:n], atol=1e-9):
+        raise FmuError(f"FMU {path}: time grids differ ({len(fres)} vs {len(pres.time)} rows)")
+    err = 0.0
+    for name in fres.dtype.names[1:]:
+        diff = np.abs(fres[name][:n] - _project_column(pres, name)[:n])
+        err = max(err, float(np.max(diff)))
+    return err
+
+
+def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: float = 1.0,
+              h: float = 1e-3, tol: float = 1e-9) -> CheckResult:
+    """Validate ``path``, simulate it in CS and ME, and (given ``compiled``) compare."""
+    import fmpy
+    import fmpy.validation
+
+    path = Path(path)
+    md = fmpy.read_model_description(str(path))
+    res = CheckResult(md.modelName, int(md.fmiVersion[0]))
+    res.problems += [f"validation: {p}" for p in fmpy.validation.validate_fmu(str(path))]
+    for mode in ("cs", "me"):
+        try:
+            if compiled is None:
+                simulate_fmu(path, mode, t_end, h)
+                continue
+            err = agreement(path, compiled, mode, t_end, h)
+        except Exception as exc:  # fmpy raises plain Exceptions on FMU errors
+            res.problems.append(f"{mode}: {exc}")
+            continue
+        setattr(res, f"{mode}_error", err)
+        if not err <= tol:
+            res.problems.append(f"{mode}: max error {err:.3g} > {tol:g}")
+    return res

@@ -29,9 +29,12 @@ class TrackerConfig:
     clahe: bool = False
     clahe_clip: float = 2.0
     clahe_tile: int = 8
-    # removal of white parts (the robot's own hand): min(B, G, R) >= white_threshold
+    # removal of white parts (the robot's own hand): bright and colourless pixels,
+    # luma Y >= white_threshold and |Cr - 128|, |Cb - 128| <= white_chroma (YCrCb)
     remove_white: bool = True
-    white_threshold: int = 200
+    white_threshold: int = 150
+    white_chroma: int = 16
+    white_threshold_grey: int = 220  # for grey frames (no colour to tell white from skin)
     white_dilate: int = 5  # odd kernel size growing the white mask over its blurred rim; 0 = off
     # Gaussian blur
     blur: bool = True
@@ -71,6 +74,8 @@ class TrackerConfig:
                 )
         _int("clahe_tile", self.clahe_tile, 1, 64)
         _int("white_threshold", self.white_threshold, 1, 255)
+        _int("white_chroma", self.white_chroma, 0, 127)
+        _int("white_threshold_grey", self.white_threshold_grey, 1, 255)
         _int("white_dilate", self.white_dilate, 0, 51, odd=True)
         _int("blur_ksize", self.blur_ksize, 1, 51, odd=True)
         _int("reference_frames", self.reference_frames, 1, 1000)

@@ -196,7 +196,14 @@ class HandTracker:
                 self.timings[stage].append(now - tick)
                 tick = now
 
-        gray = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        ycc = None
+        if img.ndim == 2:
+            gray = img
+        elif cfg.remove_white:  # Y is the grey image; Cr, Cb tell white from skin
+            ycc = cv2.cvtColor(img, cv2.COLOR_BGR2YCrCb)
+            gray = cv2.extractChannel(ycc, 0)
+        else:
+            gray = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         mean = float(cv2.mean(gray)[0])
         lap("convert")
         if mean < cfg.black_level:
@@ -216,10 +223,11 @@ class HandTracker:
             return self._hold(Status.LEARNING)
 
         if cfg.remove_white:
-            if img.ndim == 3:
-                white = cv2.inRange(img, (cfg.white_threshold,) * 3, (255, 255, 255))
+            if ycc is not None:
+                c_lo, c_hi = 128 - cfg.white_chroma, 128 + cfg.white_chroma
+                white = cv2.inRange(ycc, (cfg.white_threshold, c_lo, c_lo), (255, c_hi, c_hi))
             else:
-                white = cv2.inRange(img, cfg.white_threshold, 255)
+                white = cv2.inRange(img, cfg.white_threshold_grey, 255)
             if self._white_kernel is not None:
                 white = cv2.dilate(white, self._white_kernel)
             mask = cv2.subtract(mask, white)

@@ -78,3 +78,23 @@ def test_track_video_matches_camera_samples_layout(suite):
     vis = truth["visible"]
     assert np.max(np.abs(got["F_H"][vis] - ref["F_H"][vis])) < 0.05
     assert np.max(np.abs(got["F_V"][vis] - ref["F_V"][vis])) < 0.05
+
+
+def test_harder_options_noise_asymmetry_dropout(tmp_path):
+    """Position jitter, skewed waveform, random missing frames and stronger flicker/noise."""
+    from cpgblocks.vision.synthetic import SyntheticConfig, write_video
+
+    opts = ScenarioOptions(
+        duration=6.0, t_change=3.0, asymmetry=0.7, noise=0.02, dropout=0.1, amplitude=0.9, seed=4
+    )
+    syn = SyntheticConfig(noise_std=6.0, flicker=0.15, robot_delay_s=0.2, quality=80)
+    video, truth_csv = write_video("movement", opts, tmp_path / "hard.avi", syn)
+    truth = read_truth(truth_csv)
+    log = track_file(video)
+    vis = truth["visible"]
+    assert np.sum(~vis) >= 12  # 6 random drops plus the 1 s gap (they may overlap)
+    assert np.mean(log.detected[vis]) >= 0.98
+    assert not np.any(log.detected[~vis])
+    ok = log.detected & vis
+    err = np.hypot(log.px_x[ok] - truth["px_x"][ok], log.px_y[ok] - truth["px_y"][ok])
+    assert np.sqrt(np.mean(err**2)) <= 2.0

@@ -86,6 +86,11 @@ def test_white_robot_hand_is_removed():
     both = with_hand((100, 80), img=robot)
     res = primed().process(both)
     assert res.status == Status.OK and res.px_x == pytest.approx(100, abs=0.5)
+    # white is "bright and colourless": a dimly lit robot hand is still white, bright skin is not
+    dim = with_hand((200, 180), radius=15, color=(165, 165, 165))
+    assert primed().process(dim).status == Status.NO_HAND
+    bright_skin = with_hand((100, 80), color=(150, 190, 250))
+    assert primed().process(bright_skin).status == Status.OK
     # without white removal the robot hand is the larger blob
     res = primed(TrackerConfig(remove_white=False)).process(
         with_hand((100, 80), radius=10, img=robot)

@@ -158,37 +158,78 @@ class NumericSystem:
         return out
 
     # -- lambdified functions ------------------------------------------------------------------
-    def _lambdify(self, expr):
+    # Two versions of every function: pure-Python ``math`` code (fast on scalars; piecewise
+    # derivatives print as conditionals) and numpy code, the fallback when the math version
+    # raises (0/0 at a guarded singular point, overflow).
+    def _lambdify(self, expr, modules="numpy"):
         args = [self.system.t, self._x, self._u, self._p]
-        return sp.lambdify(args, expr, modules="numpy", cse=True)
+        if modules == "math" and isinstance(expr, sp.MatrixBase):
+            expr = expr.tolist()
+        return sp.lambdify(args, expr, modules=modules, cse=True)
 
     @cached_property
-    def _f(self):
+    def _f_exprs(self) -> sp.Matrix:
         f, _ = self.system.expanded
-        return self._lambdify(sp.Matrix(f) if f else sp.zeros(0, 1))
+        return sp.Matrix(f) if f else sp.zeros(0, 1)
 
     @cached_property
-    def _g(self):
+    def _g_exprs(self) -> sp.Matrix:
         _, sub = self.system.expanded
-        return self._lambdify(sp.Matrix([sub.get(y, y) for y in self._y]))
+        return sp.Matrix([sub.get(y, y) for y in self._y]) if self._y else sp.zeros(0, 1)
+
+    @cached_property
+    def _fn_cache(self) -> dict:
+        return {}
+
+    def _fns_for(self, key: str):
+        if key not in self._fn_cache:
+            e = {"f": self._f_exprs, "g": self._g_exprs}[key] if key in ("f", "g") \
+                else self.symbolic_jacobians[key]
+            fast = self._lambdify(e, "math") if e.shape[0] and e.shape[1] else None
+            self._fn_cache[key] = (fast, self._lambdify(e, "numpy"), e.shape)
+        return self._fn_cache[key]
+
+    def f_batch(self, t, X: np.ndarray, U: np.ndarray, P) -> np.ndarray:
+        """dx/dt for many points at once: ``X`` (n, N), ``U`` (m, N), ``P`` per-param scalars
+        or (N,) arrays; returns (n, N) (numpy code, so singular points give NaN, not errors)."""
+        _, slow, shape = self._fns_for("f")
+        N = np.shape(X)[1]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            out = slow(t, list(X), list(U), list(P))
+        n = shape[0]
+        try:
+            arr = np.asarray(out, dtype=float)
+        except ValueError:  # ragged: constant rows are scalars
+            arr = None
+        if arr is not None and arr.size == n * N:
+            return arr.reshape(n, N)
+        rows = list(out) if not isinstance(out, np.ndarray) or out.dtype == object \
+            else list(out.reshape(n, -1))
+        return np.array([np.broadcast_to(np.asarray(r, float).reshape(-1), (N,)) for r in rows])
+
+    def _call(self, key: str, t, x, u, p) -> np.ndarray:
+        fast, slow, shape = self._fns_for(key)
+        if fast is None:
+            return np.zeros(shape)
+        try:
+            return np.array(fast(float(t), list(map(float, x)), list(map(float, u)),
+                                 list(map(float, p))), dtype=float).reshape(shape)
+        except (ZeroDivisionError, OverflowError, ValueError):
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                return np.asarray(slow(t, x, u, p), dtype=float).reshape(shape)
 
     @cached_property
     def symbolic_jacobians(self) -> dict[str, sp.Matrix]:
         """Exact A, B, C, D (sympy) with respect to every input, for the chosen outputs."""
         return self.system.jacobians(self._u, self._y)
 
-    @cached_property
-    def _jac(self):
-        J = self.symbolic_jacobians
-        return {k: self._lambdify(m) for k, m in J.items()}
-
     def f(self, t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
         """dx/dt."""
-        return np.asarray(self._f(t, x, u, p), dtype=float).reshape(-1)
+        return self._call("f", t, x, u, p).reshape(-1)
 
     def g(self, t: float, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
         """The chosen outputs."""
-        return np.asarray(self._g(t, x, u, p), dtype=float).reshape(-1)
+        return self._call("g", t, x, u, p).reshape(-1)
 
     def jacobian(self, which: str, t: float, x, u, p) -> np.ndarray:
         """Numeric value of the exact Jacobian ``which`` in A, B, C, D.
@@ -196,9 +237,7 @@ class NumericSystem:
         Entries that evaluate to NaN (0/0 at a guarded singular point, e.g. r = 0 in eq. (7))
         are replaced by central finite differences; :attr:`nan_fallbacks` counts them.
         """
-        shape = self.symbolic_jacobians[which].shape
-        with np.errstate(invalid="ignore", divide="ignore"):
-            M = np.asarray(self._jac[which](t, x, u, p), dtype=float).reshape(shape)
+        M = self._call(which, t, x, u, p)
         bad = ~np.isfinite(M)
         if bad.any():
             self.nan_fallbacks += int(bad.sum())

@@ -1,0 +1,138 @@
+"""Hebbian plasticity of the RS cells (Jouaiti & Hénaff 2019, §III-B): eqs. (7), (8), (9).
+
+Each rule is a block with one state (σs, A_f or ε) whose output drives the matching input of an
+:class:`~cpgblocks.blocks.neurons.RSCell`. ``F`` is the forcing the cell actually receives
+(after the input split: −F for the extensor, +F for the flexor). The rules that need the cell's
+constants (τm, τs, σf) carry them as their own parameters; :func:`cpgblocks.controllers.joint_cpg`
+sets them from one value so that they cannot disagree with the cell.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
+from cpgblocks.core.errors import ParameterError
+
+#: Forms of the gate of eq. (9): ``"authors"`` uses tanh(|ξF|) (the authors' code),
+#: ``"printed"`` uses tanh²(ξF) (the PDF). MODEL_NOTES.md point 5.
+EPS_GATES = ("authors", "printed")
+
+
+class FrequencyLearning(SymbolicBlock):
+    """Frequency learning, eq. (7) in its corrected form (MODEL_NOTES.md point 1)::
+
+        dσs/dt = sign · 2 ε F √(τm τs (1 + σs − σf)) · y / √(V² + y²)
+
+    The printed fraction has no division by y; this is the adaptive-frequency rule of Righetti,
+    Buchli & Ijspeert (2006) written for σs, since ω = √((1 + σs − σf)/(τm τs)) gives
+    dσs/dt = 2 ω τm τs dω/dt and dω/dt = +ε F y / r. ``sign`` is +1; −1 is the sign regression
+    the tests guard against (σs then runs away from the input frequency).
+
+    Guards (point 7), each reported by the simulation:
+
+    * ``r_floor``: r = √(V² + y²) is replaced by max(r, r_min) (0/0 at rest);
+    * ``sqrt_floor``: 1 + σs − σf is replaced by max(1 + σs − σf, q_min), so the root stays
+      real and σs can leave the boundary again (at exactly 0 it would be absorbing).
+    """
+
+    params = (
+        Param("tau_m", 0.35, "s", (1e-4, 100.0), "membrane time constant τm (as the cell)"),
+        Param("tau_s", 3.5, "s", (1e-4, 1000.0), "slow time constant τs (as the cell)"),
+        Param("sigma_f", 1.0, "1", (0.0, 100.0), "fast conductance σf (as the cell)"),
+        Param("sign", 1.0, "1", (-1.0, 1.0), "sign of the rule: +1 correct, −1 regression"),
+        Param("r_min", 1e-6, "1", (1e-12, 1.0), "floor of r = √(V² + y²)"),
+        Param("q_min", 1e-3, "1", (1e-12, 10.0), "floor of 1 + σs − σf under the root"),
+    )
+    states = (State("sigma_s", 10.0, "1", "slow conductance σs (f0 ≈ 0.455 Hz at 10)"),)
+    inputs = (
+        Port("F", description="forcing received by the cell (after the split)"),
+        Port("V", description="cell's membrane potential"),
+        Port("y", description="cell's slow variable"),
+        Port("eps", description="input weight ε"),
+    )
+    outputs = (Port("sigma_s", description="learned σs"),)
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        r = sp.sqrt(u.V**2 + u.y**2)
+        q = 1 + x.sigma_s - p.sigma_f
+        d = (p.sign * 2 * u.eps * u.F * sp.sqrt(p.tau_m * p.tau_s * sp.Max(q, p.q_min))
+             * u.y / sp.Max(r, p.r_min))
+        return Equations(
+            der={"sigma_s": d},
+            out={"sigma_s": x.sigma_s},
+            guards={"r_floor": r < p.r_min, "sqrt_floor": q < p.q_min},
+        )
+
+
+class AmplitudeLearning(SymbolicBlock):
+    """Amplitude learning, eq. (8) as printed::
+
+        dA_f/dt = −μ ((ν σf V / A_f)² − F²)
+
+    ν is not given in the paper; the authors' code uses ν = 20 (MODEL_NOTES.md point 5). With
+    μ = 5·10⁻⁶ the rule moves A_f by a few % at most in a 30 s interaction (point 10).
+
+    Guard ``A_f_floor`` (point 7): the division uses max(A_f, A_min), and the decrease is
+    limited to ``(A_f − A_min)/tau_floor``: A_f then approaches A_min no faster than a
+    first-order lag of ``tau_floor`` (50 ms, stable for RK4 at dt = 10 ms) and never crosses
+    it, however large (ν σf V / A_f)² gets. The guard counts the steps where the limit acts.
+    The cell floors A_f again (its own ``A_f_floor`` guard).
+    """
+
+    params = (
+        Param("mu", 5e-6, "1/s", (0.0, 10.0), "learning step μ"),
+        Param("nu", 20.0, "1", (0.0, 1e6), "scaling factor ν (authors' code: 20)"),
+        Param("sigma_f", 1.0, "1", (0.0, 100.0), "fast conductance σf (as the cell)"),
+        Param("A_min", 1e-6, "1", (1e-12, 1.0), "floor of A_f"),
+        Param("tau_floor", 0.05, "s", (1e-4, 100.0), "time constant of the approach to A_min"),
+    )
+    states = (State("A_f", 1.0, "1", "amplitude parameter A_f"),)
+    inputs = (
+        Port("V", description="cell's membrane potential"),
+        Port("F", description="forcing received by the cell"),
+    )
+    outputs = (Port("A_f", description="learned A_f"),)
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        A = sp.Max(x.A_f, p.A_min)
+        raw = -p.mu * ((p.nu * p.sigma_f * u.V / A) ** 2 - u.F**2)
+        limit = -(x.A_f - p.A_min) / p.tau_floor
+        return Equations(der={"A_f": sp.Max(raw, limit)}, out={"A_f": x.A_f},
+                         guards={"A_f_floor": raw < limit})
+
+
+class InputWeightLearning(SymbolicBlock):
+    """Input-weight learning, eq. (9)::
+
+        dε/dt = λ · g(ξF) · (1 − (ε F)²)
+
+    with the gate g = tanh(|ξF|) (``gate="authors"``, default, the authors' code) or
+    g = tanh²(ξF) (``gate="printed"``, the PDF). ξ is not given in the paper; the authors' code
+    uses ξ = 100, so g ≈ 1 as soon as |F| > 0.03 and ε then grows at the rate λ until
+    (εF)² averages 1: ε normalises the input (MODEL_NOTES.md point 5).
+    """
+
+    params = (
+        Param("lam", 0.02, "1/s", (0.0, 100.0), "learning step λ"),
+        Param("xi", 100.0, "1", (0.0, 1e6), "scaling factor ξ (authors' code: 100)"),
+    )
+    states = (State("eps", 0.02, "1", "input weight ε"),)
+    inputs = (Port("F", description="forcing received by the cell"),)
+    outputs = (Port("eps", description="learned ε"),)
+
+    def __init__(self, gate: str = "authors"):
+        if gate not in EPS_GATES:
+            raise ParameterError(
+                f"InputWeightLearning: gate {gate!r} is not one of {', '.join(EPS_GATES)}"
+            )
+        self.gate = gate
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        z = p.xi * u.F
+        # |z| as max(z, −z): sympy's Abs of a Min/Max expression can turn into a conjugate.
+        g = sp.tanh(sp.Max(z, -z)) if self.gate == "authors" else sp.tanh(z) ** 2
+        return Equations(der={"eps": p.lam * g * (1 - (x.eps * u.F) ** 2)}, out={"eps": x.eps})

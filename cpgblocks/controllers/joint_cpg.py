@@ -1,0 +1,131 @@
+"""One plastic CPG for one joint (Jouaiti & Hénaff 2019, Fig. 1) as a subsystem Diagram.
+
+Blocks inside (every signal stays observable as ``<name>.<block>.<port>``)::
+
+    F ─┬─▶ neg (−1) ─▶ E  (RSCell, eqs. 1–2) ─▶ pf_E (3) ─▶ mn_E (5) ─┐
+       │               ▲ fl_E (7) al_E (8) wl_E (9)          ▲           ├─▶ out (10) ─▶ offset
+       ├─────────────▶ Fl (RSCell)       ─▶ pf_F (3) ─▶ mn_F (5) ─┘   ▲
+       │               ▲ fl_F (7) al_F (8) wl_F (9)          ▲         │
+       └─▶ rng (WindowRange, 1 s) ─────────────────────────┼─────────┘ range
+pos_mes ─▶ sn (SN, eq. 4; pos in rad, eq. 4 in degrees) ───┘
+
+Input split (MODEL_NOTES.md point 2): the extensor E receives −F and the flexor Fl receives +F,
+each plasticity rule sees the forcing of its own cell. The cells inhibit each other (the y of
+each goes to the other's ``y_other``).
+
+Exposed inputs: ``F`` (normalised input in [−1, 1]) and ``pos_mes`` (measured joint position, rad).
+Exposed outputs: ``offset`` (rad, eq. 10 or 6), ``sigma_s`` (the flexor's σs), ``range``.
+"""
+
+from __future__ import annotations
+
+from cpgblocks.blocks.basic import Gain
+from cpgblocks.blocks.conditioning import WindowRange
+from cpgblocks.blocks.neurons import Motoneuron, PatternFormation, RSCell, SensoryNeuron
+from cpgblocks.blocks.output import MotorOutput
+from cpgblocks.blocks.plasticity import AmplitudeLearning, FrequencyLearning, InputWeightLearning
+from cpgblocks.core.diagram import Diagram
+
+#: Model defaults: the paper's parameters (§IV-A), the authors' ν, ξ and starting values
+#: (MODEL_NOTES.md points 5 and 11), and this project's choices (docs/model.md).
+DEFAULTS = {
+    "tau_m": 0.35,
+    "tau_s": 3.5,
+    "W": 0.005,
+    "sigma_f": 1.0,
+    "lam": 0.02,
+    "mu": 5e-6,
+    "nu": 20.0,
+    "xi": 100.0,
+    "alpha_s": -0.061342,
+    "alpha_m": 3.0,
+    "sigma_s0": 10.0,
+    "A_f0": 1.0,
+    "eps0": 1.0,
+    "V0": 0.0,
+    "y0": -0.216,
+}
+
+
+def joint_cpg(
+    name: str = "cpg",
+    *,
+    inhibition: str = "authors",
+    output_sign: str = "authors",
+    eps_gate: str = "authors",
+    weighted: bool | str = True,
+    window: float = 1.0,
+    period: float = 0.02,
+    frequency_sign: float = 1.0,
+    **values: float,
+) -> Diagram:
+    """Build the plastic CPG of one joint; keyword ``values`` override :data:`DEFAULTS`.
+
+    ``inhibition`` picks the form of eq. (1) (``"authors"``: sigmoid of the partner's y),
+    ``output_sign`` the sign of eq. (6) (``"authors"``: MN_E − MN_F, in phase with the input),
+    ``eps_gate`` the gate of eq. (9) (``"authors"``: tanh(|ξF|)), ``weighted`` eq. (10) rather
+    than (6) (``"external"``: eq. (10) with the range taken from an exposed input ``range``
+    instead of the internal WindowRange of F), ``window``/``period`` the WindowRange of
+    eq. (10), ``frequency_sign`` the sign of eq. (7) (+1; −1 only to show that the wrong sign
+    does not converge).
+    """
+    unknown = set(values) - set(DEFAULTS)
+    if unknown:
+        from cpgblocks.core.errors import ParameterError
+
+        raise ParameterError(
+            f"joint_cpg({name!r}): unknown value(s) {', '.join(sorted(unknown))} "
+            f"(known: {', '.join(DEFAULTS)})"
+        )
+    v = {**DEFAULTS, **values}
+    d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
+    cell = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "W": v["W"], "sigma_f": v["sigma_f"]}
+    start = {"V": v["V0"], "y": v["y0"]}
+    d.add("neg", Gain(), k=-1.0)
+    d.add("E", RSCell(inhibition), start=start, **cell)
+    d.add("Fl", RSCell(inhibition), start=start, **cell)
+    d.connect("E.y", "Fl.y_other")
+    d.connect("Fl.y", "E.y_other")
+    for c in ("E", "F"):
+        d.add(f"fl_{c}", FrequencyLearning(), start={"sigma_s": v["sigma_s0"]},
+              tau_m=v["tau_m"], tau_s=v["tau_s"], sigma_f=v["sigma_f"], sign=frequency_sign)
+        d.add(f"al_{c}", AmplitudeLearning(), start={"A_f": v["A_f0"]},
+              mu=v["mu"], nu=v["nu"], sigma_f=v["sigma_f"])
+        d.add(f"wl_{c}", InputWeightLearning(eps_gate), start={"eps": v["eps0"]},
+              lam=v["lam"], xi=v["xi"])
+        d.add(f"pf_{c}", PatternFormation())
+        d.add(f"mn_{c}", Motoneuron(), alpha_m=v["alpha_m"])
+    d.add("sn", SensoryNeuron(), alpha_s=v["alpha_s"])
+    if weighted not in (True, False, "external"):
+        from cpgblocks.core.errors import ParameterError
+
+        raise ParameterError(
+            f"joint_cpg({name!r}): weighted={weighted!r} must be True, False or 'external'"
+        )
+    internal = weighted is True
+    if internal:
+        d.add("rng", WindowRange(window=window, period=period))
+    d.add("out", MotorOutput(weighted=bool(weighted), sign=output_sign))
+
+    d.expose_input("F", "neg.u", "Fl.F", "fl_F.F", "al_F.F", "wl_F.F",
+                   *(("rng.u",) if internal else ()), description="normalised input")
+    d.connect("neg.y", "E.F", "fl_E.F", "al_E.F", "wl_E.F")
+    d.expose_input("pos_mes", "sn.pos", unit="rad", description="measured joint position")
+    for c, cellname in (("E", "E"), ("F", "Fl")):
+        d.connect(f"{cellname}.V", f"fl_{c}.V", f"al_{c}.V", f"pf_{c}.V")
+        d.connect(f"{cellname}.y", f"fl_{c}.y")
+        d.connect(f"wl_{c}.eps", f"{cellname}.eps", f"fl_{c}.eps")
+        d.connect(f"fl_{c}.sigma_s", f"{cellname}.sigma_s")
+        d.connect(f"al_{c}.A_f", f"{cellname}.A_f")
+        d.connect(f"pf_{c}.PF", f"mn_{c}.PF")
+        d.connect(f"mn_{c}.MN", f"out.MN_{c}")
+    d.connect("sn.SN", "mn_E.SN", "mn_F.SN")
+    if internal:
+        d.connect("rng.range", "out.range")
+        d.expose_output("range", "rng.range")
+    elif weighted == "external":
+        d.expose_input("range", "out.range", description="weight of eq. (10)")
+    d.expose_output("offset", "out.out")
+    d.expose_output("sigma_s", "fl_F.sigma_s")
+    return d
+JointCPG = joint_cpg

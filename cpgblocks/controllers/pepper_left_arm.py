@@ -1,0 +1,198 @@
+"""The Fig. 2 controller of Pepper's left arm (Jouaiti & Hénaff 2019, §III-C).
+
+::
+
+    F_H ─▶ cam_H (hold 0.1 s) ─▶ lp_H (5 Hz) ─▶ norm_H ─▶ cpg1 ─▶ cmd1 ─▶ LShoulderRoll  ─┐
+    F_V ─▶ cam_V (hold 0.1 s) ─▶ lp_V (5 Hz) ─▶ norm_V ─▶ cpg2 ─▶ cmd2 ─▶ LShoulderPitch ─┤
+                                     cpg2.offset ─▶ norm_3 ─▶ cpg3 ─▶ cmd3 ─▶ LElbowYaw  ─┤
+    each cpg's SN reads its joint's measured position  ◀──────────────────────────────────┘
+
+* ``F_H``/``F_V``: the hand position from the camera (or a scenario), normalised to [−1, 1]
+  (``norm_H``/``norm_V`` are :class:`InputNormalizer` in fixed mode; set their ``lo``/``hi`` to
+  feed pixels). The diagram samples them at the camera period and holds the sample
+  (MODEL_NOTES.md point 9), then low-passes at 5 Hz (2nd-order Butterworth).
+* CPG outputs are angular position offsets (rad) around the rest posture
+  :data:`REST_POSTURE` (from :mod:`cpgblocks.robot.joints`); ``cmd<i>`` adds the rest angle and
+  clips to the joint limits (URDF).
+* **CPG3's input is re-normalised** (``renormalize_cpg3="window"``, default). CPG2's offset is
+  only ~0.3 rad in amplitude and ε (eq. 9) grows at λ = 0.02/s only, so fed as is it forces
+  CPG3 ~3× more weakly and CPG3 does not learn the fast frequency within the 15 s half.
+  ``norm_3`` (:class:`InputNormalizer`, window mode) maps CPG2's offset onto [−1, 1] with its
+  max and min over the last ``cpg3_window`` = 2.5 s (``rng_3``; longer than one period of the
+  slowest motion, 2.2 s at 0.45 Hz, else the map turns a sine into a square wave). The weight of
+  eq. (10) of CPG3 is then the range of F_V (CPG2's ``range``): CPG3 belongs to the vertical
+  direction, so its amplitude still follows the human's vertical amplitude and drops out when
+  there is no vertical motion. ``renormalize_cpg3=True`` uses a fixed gain instead (offsets of
+  ±``CPG3_INPUT_SPAN`` rad onto ±1), ``False`` feeds CPG2's offset unchanged (eq. 10 then
+  weights CPG3 by the range of that offset).
+* The joint servo: ``servo_factory(joint)`` gives a block ``cmd`` → ``pos`` (rad). The default,
+  :func:`identified_servo_for`, follows the robot's identified model
+  (:func:`cpgblocks.robot.servo.servo_for`, reduced to first order where the fit says so);
+  :func:`cpgblocks.blocks.servo_simple.simple_servo_for` is the dependency-free fallback.
+  Pass ``arm=`` a sampled unit with ports ``cmd_<joint>``/``pos_<joint>`` (PyBullet, NAOqi;
+  :func:`cpgblocks.robot.backend.make_backend`) to close the loop through it instead.
+
+Exposed inputs ``F_H``, ``F_V``; outputs ``cmd_<joint>``, ``pos_<joint>``, ``offset_<joint>``,
+``input_<joint>`` (the CPG input) and ``sigma_s_<joint>`` for the three joints.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from cpgblocks.blocks.conditioning import InputNormalizer, LowPass, SampleHold, WindowRange
+from cpgblocks.blocks.output import JointCommand
+from cpgblocks.blocks.servo_simple import URDF_LIMITS, simple_servo_for
+from cpgblocks.controllers.joint_cpg import joint_cpg
+from cpgblocks.core.declaration import Block
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import ParameterError
+
+try:  # the robot engineer's joint table; the fallback is the same numbers (MODEL_NOTES.md)
+    from cpgblocks.robot.joints import REST_POSTURE
+except ImportError:  # pragma: no cover - the robot package is part of the project
+    REST_POSTURE = {"LShoulderRoll": 0.6, "LShoulderPitch": 1.0, "LElbowYaw": -0.7,
+                    "LElbowRoll": -0.6}
+
+#: Joints driven by CPG1, CPG2, CPG3 (Fig. 2) and the input channel of each.
+JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
+SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
+#: Offset budget (rad) mapped onto [−1, 1] when CPG3's input is re-normalised.
+CPG3_INPUT_SPAN = 0.5
+#: Smallest CPG2 span (rad) the window normaliser divides by (below it CPG2 counts as still).
+CPG3_SPAN_MIN = 0.05
+
+
+def identified_servo_for(joint: str) -> Block:
+    """The robot's identified servo model of ``joint``, in a form that suits a 10 ms step.
+
+    The identification (``models/pepper_servo_fit.json``, :mod:`cpgblocks.robot.identify`)
+    picks a model order per joint. Where it picked order 1 (the velocity loop at its 1 ms bound),
+    this returns the first-order, rate-limited :class:`~cpgblocks.blocks.servo_simple.SimpleServo`
+    with the identified τ: the 1 ms mode of :class:`~cpgblocks.robot.servo.PepperJointServo`
+    would make RK4 diverge at dt = 10 ms (|λ·dt| = 10 > 2.79), and it changes the joint position
+    by less than 1 ms of lag. Otherwise (order 2, or no fit) it is
+    :func:`cpgblocks.robot.servo.servo_for`.
+    """
+    try:
+        from cpgblocks.robot.servo import load_fit, servo_for
+    except ImportError:  # pragma: no cover - the robot package is part of the project
+        return simple_servo_for(joint)
+    fit = load_fit() or {}
+    model = fit.get("joints", {}).get(joint, {}).get("model")
+    if model is not None and int(model.get("order", 2)) == 1:
+        return simple_servo_for(joint, tau=float(model["tau"]))
+    return servo_for(joint)
+
+
+def default_servo_factory() -> Callable[[str], Block]:
+    """The default joint servo: :func:`identified_servo_for`."""
+    return identified_servo_for
+
+
+def pepper_left_arm(
+    servo_factory: Callable[[str], Block] | str | None = None,
+    *,
+    arm: Block | None = None,
+    camera_period: float | None = 0.1,
+    lowpass: bool = True,
+    renormalize_cpg3: bool | str = "window",
+    cpg3_window: float = 2.5,
+    period: float = 0.02,
+    cpg_options: dict | None = None,
+    joint_values: dict[str, dict] | None = None,
+) -> Diagram:
+    """Build the Fig. 2 controller closed through the joint servos (or ``arm``).
+
+    ``servo_factory``: callable ``joint -> block`` (ports ``cmd``, ``pos``), ``"simple"``
+    (:func:`simple_servo_for`, τ = 50 ms) or ``"robot"``
+    (:func:`cpgblocks.robot.servo.servo_for` as is: its 1 ms velocity loop needs dt ≤ 2 ms);
+    default :func:`identified_servo_for`. ``camera_period``: the hold of the inputs (None: no
+    hold). ``lowpass``: the 5 Hz filter. ``period``: sample period of the 1 s
+    windows of eq. (10) (20 ms, ALMotion's cycle: 50 samples per window). ``cpg_options`` go
+    to every :func:`joint_cpg` (e.g. ``output_sign``), ``joint_values[joint]`` to one of them
+    (e.g. ``{"sigma_s0": 12}``). ``cpg3_window``: the window of CPG3's re-normalisation.
+    """
+    if servo_factory == "simple":
+        servo_factory = simple_servo_for
+    elif servo_factory == "robot":
+        from cpgblocks.robot.servo import servo_for as servo_factory
+    elif servo_factory is None:
+        servo_factory = default_servo_factory()
+    elif not callable(servo_factory):
+        raise ParameterError(
+            f"pepper_left_arm: servo_factory {servo_factory!r} must be a callable, "
+            "'simple' or 'robot'"
+        )
+    joint_values = joint_values or {}
+    unknown = set(joint_values) - set(JOINTS)
+    if unknown:
+        raise ParameterError(
+            f"pepper_left_arm: joint_values for unknown joint(s) {sorted(unknown)} "
+            f"(driven: {', '.join(JOINTS)})"
+        )
+    d = Diagram("pepper_left_arm", "Fig. 2 controller of Pepper's left arm")
+    d.expose_input("F_H", *_conditioning(d, "H", camera_period, lowpass),
+                   description="horizontal hand position, normalised")
+    d.expose_input("F_V", *_conditioning(d, "V", camera_period, lowpass),
+                   description="vertical hand position, normalised")
+    if arm is not None:
+        d.add("arm", arm)
+    for i, joint in enumerate(JOINTS, start=1):
+        cpg = f"cpg{i}"
+        opts = dict(cpg_options or {})
+        if i == 3 and renormalize_cpg3 == "window" and opts.get("weighted", True) is True:
+            opts["weighted"] = "external"
+        d.add(cpg, joint_cpg(cpg, period=period, **opts, **joint_values.get(joint, {})))
+        lo, hi, _ = URDF_LIMITS[joint]
+        d.add(f"cmd{i}", JointCommand(), rest=REST_POSTURE[joint], lower=lo, upper=hi)
+        d.connect(f"{cpg}.offset", f"cmd{i}.offset")
+        if arm is not None:
+            d.connect(f"cmd{i}.cmd", f"arm.cmd_{joint}")
+            pos = f"arm.pos_{joint}"
+        else:
+            d.add(f"servo{i}", servo_factory(joint))
+            d.connect(f"cmd{i}.cmd", f"servo{i}.cmd")
+            pos = f"servo{i}.pos"
+        d.connect(pos, f"{cpg}.pos_mes")
+        d.expose_output(f"cmd_{joint}", f"cmd{i}.cmd")
+        d.expose_output(f"pos_{joint}", pos)
+        d.expose_output(f"offset_{joint}", f"{cpg}.offset")
+        d.expose_output(f"sigma_s_{joint}", f"{cpg}.sigma_s")
+    d.connect("norm_H.y", "cpg1.F")
+    d.connect("norm_V.y", "cpg2.F")
+    if renormalize_cpg3 == "window":
+        d.add("rng_3", WindowRange(window=cpg3_window, period=period))
+        d.add("norm_3", InputNormalizer("window"), span_min=CPG3_SPAN_MIN)
+        d.connect("cpg2.offset", "rng_3.u", "norm_3.u")
+        d.connect("rng_3.max", "norm_3.max")
+        d.connect("rng_3.min", "norm_3.min")
+        d.connect("norm_3.y", "cpg3.F")
+        d.connect("cpg2.range", "cpg3.range")
+        d.expose_output("input_LElbowYaw", "norm_3.y")
+    elif renormalize_cpg3:
+        d.add("norm_3", InputNormalizer("fixed"), lo=-CPG3_INPUT_SPAN, hi=CPG3_INPUT_SPAN)
+        d.connect("cpg2.offset", "norm_3.u")
+        d.connect("norm_3.y", "cpg3.F")
+        d.expose_output("input_LElbowYaw", "norm_3.y")
+    else:
+        d.connect("cpg2.offset", "cpg3.F")
+        d.expose_output("input_LElbowYaw", "cpg2.offset")
+    d.expose_output("input_LShoulderRoll", "norm_H.y")
+    d.expose_output("input_LShoulderPitch", "norm_V.y")
+    return d
+
+
+def _conditioning(d: Diagram, ch: str, camera_period: float | None, lowpass: bool) -> list[str]:
+    """Add hold → low-pass → normaliser for channel ``ch``; return the entry port(s)."""
+    d.add(f"norm_{ch}", InputNormalizer("fixed"))
+    entry = f"norm_{ch}.u"
+    if lowpass:
+        d.add(f"lp_{ch}", LowPass(order=2))
+        d.connect(f"lp_{ch}.y", entry)
+        entry = f"lp_{ch}.u"
+    if camera_period is not None:
+        d.add(f"cam_{ch}", SampleHold(camera_period))
+        d.connect(f"cam_{ch}.y", entry)
+        entry = f"cam_{ch}.u"
+    return [entry]

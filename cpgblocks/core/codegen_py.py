@@ -244,17 +244,41 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
         src.append(f"    G[{i}] += (k1 - k0) * int({cnt}({printer.doprint(ge)}))")
     src.append(f"    return [{', '.join(f'X{i}' for i in range(n))}]")
 
-    # evaluate(): every signal at one instant.
-    ev = ["def evaluate(X, P, EV, H, t):"]
-    ev += unpack(xs, "X", "    ")
-    ev += unpack(ps, "P", "    ")
-    ev += unpack(es, "EV", "    ")
-    ev += unpack(hs, "H", "    ")
-    ev += ["    " + ln for ln in _lines([(s.symbol.name, expanded[s.symbol])
-                                         for s in system.signals], printer, "e")]
-    ev.append(f"    return [{', '.join(sig)}]")
-
-    code = "\n".join(src) + "\n\n" + "\n".join(ev) + "\n"
+    code = "\n".join(src) + "\n"
     ns = _namespace(flavour)
     exec(compile(code, f"<cpgblocks-{method}-{flavour}>", "exec"), ns)  # noqa: S102
-    return {"advance": ns["advance"], "evaluate": ns["evaluate"], "source": code}
+    return {"advance": ns["advance"], "evaluate": _LazyEvaluate(system, flavour),
+            "source": code}
+
+
+class _LazyEvaluate:
+    """``evaluate(X, P, EV, H, t)``: every signal at one instant, generated on first use
+    (only diagrams with sampled blocks need it)."""
+
+    def __init__(self, system: FusedSystem, flavour: str):
+        self.system, self.flavour, self.fn = system, flavour, None
+
+    def __call__(self, *args):
+        if self.fn is None:
+            self.fn = _generate_evaluate(self.system, self.flavour)
+        return self.fn(*args)
+
+
+def _generate_evaluate(system: FusedSystem, flavour: str):
+    printer = _ScalarPrinter() if flavour == "scalar" else _VectorPrinter()
+    _, expanded = system.expanded
+
+    def unpack(names, src):
+        return [f"    {', '.join(names)}, = {src}"] if names else []
+
+    ev = ["def evaluate(X, P, EV, H, t):"]
+    ev += unpack([s.symbol.name for s in system.states], "X")
+    ev += unpack([p.symbol.name for p in system.params], "P")
+    ev += unpack([s.symbol.name for s in system.inputs], "EV")
+    ev += unpack([s.symbol.name for s in system.held], "H")
+    ev += ["    " + ln for ln in _lines([(s.symbol.name, expanded[s.symbol])
+                                         for s in system.signals], printer, "e")]
+    ev.append(f"    return [{', '.join(s.symbol.name for s in system.signals)}]")
+    ns = _namespace(flavour)
+    exec(compile("\n".join(ev) + "\n", f"<cpgblocks-evaluate-{flavour}>", "exec"), ns)  # noqa: S102
+    return ns["evaluate"]

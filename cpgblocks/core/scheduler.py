@@ -185,7 +185,8 @@ def simulate(
     for name in inputs:
         if name not in compiled.flat.ext_inputs:
             raise SimulationError(_unknown("external input", name, compiled.flat.ext_inputs))
-    t_half = np.arange(2 * n_steps + 1) * (0.5 * dt)
+    # Two extra half steps past t_end let the last sample come from the generated loop.
+    t_half = np.arange(2 * n_steps + 3) * (0.5 * dt)
     E: list[np.ndarray] = []
     for name, port in compiled.flat.ext_inputs.items():
         E.extend(_input_grid(name, port.size, inputs.get(name), t_half, B))
@@ -213,7 +214,7 @@ def simulate(
     if flavour == "scalar":  # Python floats are much faster than numpy scalars here
         E = [e.tolist() for e in E]
     code = compiled_code(compiled, method, flavour, rec_syms)
-    advance, evaluate = code["advance"], code["evaluate"]
+    advance, evaluate = code["advance"], code["evaluate"]  # evaluate: lazy
 
     # Sampled blocks.
     held_index = {s.symbol: i for i, s in enumerate(sysm.held)}
@@ -292,23 +293,12 @@ def simulate(
             k = nxt
             _check_finite(X, sysm, k * dt, REC, rec_names, G, compiled, flavour)
         update_hits(n_steps)
-        if n_steps % record_every == 0:
-            ev = [e[2 * n_steps] for e in E]
-            sig = evaluate(X, P, ev, H, n_steps * dt)
-            REC.append(_row(n_steps * dt, X, sig, ev, H, rec_syms, sysm))
+        if n_steps % record_every == 0:  # record t_end: one step whose state is discarded
+            advance(X, P, E, H, n_steps, n_steps + 1, dt, REC, [0] * len(G), record_every)
     finally:
         if bar is not None:
             bar.close()
     return _result(REC, rec_names, G, compiled, flavour, dt, method, B)
-
-
-def _row(t, X, sig, ev, H, rec_syms, sysm):
-    by_name = {"t": t}
-    by_name.update({s.symbol.name: X[i] for i, s in enumerate(sysm.states)})
-    by_name.update({s.symbol.name: sig[i] for i, s in enumerate(sysm.signals)})
-    by_name.update({s.symbol.name: ev[i] for i, s in enumerate(sysm.inputs)})
-    by_name.update({s.symbol.name: H[i] for i, s in enumerate(sysm.held)})
-    return tuple([t] + [by_name[n] for n in rec_syms])
 
 
 def _store_held(s, outputs: dict, H, held_index, flavour):

@@ -23,8 +23,16 @@ COMMAND_MODULES = (
     "cpgblocks.analysis.cli",
     "cpgblocks.vision.cli",
     "cpgblocks.robot.cli",
+    "cpgblocks.cosim.cli",
     "cpgblocks.sweep_cli",
 )
+
+
+def _available(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # the parent package is not there
+        return False
 
 
 class UsageError(CpgBlocksError):
@@ -42,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        if importlib.util.find_spec(name) is None:
+        if not _available(name):
             continue
         importlib.import_module(name).register(sub)
     return parser

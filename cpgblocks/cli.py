@@ -48,6 +48,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    parser.add_argument(
+        "--config", dest="global_config", metavar="TOML",
+        help="read option defaults from a TOML file: one table per command, e.g. "
+        "[experiment] dt = 0.01 (keys are the long option names, '-' or '_')",
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         if not _available(name):
@@ -62,8 +67,13 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in argv
     try:
         args = parser.parse_args(argv)
+        if args.global_config:
+            args = _apply_config(parser, argv, args)
     except SystemExit as exc:  # argparse already printed the one-line usage error
         return int(exc.code or 0)
+    except UsageError as exc:
+        print(f"cpgblocks: error: {exc}", file=sys.stderr)
+        return 2
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
@@ -83,6 +93,57 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"cpgblocks: error: {exc}", file=sys.stderr)
         return 1
+
+
+def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[name]
+    raise UsageError(f"unknown command {name!r}")  # pragma: no cover
+
+
+def _apply_config(parser, argv, args):
+    """Re-parse with defaults from the TOML file's table for the chosen command."""
+    import tomllib
+    from pathlib import Path
+
+    path = Path(args.global_config)
+    if not path.is_file():
+        raise UsageError(f"config file {path} not found; pass an existing TOML file to --config")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"config file {path} is not valid TOML: {exc}") from None
+    if not args.command:
+        return args
+    unknown_tables = sorted(set(data) - set(_subparsers(parser)))
+    if unknown_tables:
+        raise UsageError(
+            f"config file {path}: unknown table(s) {unknown_tables}; "
+            f"tables are command names: {', '.join(_subparsers(parser))}"
+        )
+    table = data.get(args.command, {})
+    sub = _subparser(parser, args.command)
+    dests = {a.dest: a for a in sub._actions if a.dest not in ("help",)}
+    defaults = {}
+    for key, value in table.items():
+        dest = key.replace("-", "_")
+        if dest not in dests or not dests[dest].option_strings:
+            allowed = ", ".join(sorted(d for d, a in dests.items() if a.option_strings))
+            raise UsageError(
+                f"config file {path}: [{args.command}] has unknown key {key!r}; "
+                f"allowed keys: {allowed}"
+            )
+        defaults[dest] = value
+    sub.set_defaults(**defaults)
+    return parser.parse_args(argv)
+
+
+def _subparsers(parser) -> list[str]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return list(action.choices)
+    return []
 
 
 if __name__ == "__main__":

@@ -27,9 +27,10 @@ class _Binary(sp.Function):
         a, b = (printer._print(x) for x in self.args)
         return f"{self._c}({a}, {b})"
 
-    def _latex(self, printer):
+    def _latex(self, printer, exp=None):
         a, b = (printer._print(x) for x in self.args)
-        return rf"\{self._tex}\left({a}, {b}\right)"
+        out = rf"\{self._tex}\left({a}, {b}\right)"
+        return out if exp is None else rf"{out}^{{{exp}}}"
 
     def _eval_evalf(self, prec):
         a, b = (x.evalf(prec) for x in self.args)

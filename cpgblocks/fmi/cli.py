@@ -1,0 +1,98 @@
+"""``cpgblocks fmu build`` and ``cpgblocks fmu check``."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+from cpgblocks.fmi.export import DEFAULT_OUT
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("fmu", help="build and check FMI 2.0 / 3.0 FMUs")
+    sub = p.add_subparsers(dest="fmu_command", metavar="ACTION")
+    b = sub.add_parser("build", help="write DIR/fmi2/NAME.fmu and DIR/fmi3/NAME.fmu")
+    b.add_argument("names", nargs="*", metavar="NAME",
+                   help="blocks or composites to export (default: all; see 'fmu list')")
+    b.add_argument("--fmi", choices=("2", "3"), help="only this FMI version (default: both)")
+    b.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
+    b.add_argument("--step", type=float, default=1e-3,
+                   help="co-simulation internal step (s), also the FMU's default")
+    b.set_defaults(func=_build)
+    c = sub.add_parser("check", help="validate and simulate every FMU in DIR (CS and ME), "
+                                     "comparing with the project's own simulation")
+    c.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder written by fmu build")
+    c.add_argument("--t-end", type=float, default=1.0, help="simulated time (s)")
+    c.add_argument("--tol", type=float, default=1e-9, help="allowed max abs error")
+    c.set_defaults(func=_check)
+    ls = sub.add_parser("list", help="list the exportable blocks and composites")
+    ls.set_defaults(func=_list)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _names(args) -> list[str]:
+    from cpgblocks.cli import UsageError
+    from cpgblocks.fmi.catalog import catalog
+
+    cat = catalog()
+    unknown = [n for n in args.names if n not in cat]
+    if unknown:
+        raise UsageError(f"unknown FMU name(s) {', '.join(unknown)}; known: {', '.join(cat)}")
+    return list(args.names) or list(cat)
+
+
+def _build(args) -> int:
+    from cpgblocks.cli import UsageError
+    from cpgblocks.fmi.build import build_fmu
+    from cpgblocks.fmi.catalog import entry
+    from cpgblocks.fmi.export import diagram_spec
+
+    if not args.step > 0:
+        raise UsageError(f"--step {args.step} must be > 0")
+    versions = [int(args.fmi)] if args.fmi else [2, 3]
+    for name in _names(args):
+        spec = diagram_spec(entry(name).make(), name, args.step)
+        for v in versions:
+            path = build_fmu(spec, v, Path(args.out) / f"fmi{v}" / f"{name}.fmu")
+            print(path)
+    return 0
+
+
+def _check(args) -> int:
+    from cpgblocks.fmi.catalog import catalog
+    from cpgblocks.fmi.check import check_fmu
+
+    cat = catalog()
+    paths = sorted(Path(args.out).glob("fmi[23]/*.fmu"))
+    if not paths:
+        print(f"no FMUs under {args.out}; run 'cpgblocks fmu build --out {args.out}' first",
+              file=sys.stderr)
+        return 1
+    compiled = {}
+    rows, failed = [], 0
+    for path in paths:
+        name = path.stem
+        if name in cat and name not in compiled:
+            compiled[name] = cat[name].make().compile(dt=1e-3)
+        res = check_fmu(path, compiled.get(name), t_end=args.t_end, tol=args.tol)
+        failed += not res.ok
+        rows.append((name, f"FMI {res.fmi_version}", "ok" if res.ok else "FAIL",
+                     f"{res.cs_error:.2e}", f"{res.me_error:.2e}",
+                     "; ".join(res.problems)[:120]))
+    head = ("FMU", "version", "status", "CS err", "ME err", "problems")
+    widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]
+    for r in [head, *rows]:
+        print("  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
+    print(f"{len(rows) - failed}/{len(rows)} FMUs passed")
+    return 1 if failed else 0
+
+
+def _list(args) -> int:
+    from cpgblocks.fmi.catalog import catalog
+
+    for name, e in catalog().items():
+        print(f"{name:22s} {e.kind:9s} {e.description}")
+    return 0

@@ -5,7 +5,8 @@
 
 * ``realtime``: simulated seconds of arm physics per wall second for :class:`PyBulletArm`
   (3 driven joints, 20 ms command period, 2 ms physics step, safety layer on), the median of 3
-  runs of ``--seconds`` simulated seconds of 1 Hz sine commands. Target ≥ 50.
+  runs of ``--seconds`` simulated seconds of 1 Hz sine commands, on the wall clock and on the
+  process CPU clock (the latter is robust to other jobs sharing the cores). Target ≥ 50.
 * ``watchdog``: ``--stalls`` controller stalls against the loopback qi ALMotion service
   (tests/robot/robot_loopback.py); latency = time the hold command reaches the service − time
   of the last controller update. Target ≤ 100 ms (max).
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import statistics
 import sys
@@ -40,13 +42,13 @@ REST = np.array([REST_POSTURE[n] for n in DRIVEN_JOINTS])
 def bench_realtime(seconds: float, repeat: int = 3) -> dict:
     from cpgblocks.robot.pybullet_backend import PyBulletArm
 
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeat):
         arm = PyBulletArm()
         with arm:
             st = arm.initial_state({}, 1)
             n = round(seconds / arm.period)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for k in range(n):
                 t = k * arm.period
                 c = REST + 0.3 * math.sin(2 * math.pi * t)
@@ -54,7 +56,9 @@ def bench_realtime(seconds: float, repeat: int = 3) -> dict:
                                 t, {})
                 arm.output(st, {})
             rates.append(seconds / (time.perf_counter() - t0))
+            cpu_rates.append(seconds / (time.process_time() - c0))
     return {"realtime_factor_median": statistics.median(rates), "runs": rates,
+            "cpu_realtime_factor_median": statistics.median(cpu_rates), "cpu_runs": cpu_rates,
             "simulated_s": seconds, "target": 50.0}
 
 
@@ -126,10 +130,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--stalls", type=int, default=20)
     ap.add_argument("--closed-loop", action="store_true")
+    ap.add_argument("--only-realtime", action="store_true")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     res = {"platform": platform.platform(), "python": platform.python_version(),
-           "realtime": bench_realtime(args.seconds), "watchdog": bench_watchdog(args.stalls)}
+           "load_average": os.getloadavg(), "realtime": bench_realtime(args.seconds)}
+    if not args.only_realtime:
+        res["watchdog"] = bench_watchdog(args.stalls)
     if args.closed_loop:
         res["closed_loop"] = bench_closed_loop()
     text = json.dumps(res, indent=2)

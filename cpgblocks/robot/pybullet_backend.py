@@ -54,6 +54,7 @@ from cpgblocks.robot.safety import SafetyLayer, SafetyLimits
 
 log = logging.getLogger(__name__)
 
+_CMD_PORTS = tuple(f"cmd_{n}" for n in DRIVEN_JOINTS)
 DEFAULT_PHYSICS_DT = 0.002
 DEFAULT_TAU_POS = 0.05
 GRAVITY = -9.81
@@ -319,13 +320,12 @@ class PyBulletArm(LiveUnit, SampledBlock):
     def update(self, state: ArmState, u: dict[str, np.ndarray], t: float,
                params: dict[str, np.ndarray]) -> ArmState:
         try:
-            cmd = np.column_stack(
-                [np.asarray(u[f"cmd_{n}"], float).reshape(len(state.arms)) for n in DRIVEN_JOINTS]
-            )
+            cols = [np.asarray(u[p], float).reshape(-1) for p in _CMD_PORTS]
         except KeyError as exc:
             raise SimulationError(f"PyBulletArm: input {exc.args[0]} not given") from None
         for b, (arm, layer) in enumerate(zip(state.arms, state.safety, strict=True)):
-            c = layer.filter(cmd[b], self.period, t) if layer is not None else cmd[b]
+            raw = [col[b] for col in cols]
+            c = layer.filter(raw, self.period, t) if layer is not None else raw
             arm.command(c)
             arm.step(self.substeps)
             state.pos[b] = arm.positions()

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import signal
 import threading
 import time
@@ -114,45 +115,64 @@ class SafetyLayer:
                 f"SafetyLayer initial command {init!r} must be {len(limits.names)} finite "
                 f"values ({limits.names})"
             )
-        #: The last safe command (starts at ``initial`` clipped into the safe box).
-        self.last = limits.clip(init)
+        self._last_list = limits.clip(init).tolist()
+        self._lo = limits.lower.tolist()
+        self._hi = limits.upper.tolist()
+        self._vmax = limits.vmax.tolist()
         self.counts = {"nonfinite": 0, "position_clip": 0, "velocity_clip": 0}
 
     def filter(self, cmd: Sequence[float], dt: float, t: float | None = None) -> np.ndarray:
-        """Return the safe command for a raw ``cmd`` sent ``dt`` seconds after the previous one."""
-        if not (dt > 0 and np.isfinite(dt)):
+        """Return the safe command for a raw ``cmd`` sent ``dt`` seconds after the previous one.
+
+        Plain-float loops: for three joints they are several times faster than numpy calls.
+        """
+        if not (dt > 0 and math.isfinite(dt)):
             raise SimulationError(f"SafetyLayer: time step dt = {dt!r} s must be > 0")
         lim = self.limits
-        raw = np.asarray(cmd, dtype=float).reshape(-1)
-        if raw.shape != self.last.shape:
+        raw = np.asarray(cmd, dtype=float).reshape(-1).tolist()
+        last = self._last_list
+        if len(raw) != len(last):
             raise SimulationError(
-                f"SafetyLayer: command has {raw.size} values, expected {self.last.size} "
+                f"SafetyLayer: command has {len(raw)} values, expected {len(last)} "
                 f"({lim.names})"
             )
-        when = "" if t is None else f" at t = {t:.3f} s"
-        if not np.all(np.isfinite(raw)):
-            bad = [f"{n}={float(v)!r}" for n, v in zip(lim.names, raw, strict=True)
-                   if not np.isfinite(v)]
+        if not all(math.isfinite(v) for v in raw):
+            bad = [f"{n}={v!r}" for n, v in zip(lim.names, raw, strict=True)
+                   if not math.isfinite(v)]
             self.counts["nonfinite"] += 1
             log.warning("safety: rejected non-finite command %s%s; holding %s",
-                        ", ".join(bad), when, np.round(self.last, 4).tolist())
-            return self.last.copy()
-        safe = lim.clip(raw)
-        if np.any(safe != raw):
-            self.counts["position_clip"] += 1
-            for i in np.flatnonzero(safe != raw):
+                        ", ".join(bad), _when(t), [round(v, 4) for v in last])
+            return np.array(last)
+        out = []
+        clipped = limited = False
+        for i, v in enumerate(raw):
+            lo, hi = self._lo[i], self._hi[i]
+            c = lo if v < lo else hi if v > hi else v
+            if c != v:
+                clipped = True
                 log.info("safety: %s command %.4f rad clipped to %.4f (safe range [%.4f, %.4f])%s",
-                         lim.names[i], raw[i], safe[i], lim.lower[i], lim.upper[i], when)
-        step = lim.vmax * dt
-        limited = np.clip(safe, self.last - step, self.last + step)
-        if np.any(limited != safe):
-            self.counts["velocity_clip"] += 1
-            for i in np.flatnonzero(limited != safe):
+                         lim.names[i], v, c, lo, hi, _when(t))
+            step = self._vmax[i] * dt
+            r = min(max(c, last[i] - step), last[i] + step)
+            if r != c:
+                limited = True
                 log.info("safety: %s command step %.4f rad in %.3f s exceeds %.3f rad/s; "
-                         "limited to %.4f%s", lim.names[i], safe[i] - self.last[i], dt,
-                         lim.vmax[i], limited[i], when)
-        self.last = limited
-        return limited.copy()
+                         "limited to %.4f%s", lim.names[i], c - last[i], dt, self._vmax[i], r,
+                         _when(t))
+            out.append(r)
+        self.counts["position_clip"] += clipped
+        self.counts["velocity_clip"] += limited
+        self._last_list = out
+        return np.array(out)
+
+    @property
+    def last(self) -> np.ndarray:
+        """The last safe command (starts at ``initial`` clipped into the safe box)."""
+        return np.array(self._last_list)
+
+
+def _when(t: float | None) -> str:
+    return "" if t is None else f" at t = {t:.3f} s"
 
 
 class Watchdog:

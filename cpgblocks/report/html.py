@@ -1,0 +1,126 @@
+"""A self-contained HTML report: sections of text, tables and figures (PNG inlined as data URIs).
+
+The figures are also kept as files beside ``report.html``; the page itself needs nothing else.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from dataclasses import dataclass, field
+from pathlib import Path
+
+_STYLE = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2rem auto;
+max-width:1100px;color:#1d2330;line-height:1.45;padding:0 1rem}
+h1{font-size:1.7rem;margin-bottom:.2rem}h2{border-bottom:1px solid #d6dbe4;padding-bottom:.2rem;
+margin-top:2.2rem}h3{margin-top:1.4rem}
+table{border-collapse:collapse;margin:.6rem 0;font-size:.9rem}
+th,td{border:1px solid #d6dbe4;padding:.25rem .55rem;text-align:left;vertical-align:top}
+th{background:#f1f4f9}td.num{text-align:right;font-variant-numeric:tabular-nums}
+.ok{color:#17733a;font-weight:600}.fail{color:#b3261e;font-weight:600}
+.muted{color:#5f6b7c;font-size:.9rem}
+figure{margin:1rem 0}figure img{max-width:100%;border:1px solid #e3e7ee}
+figcaption{font-size:.85rem;color:#5f6b7c}
+nav a{margin-right:.8rem}code{background:#f1f4f9;padding:0 .2rem}
+"""
+
+
+@dataclass
+class Section:
+    """One report section: a title, HTML paragraphs, tables and figures, in order."""
+
+    title: str
+    anchor: str
+    parts: list[str] = field(default_factory=list)
+    ok: bool = True
+
+    def text(self, s: str) -> Section:
+        self.parts.append(f"<p>{html.escape(s)}</p>")
+        return self
+
+    def raw(self, s: str) -> Section:
+        self.parts.append(s)
+        return self
+
+    def heading(self, s: str) -> Section:
+        self.parts.append(f"<h3>{html.escape(s)}</h3>")
+        return self
+
+    def table(self, header: list[str], rows: list[list], caption: str = "") -> Section:
+        head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+        body = []
+        for row in rows:
+            cells = []
+            for v in row:
+                if isinstance(v, Cell):
+                    cells.append(v.html())
+                elif isinstance(v, float):
+                    cells.append(f'<td class="num">{_fmt(v)}</td>')
+                else:
+                    cells.append(f"<td>{html.escape(str(v))}</td>")
+            body.append("<tr>" + "".join(cells) + "</tr>")
+        cap = f"<caption class='muted'>{html.escape(caption)}</caption>" if caption else ""
+        self.parts.append(f"<table>{cap}<thead><tr>{head}</tr></thead><tbody>"
+                          + "".join(body) + "</tbody></table>")
+        return self
+
+    def figure(self, png: str | Path, caption: str = "") -> Section:
+        data = base64.b64encode(Path(png).read_bytes()).decode("ascii")
+        alt = html.escape(caption or Path(png).stem)
+        self.parts.append(
+            f'<figure><img src="data:image/png;base64,{data}" alt="{alt}">'
+            f"<figcaption>{html.escape(caption)} <span class='muted'>({Path(png).name})"
+            "</span></figcaption></figure>"
+        )
+        return self
+
+    def failure(self, message: str) -> Section:
+        self.ok = False
+        self.parts.append(f"<p class='fail'>This part failed: {html.escape(message)}</p>")
+        return self
+
+
+@dataclass
+class Cell:
+    """A table cell with a status class (``ok``/``fail``) or a number format."""
+
+    value: object
+    css: str = ""
+
+    def html(self) -> str:
+        v = _fmt(self.value) if isinstance(self.value, float) else str(self.value)
+        cls = f' class="{self.css}"' if self.css else ""
+        return f"<td{cls}>{html.escape(v)}</td>"
+
+
+def _fmt(v: float) -> str:
+    if v != v:  # NaN
+        return "–"
+    a = abs(v)
+    if a == 0:
+        return "0"
+    if 1e-3 <= a < 1e4:
+        return f"{v:.4g}"
+    return f"{v:.3e}"
+
+
+def write_report(path: str | Path, title: str, intro: str, sections: list[Section]) -> Path:
+    """Write the page to ``path`` and return it."""
+    nav = " ".join(f'<a href="#{s.anchor}">{html.escape(s.title)}</a>' for s in sections)
+    body = []
+    for s in sections:
+        status = "" if s.ok else " <span class='fail'>(failed)</span>"
+        body.append(f'<section id="{s.anchor}"><h2>{html.escape(s.title)}{status}</h2>'
+                    + "".join(s.parts) + "</section>")
+    page = (
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>"
+        f"<h1>{html.escape(title)}</h1><p class='muted'>{html.escape(intro)}</p>"
+        f"<nav>{nav}</nav>" + "".join(body) + "</body></html>"
+    )
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(page, encoding="utf-8")
+    return path

@@ -98,3 +98,39 @@ def test_harder_options_noise_asymmetry_dropout(tmp_path):
     ok = log.detected & vis
     err = np.hypot(log.px_x[ok] - truth["px_x"][ok], log.px_y[ok] - truth["px_y"][ok])
     assert np.sqrt(np.mean(err**2)) <= 2.0
+
+
+def _phase(x):
+    from scipy.signal import hilbert
+
+    return np.angle(hilbert(x - x.mean()))
+
+
+def _dominant_hz(x, fps):
+    x = x - x.mean()
+    n = 16 * x.size
+    spec = np.abs(np.fft.rfft(x * np.hanning(x.size), n=n))
+    return float(np.fft.rfftfreq(n, 1.0 / fps)[np.argmax(spec)])
+
+
+def test_tracked_input_keeps_frequency_and_phase(tmp_path):
+    """What the controller sees from video vs. from the generator: the same input frequency per
+    half (within 1 %) and a phase-locking value above 0.99 (the CPG metrics' inputs)."""
+    from cpgblocks.experiments.scenarios import input_frequencies
+
+    opts = ScenarioOptions(seed=5)  # the paper's 30 s with the change at 15 s
+    video, truth_csv = scenario_video("frequency", opts, tmp_path, size=(320, 240))
+    got = track_video(video)
+    ref = camera_samples("frequency", opts)
+    vis = read_truth(truth_csv)["visible"]  # the 1 s without the hand: hold the reference too
+    held = np.maximum.accumulate(np.where(vis, np.arange(vis.size), 0))
+    ref = {k: (v[held] if k in ("F_H", "F_V") else v) for k, v in ref.items()}
+    f1, f2 = input_frequencies("frequency", opts)
+    for key in ("F_H", "F_V"):
+        for sl, f in ((slice(0, 150), f1), (slice(155, 300), f2)):
+            assert _dominant_hz(got[key][sl], 10.0) == pytest.approx(f, rel=0.03)
+            assert _dominant_hz(got[key][sl], 10.0) == pytest.approx(
+                _dominant_hz(ref[key][sl], 10.0), rel=0.01
+            )
+        plv = np.abs(np.mean(np.exp(1j * (_phase(got[key]) - _phase(ref[key])))[20:-20]))
+        assert plv > 0.99

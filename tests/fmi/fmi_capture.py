@@ -1,0 +1,76 @@
+"""Test helper: instantiate an FMU through fmpy with a logger that records the messages."""
+
+from __future__ import annotations
+
+from ctypes import byref
+
+import fmpy
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Model,
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
+from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+__all__ = ["open_fmu", "FMICallException", "initialise"]
+
+
+class Opened:
+    def __init__(self, fmu, vrs, messages, version):
+        self.fmu, self.vr, self.messages, self.version = fmu, vrs, messages, version
+
+    def get(self, names):
+        f = self.fmu.getReal if self.version == 2 else self.fmu.getFloat64
+        return f([self.vr[n] for n in names])
+
+    def set(self, names, values):
+        f = self.fmu.setReal if self.version == 2 else self.fmu.setFloat64
+        return f([self.vr[n] for n in names], values)
+
+    def last(self) -> str:
+        return self.messages[-1] if self.messages else ""
+
+
+def open_fmu(path, version: int, kind: str = "cs", name: str = "inst") -> Opened:
+    md = fmpy.read_model_description(str(path))
+    unzip = fmpy.extract(str(path))
+    cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave,
+           (3, "me"): FMU3Model}[(version, kind)]
+    ident = (md.coSimulation if kind == "cs" else md.modelExchange).modelIdentifier
+    f = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=ident, instanceName=name)
+    messages: list[str] = []
+    if version == 2:
+        def logger(env, inst, status, category, message):
+            messages.append(message.decode())
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy
+
+        addLoggerProxy(byref(cb))
+        f._keep = (cb, logger)
+        f.instantiate(callbacks=cb)
+    else:
+        def log3(env, status, category, message):
+            messages.append(message.decode())
+
+        f.instantiate(logMessage=log3)
+    vrs = {v.name: v.valueReference for v in md.modelVariables}
+    return Opened(f, vrs, messages, version)
+
+
+def initialise(o: Opened, start: float = 0.0) -> None:
+    if o.version == 2:
+        o.fmu.setupExperiment(startTime=start)
+        o.fmu.enterInitializationMode()
+    else:
+        o.fmu.enterInitializationMode(startTime=start)
+    o.fmu.exitInitializationMode()

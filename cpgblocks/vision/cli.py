@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -18,13 +17,12 @@ def register(subparsers) -> None:
         description="Track the human hand in a video file or an image folder with the "
         "background-subtraction pipeline of Jouaiti & Hénaff 2019 (section IV.A). Writes one "
         "CSV row per frame: frame,time_s,x,y,px_x,px_y,detected (x right, y up, in [-1, 1]).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("video", metavar="VIDEO", help="video file (e.g. MJPG .avi) or image folder")
     p.add_argument("--csv", metavar="FILE", help="write the track here (default: stdout)")
     p.add_argument("--config", metavar="TOML", help="tracker options ([tracker] table or flat)")
     p.add_argument("--plot", metavar="PNG", help="plot x, y and detection over time")
-    p.add_argument("--fps", type=float, default=None, help="frame rate of an image folder")
+    p.add_argument("--fps", type=float, help="frame rate of an image folder (default 10)")
     p.set_defaults(func=_track)
 
 

@@ -18,6 +18,7 @@ from enum import StrEnum
 import cv2
 import numpy as np
 
+from cpgblocks.core.errors import ParameterError
 from cpgblocks.vision.config import TrackerConfig
 from cpgblocks.vision.geometry import to_normalised
 
@@ -92,8 +93,6 @@ class HandTracker:
 
     def __post_init__(self) -> None:
         if not isinstance(self.config, TrackerConfig):
-            from cpgblocks.core.errors import ParameterError
-
             raise ParameterError(
                 f"HandTracker config={self.config!r} is not allowed: expected a TrackerConfig"
             )

@@ -235,3 +235,22 @@ def test_connection_refused_is_a_clear_error():
     unit = _unit("tcp://127.0.0.1:1")
     with pytest.raises(RobotConnectionError, match="tcp://127.0.0.1:1 failed.*no command"):
         unit.initial_state({}, 1)
+
+
+def test_sigint_is_an_emergency_stop(robot):
+    import signal
+
+    unit = NaoqiArm(NaoqiOptions(url=robot.url, hold_time=0.05))  # SIGINT handler on
+    previous = signal.getsignal(signal.SIGINT)
+    state = unit.initial_state({}, 1)
+    try:
+        _run(unit, state, [REST] * 5)
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+        holds = [c for c in robot.motion.named("setAngles") if c[2][2] == 0.1]
+        assert len(holds) == 1 and robot.motion.named("rest")
+        assert state.watchdog.reason == "SIGINT emergency stop"
+    finally:
+        unit.close()
+    assert signal.getsignal(signal.SIGINT) is previous
+    assert len(robot.motion.named("rest")) == 1

@@ -53,17 +53,38 @@ def hopf_sigma_f_analytic(tau_m: float, tau_s: float) -> float:
 
 
 def max_real_eig(num: NumericSystem, params: Mapping[str, float], x_guess: np.ndarray,
-                 u: np.ndarray | None = None) -> tuple[float, np.ndarray, np.ndarray]:
-    """Largest Re λ at the equilibrium found by Newton from ``x_guess``: (value, x*, λ)."""
+                 u: np.ndarray | None = None, freeze: Sequence[str] = ()
+                 ) -> tuple[float, np.ndarray, np.ndarray]:
+    """Largest Re λ at the equilibrium found by Newton from ``x_guess``: (value, x*, λ).
+
+    ``params`` may also name states listed in ``freeze``: those are held at the given value (or
+    at ``x_guess``), left out of the solve and of the spectrum (learning frozen).
+    """
     u = num.u_vector(None) if u is None else u
-    p = num.p_vector(params)
-    sol = optimize.root(lambda x: num.f(0.0, x, u, p), x_guess,
-                        jac=lambda x: num.A(0.0, x, u, p), method="hybr",
-                        options={"xtol": 1e-13})
-    if not sol.success or np.max(np.abs(num.f(0.0, sol.x, u, p))) > 1e-9:
+    x = np.asarray(x_guess, float).copy()
+    plain = {}
+    for k, v in params.items():
+        if k in freeze:
+            x[num.state_index(k)] = float(v)
+        else:
+            plain[k] = v
+    p = num.p_vector(plain)
+    fz = [num.state_index(s) for s in freeze]
+    free = [i for i in range(len(x)) if i not in fz]
+
+    def full(z):
+        out = x.copy()
+        out[free] = z
+        return out
+
+    sol = optimize.root(lambda z: num.f(0.0, full(z), u, p)[free], x[free],
+                        jac=lambda z: num.A(0.0, full(z), u, p)[np.ix_(free, free)],
+                        method="hybr", options={"xtol": 1e-13})
+    xs = full(sol.x)
+    if not sol.success or np.max(np.abs(num.f(0.0, xs, u, p)[free])) > 1e-9:
         raise SimulationError(f"no equilibrium found near {x_guess} for {dict(params)}")
-    lam = np.linalg.eigvals(num.A(0.0, sol.x, u, p))
-    return float(np.max(lam.real)), sol.x, lam
+    lam = np.linalg.eigvals(num.A(0.0, xs, u, p)[np.ix_(free, free)])
+    return float(np.max(lam.real)), xs, lam
 
 
 def hopf_numeric(num: NumericSystem, param: str, bracket: tuple[float, float],
@@ -113,17 +134,22 @@ class StabilityMap:
 
 def stability_map(num: NumericSystem, p1: str, v1: Sequence[float], p2: str,
                   v2: Sequence[float], fixed: Mapping[str, float] | None = None,
-                  x_guess=None, u0=None) -> StabilityMap:
-    """max Re λ of the equilibrium continued from ``x_guess`` over the ``p1 × p2`` grid."""
+                  x_guess=None, u0=None, freeze: Sequence[str] = ()) -> StabilityMap:
+    """max Re λ of the equilibrium continued from ``x_guess`` over the ``p1 × p2`` grid.
+
+    ``p1``/``p2`` are parameters, or states listed in ``freeze`` (e.g. a frozen σs); see
+    :func:`max_real_eig`.
+    """
     v1, v2 = np.asarray(v1, float), np.asarray(v2, float)
     out = np.full((len(v2), len(v1)), np.nan)
     u = num.u_vector(u0)
-    guess = num.x_vector(x_guess) if x_guess is not None else num.x_vector(None)
+    guess = num.x_vector(x_guess)
     for i, b in enumerate(v2):
         row_guess = guess
         for j, a in enumerate(v1):
             try:
-                m, x, _ = max_real_eig(num, {**(fixed or {}), p1: a, p2: b}, row_guess, u)
+                m, x, _ = max_real_eig(num, {**(fixed or {}), p1: a, p2: b}, row_guess, u,
+                                       freeze)
             except SimulationError:
                 continue
             out[i, j] = m

@@ -181,18 +181,30 @@ class NumericSystem:
     def _fn_cache(self) -> dict:
         return {}
 
+    def _expr(self, key: str) -> sp.Matrix:
+        if key == "f":
+            return self._f_exprs
+        if key == "g":
+            return self._g_exprs
+        return self.symbolic_jacobians[key]
+
     def _fns_for(self, key: str):
         if key not in self._fn_cache:
-            e = {"f": self._f_exprs, "g": self._g_exprs}[key] if key in ("f", "g") \
-                else self.symbolic_jacobians[key]
+            e = self._expr(key)
             fast = self._lambdify(e, "math") if e.shape[0] and e.shape[1] else None
-            self._fn_cache[key] = (fast, self._lambdify(e, "numpy"), e.shape)
+            self._fn_cache[key] = (fast, e.shape)
         return self._fn_cache[key]
+
+    def _slow(self, key: str):
+        k = key + ":numpy"
+        if k not in self._fn_cache:
+            self._fn_cache[k] = self._lambdify(self._expr(key), "numpy")
+        return self._fn_cache[k]
 
     def f_batch(self, t, X: np.ndarray, U: np.ndarray, P) -> np.ndarray:
         """dx/dt for many points at once: ``X`` (n, N), ``U`` (m, N), ``P`` per-param scalars
         or (N,) arrays; returns (n, N) (numpy code, so singular points give NaN, not errors)."""
-        _, slow, shape = self._fns_for("f")
+        slow, shape = self._slow("f"), self._expr("f").shape
         N = np.shape(X)[1]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             out = slow(t, list(X), list(U), list(P))
@@ -208,7 +220,7 @@ class NumericSystem:
         return np.array([np.broadcast_to(np.asarray(r, float).reshape(-1), (N,)) for r in rows])
 
     def _call(self, key: str, t, x, u, p) -> np.ndarray:
-        fast, slow, shape = self._fns_for(key)
+        fast, shape = self._fns_for(key)
         if fast is None:
             return np.zeros(shape)
         try:
@@ -216,7 +228,7 @@ class NumericSystem:
                                  list(map(float, p))), dtype=float).reshape(shape)
         except (ZeroDivisionError, OverflowError, ValueError):
             with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                return np.asarray(slow(t, x, u, p), dtype=float).reshape(shape)
+                return np.asarray(self._slow(key)(t, x, u, p), dtype=float).reshape(shape)
 
     @cached_property
     def symbolic_jacobians(self) -> dict[str, sp.Matrix]:

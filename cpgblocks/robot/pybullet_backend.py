@@ -200,6 +200,17 @@ class ArmPhysics:
             self._pb.disconnect(physicsClientId=self.client)
 
 
+def _check_physics_options(dt: float, tau_pos: float, fraction_max_speed: float) -> None:
+    if not (isinstance(dt, (int, float)) and 1e-4 <= dt <= 0.01):
+        raise ParameterError(f"PyBullet physics step dt = {dt!r} s outside [0.0001, 0.01] s")
+    if not (isinstance(tau_pos, (int, float)) and dt <= tau_pos <= 10.0):
+        raise ParameterError(f"PyBullet tau_pos = {tau_pos!r} s outside [dt={dt}, 10] s")
+    if not (isinstance(fraction_max_speed, (int, float)) and 0 < fraction_max_speed <= 1):
+        raise ParameterError(
+            f"PyBullet fraction_max_speed = {fraction_max_speed!r} outside (0, 1]"
+        )
+
+
 def open_arm_physics(
     dt: float = DEFAULT_PHYSICS_DT,
     tau_pos: float = DEFAULT_TAU_POS,
@@ -210,12 +221,7 @@ def open_arm_physics(
 ) -> ArmPhysics:
     """Start a DIRECT PyBullet client with Pepper, the driven joints at ``q0`` (default rest)."""
     pb = _import_pybullet()
-    if not (1e-4 <= dt <= 0.01):
-        raise ParameterError(f"PyBullet physics step dt = {dt!r} s outside [0.0001, 0.01] s")
-    if not (dt <= tau_pos <= 10.0):
-        raise ParameterError(f"PyBullet tau_pos = {tau_pos!r} s outside [dt={dt}, 10] s")
-    if not (0 < fraction_max_speed <= 1):
-        raise ParameterError(f"fraction_max_speed = {fraction_max_speed!r} outside (0, 1]")
+    _check_physics_options(dt, tau_pos, fraction_max_speed)
     urdf = stripped_urdf(cache_dir)
     table = load_joint_table()
     specs = [table[n] for n in DRIVEN_JOINTS]
@@ -287,6 +293,7 @@ class PyBulletArm(LiveUnit, SampledBlock):
         cache_dir: Path | None = None,
     ):
         super().__init__(period)
+        _check_physics_options(physics_dt, tau_pos, fraction_max_speed)
         n = round(self.period / physics_dt)
         if n < 1 or abs(n * physics_dt - self.period) > 1e-9:
             raise ParameterError(

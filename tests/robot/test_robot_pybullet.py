@@ -110,6 +110,10 @@ def test_bad_options():
         PyBulletArm(period=0.015, physics_dt=0.002)
     with pytest.raises(ParameterError, match="dt = 0.5"):
         open_arm_physics(dt=0.5)
+    with pytest.raises(ParameterError, match="fraction_max_speed = 1.5"):
+        PyBulletArm(fraction_max_speed=1.5)
+    with pytest.raises(ParameterError, match="tau_pos = 0.0001"):
+        PyBulletArm(tau_pos=1e-4)
 
 
 def test_lag_is_set_by_tau_pos_not_by_the_physics_step():

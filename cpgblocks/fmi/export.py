@@ -7,6 +7,7 @@ import os
 import pickle
 from pathlib import Path
 
+from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu
 from cpgblocks.fmi.catalog import entry
@@ -42,12 +43,16 @@ def _fingerprint(compiled, name: str, step: float) -> str:
 
 
 def diagram_spec(diagram: Diagram, name: str | None = None, step: float = 1e-3,
-                 cache_dir: Path | str | None = DEFAULT_CACHE) -> FmuSpec:
-    """The :class:`FmuSpec` of ``diagram`` (compiled here) with internal step ``step``.
-
-    Generated specs are cached in ``cache_dir`` under a hash of the fused system.
+                 cache_dir: Path | str | None = DEFAULT_CACHE,
+                 compiled: CompiledDiagram | None = None) -> FmuSpec:
+    """The :class:`FmuSpec` of ``diagram`` (compiled here unless ``compiled`` is given) with
+    internal step ``step``. Generated specs are cached in ``cache_dir`` under a hash of the
+    fused system.
     """
-    compiled = diagram.compile(dt=step)
+    if compiled is None:
+        compiled = diagram.compile(dt=step)
+    else:
+        compiled.check_step(step)
     name = name or diagram.name
     cached = None
     if cache_dir is not None:

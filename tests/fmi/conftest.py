@@ -25,7 +25,8 @@ def _compiled(name: str):
 def _spec(name: str):
     if name == "Oscillator":
         return oscillator()
-    return diagram_spec(entry(name).make(), name)
+    c = _compiled(name)
+    return diagram_spec(c.diagram, name, compiled=c)
 
 
 @functools.cache

@@ -120,15 +120,14 @@ def analyze_hopf(out: Path) -> dict:
     sf = np.linspace(0.8, 1.6, 81)
     mr = [max_real_eig(num, {"cell.sigma_f": v}, np.zeros(2))[0] for v in sf]
     # limit-cycle amplitude above threshold (autonomous shooting)
-    from cpgblocks.analysis.floquet import limit_cycle
+    from cpgblocks.analysis.floquet import diagram_rhs, flow, limit_cycle
 
     amps = []
     for v in (1.12, 1.15, 1.2, 1.3, 1.4, 1.5):
-        orb = limit_cycle(NumericSystem(rs_cell(sigma_f=v)) if v != 1.0 else num,
-                          x_guess={"cell.V": 0.1, "cell.y": 0.0}, settle_time=80.0)
-        from cpgblocks.analysis.floquet import diagram_rhs, flow
-
-        f, _ = diagram_rhs(NumericSystem(rs_cell(sigma_f=v)))
+        pv = {"cell.sigma_f": v}
+        orb = limit_cycle(num, params=pv, x_guess={"cell.V": 0.1, "cell.y": 0.0},
+                          settle_time=80.0)
+        f, _ = diagram_rhs(num, pv)
         sol = flow(f, orb.x0, 0.0, orb.period, t_eval=np.linspace(0, orb.period, 400))
         amps.append({"sigma_f": v, "period_s": orb.period, "V_amplitude": float(
             np.max(np.abs(sol.y[0]))), "multipliers": _cplx(orb.multipliers)})
@@ -289,18 +288,17 @@ def analyze_tongue(out: Path, **opts) -> dict:
     for s, sf in enumerate(m.sigma_f):
         for k, lab in enumerate(("plasticity off (σs fixed)", "plasticity on (eq. 7)")):
             ax = fig.add_subplot(len(m.sigma_f), 2, 2 * s + k + 1)
-            im = ax.imshow(m.plv[s, k].T, origin="lower", aspect="auto", vmin=0, vmax=1,
-                           extent=[m.freqs_hz[0], m.freqs_hz[-1], 0, len(m.amplitudes)],
-                           cmap="viridis")
-            ax.contour(np.linspace(m.freqs_hz[0], m.freqs_hz[-1], len(m.freqs_hz)),
-                       np.arange(len(m.amplitudes)) + 0.5, m.plv[s, k].T, [m.threshold],
-                       colors="w")
-            ax.set_yticks(np.arange(len(m.amplitudes)) + 0.5,
-                          [f"{a:g}" for a in m.amplitudes])
+            yy = np.arange(len(m.amplitudes))
+            im = ax.pcolormesh(m.freqs_hz, yy, m.plv[s, k].T, vmin=0, vmax=1,
+                               shading="nearest", cmap="viridis")
+            if np.ptp(m.plv[s, k]) > 0 and m.plv[s, k].min() < m.threshold:
+                ax.contour(m.freqs_hz, yy, m.plv[s, k].T, [m.threshold], colors="w")
+            ax.set_yticks(yy, [f"{a:g}" for a in m.amplitudes])
             frac = m.locked[s, k].mean()
             ax.set_title(f"σf={sf:g}, {lab}: {frac:.0%} locked", fontsize=8)
             ax.set_xlabel("input frequency (Hz)")
             ax.set_ylabel("amplitude")
+    fig.tight_layout()
     fig.colorbar(im, ax=fig.axes, shrink=0.6, label="PLV")
     fig.savefig(out / "tongue_map.png")
     result["plots"] = ["tongue_map.png"]

@@ -1,0 +1,94 @@
+"""Frequency response (linear vs sine dwell), the SN loop, the paper's forced orbit."""
+
+import numpy as np
+import pytest
+
+from cpgblocks.analysis.floquet import forced_orbit
+from cpgblocks.analysis.frequency_response import margins, sine_dwell
+from cpgblocks.analysis.linearize import NumericSystem, linearize
+from cpgblocks.analysis.loop import loop_analysis, structural_reduce
+from cpgblocks.analysis.models import (
+    PLASTIC_STATES,
+    _rest_and_limits,
+    frozen_params,
+    joint_cpg_diagram,
+    servo_diagram,
+)
+from cpgblocks.core.errors import ParameterError
+
+
+@pytest.fixture(scope="module")
+def cpg():
+    return NumericSystem(joint_cpg_diagram())
+
+
+def _rest(num):
+    return num.x_vector({"E.y": 0.0, "Fl.y": 0.0})
+
+
+def test_servo_sine_dwell_matches_linear_bode():
+    rest, _, _ = _rest_and_limits("LShoulderRoll")
+    num = NumericSystem(servo_diagram())
+    x, u = {"servo.q": rest}, {"cmd": rest}
+    freqs = np.geomspace(0.2, 10.0, 8)
+    sd = sine_dwell(num, "cmd", "pos", freqs, 0.005, x, u, dt=0.002, fit_time=5.0,
+                    settle_time=3.0)
+    assert len(sd.freqs_hz) >= 8
+    assert np.max(np.abs(sd.gain_error_db)) < 0.5
+    assert np.max(np.abs(sd.phase_error_deg)) < 5.0
+    G = linearize(num, x, u)
+    assert abs(float(np.real(G.dcgain())) - 1.0) < 1e-9  # the servo tracks a constant command
+
+
+def test_cpg_sine_dwell_matches_linear_bode(cpg):
+    freqs = np.geomspace(0.1, 3.0, 8)
+    sd = sine_dwell(cpg, "F", "offset", freqs, 0.01, _rest(cpg), {"F": 0.0, "pos_mes": 0.0},
+                    params=frozen_params(), dt=0.01, fit_time=10.0, settle_time=10.0)
+    assert np.max(np.abs(sd.gain_error_db)) < 0.5
+    assert np.max(np.abs(sd.phase_error_deg)) < 5.0
+    # the resonance of the damped resonator σf = 1 is near f0 ≈ 0.454 Hz
+    gains = np.abs(sd.linear)
+    assert 0.3 < sd.freqs_hz[np.argmax(gains)] < 0.6
+
+
+def test_sine_dwell_rejects_bad_frequencies(cpg):
+    with pytest.raises(ParameterError, match="positive Hz"):
+        sine_dwell(cpg, "F", "offset", [0.0, 1.0], 0.01, _rest(cpg), params=frozen_params())
+
+
+def test_paper_joint_cpg_forced_orbit_is_stable(cpg):
+    orb = forced_orbit(cpg, "F", 1.0, 0.5, params=frozen_params(), x_guess=_rest(cpg),
+                       freeze=PLASTIC_STATES)
+    mods = np.abs(orb.multipliers)
+    assert orb.input_frequency_hz == 0.5 and orb.period == 2.0
+    assert len(mods) == 4 and np.all(mods < 1.0)
+    np.testing.assert_allclose(mods, 0.29628, atol=1e-4)
+
+
+def test_sn_loop_is_open_at_rest_and_weak_on_the_orbit():
+    r = loop_analysis()
+    assert r["rest_loop_gain"] == 0.0  # V_E = V_F: MN_E and MN_F cancel in eq. (6)
+    assert r["orbit"]["stable"]
+    assert max(abs(r["k_min"]), abs(r["k_max"])) < 0.2
+    gm = r["frozen_time"]["k_max"]["margins"]["gain_margin"]
+    assert gm == pytest.approx(1.0 / r["k_max"], rel=1e-6)
+    assert gm > 5.0
+
+
+def test_margins_of_a_known_loop():
+    import control
+
+    L = control.tf([2.0], [1.0, 2.0, 1.0, 0.0])  # 2/(s (s+1)^2): GM = 1, crossover at 1 rad/s
+    m = margins(L)
+    assert m["gain_margin"] == pytest.approx(1.0, rel=1e-6)
+    assert m["phase_crossover_rad_s"] == pytest.approx(1.0, rel=1e-6)
+
+
+def test_structural_reduce_drops_disconnected_states():
+    import control
+
+    A = np.diag([-1.0, -2.0, 0.0])
+    ss = control.ss(A, [[1.0], [0.0], [0.0]], [[1.0, 1.0, 1.0]], [[0.0]])
+    red = structural_reduce(ss)
+    assert red.nstates == 1
+    assert float(np.real(red.dcgain())) == pytest.approx(1.0)

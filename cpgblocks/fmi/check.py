@@ -90,7 +90,11 @@ def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: 
     import fmpy.validation
 
     path = Path(path)
-    md = fmpy.read_model_description(str(path))
+    try:
+        md = fmpy.read_model_description(str(path))
+    except Exception as exc:  # not a zip, no modelDescription.xml, invalid XML
+        version = int(path.parent.name[-1]) if path.parent.name in ("fmi2", "fmi3") else 0
+        return CheckResult(path.stem, version, [f"unreadable: {exc}"])
     res = CheckResult(md.modelName, int(md.fmiVersion[0]))
     res.problems += [f"validation: {p}" for p in fmpy.validation.validate_fmu(str(path))]
     for mode in ("cs", "me"):

@@ -40,6 +40,7 @@ SIZES: tuple[tuple[int, int], ...] = ((320, 240), (640, 480))
 TRUTH_COLUMNS = ("frame", "time_s", "x", "y", "px_x", "px_y", "visible", "robot_px_x", "robot_px_y")
 _SHIFT = 4  # sub-pixel bits for cv2 drawing
 _BANK, _PAD = 4, 16  # noise bank: frames, and the margin giving random offsets
+_SUBSAMPLES = 8  # hand positions averaged over one exposure (motion blur)
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,7 @@ class SyntheticConfig:
     robot_delay_s: float = 0.5
     robot_color: tuple[int, int, int] = (235, 235, 235)
     hidden_intervals: tuple[tuple[float, float], ...] | None = None  # None: 1 s at 60 %
+    exposure_s: float = 0.03  # motion blur: the hand is averaged over this exposure (s)
     edge_margin: float = 0.2
     codec: str = "MJPG"
     quality: int = 95
@@ -81,6 +83,11 @@ class SyntheticConfig:
         if not (0.0 <= self.flicker <= 0.5):
             raise ParameterError(
                 f"SyntheticConfig.flicker={self.flicker!r} is not allowed: expected [0, 0.5]"
+            )
+        if not (0.0 <= self.exposure_s <= 0.2):
+            raise ParameterError(
+                f"SyntheticConfig.exposure_s={self.exposure_s!r} is not allowed: expected "
+                "[0, 0.2] s"
             )
         if not (0.0 <= self.robot_delay_s <= 10.0):
             raise ParameterError(
@@ -109,6 +116,26 @@ def _blob(center: tuple[float, float], radii: tuple[float, float], angle: float)
     xs = center[0] + ca * ex - sa * ey
     ys = center[1] + sa * ex + ca * ey
     return np.round(np.stack([xs, ys], axis=1) * (1 << _SHIFT)).astype(np.int32)
+
+
+def _draw_blurred(frame, xs, ys, radii, angle, color) -> None:
+    """Composite the hand averaged over the sub-positions ``xs, ys`` (motion blur), in a ROI."""
+    height, width = frame.shape[:2]
+    pad = 1.2 * max(radii) + 2
+    x0, x1 = max(0, int(np.min(xs) - pad)), min(width, int(np.max(xs) + pad) + 1)
+    y0, y1 = max(0, int(np.min(ys) - pad)), min(height, int(np.max(ys) + pad) + 1)
+    if x1 <= x0 or y1 <= y0:
+        return
+    alpha = np.zeros((y1 - y0, x1 - x0), np.float32)
+    layer = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    for x, y in zip(xs, ys, strict=True):
+        layer[:] = 0
+        cv2.fillPoly(layer, [_blob((x - x0, y - y0), radii, angle)], 255, cv2.LINE_AA, _SHIFT)
+        alpha += layer
+    alpha *= 1.0 / (255.0 * len(xs))
+    roi = frame[y0:y1, x0:x1].astype(np.float32)
+    roi += alpha[:, :, None] * (np.asarray(color, np.float32) - roi)
+    frame[y0:y1, x0:x1] = np.clip(np.rint(roi), 0, 255).astype(np.uint8)
 
 
 def _background(size: tuple[int, int], cfg: SyntheticConfig) -> np.ndarray:
@@ -142,6 +169,15 @@ def render_frames(
         f_h = np.clip(f_h + rng.normal(0.0, options.noise, n), -1.0, 1.0)
         f_v = np.clip(f_v + rng.normal(0.0, options.noise, n), -1.0, 1.0)
     px, py = to_pixels(f_h, f_v, size, config.edge_margin)
+    blur_px = None
+    if config.exposure_s > 0:  # sub-positions over the exposure, centred on the frame time
+        offsets = (np.arange(_SUBSAMPLES) + 0.5) / _SUBSAMPLES - 0.5
+        sub_t = times[:, None] + config.exposure_s * offsets[None, :]
+        s_h, s_v = hand_trajectory(name, sub_t, options)
+        base_h, base_v = hand_trajectory(name, times, options)
+        s_h = s_h + (f_h - base_h)[:, None]  # the same position jitter for the whole exposure
+        s_v = s_v + (f_v - base_v)[:, None]
+        blur_px = to_pixels(s_h, s_v, size, config.edge_margin)
     r_h, r_v = hand_trajectory(name, times - config.robot_delay_s, options)
     rpx, rpy = to_pixels(-0.8 * r_h, 0.35 * r_v - 0.55, size, config.edge_margin)
     visible = np.ones(n, dtype=bool)
@@ -160,8 +196,9 @@ def render_frames(
     bank = None
     if config.noise_std > 0:  # Gaussian sensor noise: random windows of a small bank
         shape = (_BANK, height + _PAD, width + _PAD, 3)
-        bank = np.round(rng.standard_normal(shape, dtype=np.float32) * config.noise_std)
-        bank = bank.astype(np.int16)
+        noise = np.round(rng.standard_normal(shape, dtype=np.float32) * config.noise_std)
+        noise = np.clip(noise, -255, 255)
+        bank = (np.maximum(noise, 0).astype(np.uint8), np.maximum(-noise, 0).astype(np.uint8))
     for k in range(n):
         gain = float(gains[k])
         frame = cv2.convertScaleAbs(bg, alpha=gain)  # bg >= 0: saturating scale to uint8
@@ -186,12 +223,15 @@ def render_frames(
                 cv2.LINE_AA,
             )
             color = tuple(min(255, round(c * gain)) for c in config.hand_color)
-            cv2.fillPoly(frame, [_blob((px[k], py[k]), radii, angle)], color, cv2.LINE_AA, _SHIFT)
-        if bank is not None:
-            j, dy, dx = (int(v) for v in rng.integers(0, (len(bank), _PAD, _PAD)))
-            noisy = frame.astype(np.int16)
-            noisy += bank[j, dy : dy + height, dx : dx + width]
-            frame = np.clip(noisy, 0, 255).astype(np.uint8)
+            if blur_px is None:
+                blob = _blob((px[k], py[k]), radii, angle)
+                cv2.fillPoly(frame, [blob], color, cv2.LINE_AA, _SHIFT)
+            else:
+                _draw_blurred(frame, blur_px[0][k], blur_px[1][k], radii, angle, color)
+        if bank is not None:  # saturating uint8 add of the positive, subtract of the negative part
+            j, dy, dx = (int(v) for v in rng.integers(0, (len(bank[0]), _PAD, _PAD)))
+            window = (j, slice(dy, dy + height), slice(dx, dx + width))
+            frame = cv2.subtract(cv2.add(frame, bank[0][window]), bank[1][window])
         row = {
             "frame": k,
             "time_s": float(times[k]),

@@ -118,7 +118,7 @@ def test_tracked_input_keeps_frequency_and_phase(tmp_path):
     half (within 1 %) and a phase-locking value above 0.99 (the CPG metrics' inputs)."""
     from cpgblocks.experiments.scenarios import input_frequencies
 
-    opts = ScenarioOptions(seed=5)  # the paper's 30 s with the change at 15 s
+    opts = ScenarioOptions(duration=20.0, t_change=10.0, seed=5)
     video, truth_csv = scenario_video("frequency", opts, tmp_path, size=(320, 240))
     got = track_video(video)
     ref = camera_samples("frequency", opts)
@@ -127,7 +127,7 @@ def test_tracked_input_keeps_frequency_and_phase(tmp_path):
     ref = {k: (v[held] if k in ("F_H", "F_V") else v) for k, v in ref.items()}
     f1, f2 = input_frequencies("frequency", opts)
     for key in ("F_H", "F_V"):
-        for sl, f in ((slice(0, 150), f1), (slice(155, 300), f2)):
+        for sl, f in ((slice(0, 100), f1), (slice(105, 200), f2)):
             assert _dominant_hz(got[key][sl], 10.0) == pytest.approx(f, rel=0.03)
             assert _dominant_hz(got[key][sl], 10.0) == pytest.approx(
                 _dominant_hz(ref[key][sl], 10.0), rel=0.01

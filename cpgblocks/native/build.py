@@ -1,0 +1,127 @@
+"""Build the generated C with the system compiler into a shared library, cached by content hash.
+
+The cache lives in ``$CPGBLOCKS_CACHE/native`` (default ``~/.cache/cpgblocks/native``). The key
+hashes the C text, the twins' sources, the compiler's identity and flags and the machine, so a
+library built with ``-march=native`` is never loaded on another CPU.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+from cpgblocks.core.errors import SimulationError
+from cpgblocks.fmi.spec import FMUS_DIR
+
+log = logging.getLogger(__name__)
+
+#: Tried in order; the portable set is the fallback when the first is refused.
+FLAG_SETS = (
+    ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"),
+    ("-O2", "-ffp-contract=off"),
+    ("-O2",),
+)
+COMMON = ("-std=c99", "-fPIC", "-shared", "-fvisibility=hidden")
+SAMPLED_SOURCES = (FMUS_DIR / "sampled" / "sampled.c", FMUS_DIR / "sampled" / "sampled.h")
+
+
+def cache_dir() -> Path:
+    """Where built libraries are kept."""
+    root = os.environ.get("CPGBLOCKS_CACHE")
+    base = Path(root) if root else Path.home() / ".cache" / "cpgblocks"
+    return base / "native"
+
+
+def find_compiler() -> str | None:
+    """``$CC``, else the first of cc, gcc, clang on the PATH; None if there is none."""
+    cands = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    for c in cands:
+        path = shutil.which(c)
+        if path:
+            return path
+    return None
+
+
+@lru_cache(maxsize=8)
+def _compiler_identity(cc: str) -> str:
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        ident = out.stdout.splitlines()[0] if out.stdout else cc
+        # What -march=native resolves to on this machine.
+        probe = subprocess.run([cc, "-march=native", "-Q", "--help=target"], capture_output=True,
+                               text=True, timeout=30)
+        march = [ln.strip() for ln in probe.stdout.splitlines() if ln.strip().startswith("-march=")]
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise SimulationError(f"C compiler {cc!r} is not usable: {exc}") from None
+    return f"{ident}|{' '.join(march)}|{platform.machine()}|{platform.system()}"
+
+
+def library_key(c_text: str, cc: str) -> str:
+    h = hashlib.sha256()
+    h.update(c_text.encode())
+    for p in SAMPLED_SOURCES:
+        h.update(p.read_bytes())
+    h.update(repr((FLAG_SETS, COMMON)).encode())
+    h.update(_compiler_identity(cc).encode())
+    return h.hexdigest()[:24]
+
+
+def cached_library(key: str) -> Path | None:
+    path = cache_dir() / f"cpg-{key}.so"
+    return path if path.exists() else None
+
+
+def build_library(c_text: str, key: str, cc: str) -> Path:
+    """Compile ``c_text`` (with the twins' ``sampled.c``) to ``cache_dir()/cpg-KEY.so``."""
+    out = cache_dir() / f"cpg-{key}.so"
+    if out.exists():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="cpg-native-", dir=out.parent) as tmp:
+        src = Path(tmp) / "model.c"
+        src.write_text(c_text)
+        for p in SAMPLED_SOURCES:
+            shutil.copyfile(p, Path(tmp) / p.name)
+        so = Path(tmp) / "lib.so"
+        errors = []
+        for flags in FLAG_SETS:
+            cmd = [cc, *COMMON, *flags, "-I", tmp, "-o", str(so), str(src),
+                   str(Path(tmp) / "sampled.c"), "-lm"]
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            if res.returncode == 0:
+                break
+            errors.append(f"{' '.join(flags)}: {res.stderr.strip()[:2000]}")
+            log.info("native build with %s failed; trying the next flags", " ".join(flags))
+        else:
+            raise SimulationError("native: the C compiler rejected the generated code:\n"
+                                  + "\n".join(errors))
+        part = out.with_suffix(f".{os.getpid()}.part")
+        shutil.copyfile(so, part)
+        os.replace(part, out)
+    log.info("native: built %s", out)
+    return out
+
+
+def load(path: Path) -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(path))
+    P = ctypes.c_void_p
+    L = ctypes.c_long
+    I = ctypes.c_int  # noqa: E741
+    D = ctypes.c_double
+    lib.cpg_mem_size.restype = L
+    lib.cpg_sizes.argtypes = [P]
+    lib.cpg_init.argtypes = [I, P, P, P]
+    lib.cpg_init.restype = None
+    lib.cpg_run.argtypes = [I, I, L, L, L, D, P, P, P, P, P, P, P, P, P, P, L, I, P, I, P, P]
+    lib.cpg_run.restype = I
+    lib.cpg_evaluate.argtypes = [I, L, D, P, P, P, P, P, P, P, P]
+    lib.cpg_evaluate.restype = None
+    return lib

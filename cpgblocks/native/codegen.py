@@ -1,0 +1,414 @@
+"""C source of the native simulation loop, generated from a :class:`FusedSystem`.
+
+The expressions are those of the Python path (:mod:`cpgblocks.core.codegen_py`): every signal,
+derivative and guard fully expanded, parameter-only subexpressions hoisted out of the loop
+(``_Invariants``) and common subexpressions eliminated (``sympy.cse``). They are printed with the
+FMUs' C printer (:mod:`cpgblocks.fmi.codegen_c`), and sampled blocks use the FMUs' hand-written
+C twins (``fmus/sampled``) through the same twin generators (``SAMPLED_TWINS``).
+
+Layout, per batch member: ``x[NX]`` states, ``p[NP]`` parameters, ``q[NQ]`` hoisted invariants,
+``e[NE]`` external inputs (loaded per stage from the half-step grid), ``h[NH]`` held outputs of
+sampled blocks, ``sig[NSIG]`` signals and the twins' discrete state ``m->d``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from cpgblocks.core.codegen_py import _TABLEAUX, METHODS, _Invariants
+from cpgblocks.core.compile import FusedSystem, SampledInfo
+from cpgblocks.core.errors import SimulationError
+from cpgblocks.fmi.codegen_c import SAMPLED_TWINS
+from cpgblocks.fmi.codegen_c import _Printer as _FmuPrinter
+
+#: C integer code of each method in ``cpg_run``.
+METHOD_CODE = {m: i for i, m in enumerate(METHODS)}
+
+
+@dataclass
+class NativeSource:
+    """Generated C text and what the Python side needs to drive it."""
+
+    text: str
+    twins: bool  # sampled blocks run in C (their twins); else from Python between hits
+    n_sampled: int
+
+
+def unsupported_sampled(system: FusedSystem) -> list[str]:
+    """Paths of the sampled blocks that have no C twin."""
+    return [s.path for s in system.sampled if type(s.block).__name__ not in SAMPLED_TWINS]
+
+
+class CPrinter(_FmuPrinter):
+    """The FMUs' C printer; symbols print as their names (already C locations here)."""
+
+    def _print_Symbol(self, expr):
+        names = getattr(self, "names", None) or {}
+        return names.get(expr, expr.name)
+
+    def _print_tanh(self, expr):
+        return f"cpg_tanh({self._print(expr.args[0])})"
+
+
+class _TwinContext:
+    """What the FMUs' twin generators ask of their builder, in the native layout."""
+
+    def __init__(self, where: dict[sp.Symbol, str], system: FusedSystem):
+        self.where = where
+        self.system = system
+
+    def read(self, sym: sp.Symbol) -> str:
+        return self.where[sym]
+
+    def param_c(self, info: SampledInfo, pname: str) -> str:
+        for j, p in enumerate(self.system.params):
+            if p.name == f"{info.path}.{pname}":
+                return f"p[{j}]"
+        raise SimulationError(f"native: no parameter {info.path}.{pname} for a sampled block")
+
+
+def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
+    exprs = [e for _, e in finals]
+    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"c{tag}_"), optimizations=None)
+    out = [f"    const double {s} = {printer.doprint(e)};" for s, e in reps]
+    out += [f"    {name} = {printer.doprint(e)};" for (name, _), e in
+            zip(finals, reduced, strict=True)]
+    return out
+
+
+def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
+    """The C translation unit for ``system`` (see the module docstring)."""
+    printer = CPrinter()
+    derivs, expanded = system.expanded
+    nx, np_, ne = len(system.states), len(system.params), len(system.inputs)
+    nh, nsig, ng = len(system.held), len(system.signals), len(system.guards)
+
+    where: dict[sp.Symbol, str] = {}
+    for i, s in enumerate(system.states):
+        where[s.symbol] = f"x[{i}]"
+    for j, p in enumerate(system.params):
+        where[p.symbol] = f"p[{j}]"
+    for j, s in enumerate(system.inputs):
+        where[s.symbol] = f"e[{j}]"
+    for j, s in enumerate(system.held):
+        where[s.symbol] = f"h[{j}]"
+    rep = {s: sp.Symbol(c, real=True) for s, c in where.items()}
+    rep[system.t] = sp.Symbol("t", real=True)
+    for j, s in enumerate(system.signals):
+        where[s.symbol] = f"sig[{j}]"
+
+    hoist = _Invariants({p.symbol for p in system.params})
+
+    def prep(e):
+        return hoist(sp.sympify(e))
+
+    stage0 = ([(f"sig[{j}]", prep(expanded[s.symbol])) for j, s in enumerate(system.signals)]
+              + [(f"dx[{i}]", prep(d)) for i, d in enumerate(derivs)]
+              + [(f"g[{k}]", prep(g.xreplace(expanded))) for k, (_, g) in
+                 enumerate(system.guards)])
+    stage = [(f"dx[{i}]", prep(d)) for i, d in enumerate(derivs)]
+    qrep = {sym: sp.Symbol(f"q[{i}]", real=True) for i, sym in enumerate(hoist.defs.values())}
+    allrep = {**rep, **qrep}
+
+    def fin(items):
+        return [(n, e.xreplace(allrep)) for n, e in items]
+
+    nq = len(hoist.defs)
+    hoist_lines = [f"    q[{i}] = {printer.doprint(e.xreplace(rep))};"
+                   for i, e in enumerate(hoist.defs)]
+    stage0_lines = _cse_lines(fin(stage0), printer, "0")
+    stage_lines = _cse_lines(fin(stage), printer, "s")
+
+    # Sampled blocks.
+    ns = len(system.sampled)
+    fields, init, update = [], [], []
+    if twins and ns:
+        ctx = _TwinContext(where, system)
+        for i, info in enumerate(system.sampled):
+            f, ini, upd = SAMPLED_TWINS[type(info.block).__name__](ctx, i, info)
+            fields += f
+            init += ini
+            update.append(f"    case {i}:")
+            update += upd
+            update.append("        break;")
+    # Which earlier samplers' held outputs each sampler's inputs depend on (bit masks).
+    held_owner = {sym: i for i, s in enumerate(system.sampled)
+                  for syms in s.outputs.values() for sym in syms}
+    deps = []
+    for s in system.sampled:
+        mask = 0
+        for syms in s.inputs.values():
+            for sym in syms:
+                free = expanded[sym].free_symbols if sym in expanded else {sym}
+                for f_ in free:
+                    if f_ in held_owner:
+                        mask |= 1 << held_owner[f_]
+        deps.append(mask if ns <= 63 else (1 << 63) - 1)
+
+    L: list[str] = [
+        "/* Generated by cpgblocks.native from the fused system; do not edit. */",
+        "#include <math.h>",
+        "#include <stdint.h>",
+        "#include <stdbool.h>",
+        "#include <string.h>",
+        '#include "sampled.h"',
+        "",
+        f"#define NX {nx}", f"#define NP {np_}", f"#define NQ {nq}", f"#define NE {ne}",
+        f"#define NH {nh}", f"#define NSIG {nsig}", f"#define NG {ng}", f"#define NS {ns}",
+        f"#define NALL {nx + nsig + ne + nh}",
+        "#define A1(n) ((n) > 0 ? (n) : 1)",
+        "#define EXPORT __attribute__((visibility(\"default\")))",
+        "",
+        *_TANH,
+        "typedef struct {",
+        *("    " + f for f in (fields or ["double unused;"])),
+        "} DiscreteState;",
+        "typedef struct { DiscreteState d; } Mem;",
+        "",
+        f"static const uint64_t DEPS[A1(NS)] = {{{', '.join(f'{d}ULL' for d in deps) or '0'}}};",
+        "",
+        "static void hoist(const double *p, double *q) {",
+        "    (void)p; (void)q;",
+        *hoist_lines,
+        "}",
+        "",
+        "/* Signals, derivatives and guards at one point (the first stage of a step). */",
+        "static void stage0(const double *x, const double *p, const double *q, const double *e,",
+        "                   const double *h, double t, double *sig, double *dx, int *g) {",
+        "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig; (void)dx;",
+        "    (void)g;",
+        *stage0_lines,
+        "}",
+        "",
+        "/* Derivatives only (the later stages). */",
+        "static void stage(const double *x, const double *p, const double *q, const double *e,",
+        "                  const double *h, double t, double *dx) {",
+        "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)dx;",
+        *stage_lines,
+        "}",
+        "",
+        "static void twin_init(Mem *m, const double *p, double *h) {",
+        "    (void)m; (void)p; (void)h;",
+        *init,
+        "}",
+        "",
+        "static void twin_update(int i, Mem *m, const double *x, const double *p,",
+        "                        const double *e, double *h, const double *sig) {",
+        "    (void)m; (void)x; (void)p; (void)e; (void)h; (void)sig;",
+        "    switch (i) {",
+        *update,
+        "    default:",
+        "        break;",
+        "    }",
+        "}",
+        "",
+    ]
+    L += _RUNTIME
+    for method in METHODS:
+        L += _run_method(method)
+    L += _DISPATCH
+    return NativeSource("\n".join(L) + "\n", twins and ns > 0, ns)
+
+
+_TANH = r"""
+/* max/min as Python's max/min (no libm call; NaN handling is irrelevant here). */
+static inline double cpg_fmax(double a, double b) { return b > a ? b : a; }
+static inline double cpg_fmin(double a, double b) { return b < a ? b : a; }
+#define fmax cpg_fmax
+#define fmin cpg_fmin
+/* tanh from one exp (glibc's tanh goes through expm1 and costs ~4 exp): absolute error below
+ * 3e-16; expm1 near 0 keeps the relative error small there too. */
+static inline double cpg_tanh(double x) {
+    const double ax = fabs(x);
+    double r;
+    if (ax > 22.0) {
+        r = 1.0;
+    } else if (ax < 0.0078125) {
+        const double u = expm1(2.0 * ax);
+        r = u / (u + 2.0);
+    } else {
+        r = 1.0 - 2.0 / (exp(2.0 * ax) + 1.0);
+    }
+    return copysign(r, x);
+}
+""".splitlines()
+
+
+_RUNTIME = r"""
+typedef struct {
+    const double *E; const long *e_off; const long *e_ts; const long *e_bs;
+} Inputs;
+
+static inline void load_e(const Inputs *in, long idx, int b, double *e) {
+    for (int i = 0; i < NE; i++)
+        e[i] = in->E[in->e_off[i] + idx * in->e_ts[i] + (long)b * in->e_bs[i]];
+}
+
+/* Sample hits at step k (twins in C), in diagram order; re-evaluate only when a sampler
+ * depends on a held output updated since the last evaluation. */
+static void hits(long k, double dt, const long *periods, Mem *m, const double *x,
+                 const double *p, const double *q, const Inputs *in, int b, double *h,
+                 double *sig) {
+    if (NS == 0 || periods == 0) return;
+    double e[A1(NE)], dx[A1(NX)];
+    int g[A1(NG)];
+    int fresh = 0;
+    uint64_t changed = 0;
+    for (int i = 0; i < NS; i++) {
+        if (k % periods[i]) continue;
+        if (!fresh || (DEPS[i] & changed)) {
+            load_e(in, 2 * k, b, e);
+            stage0(x, p, q, e, h, k * dt, sig, dx, g);
+            fresh = 1;
+            changed = 0;
+        }
+        twin_update(i, m, x, p, e, h, sig);
+        changed |= (i < 63) ? (1ULL << i) : ~0ULL;
+    }
+}
+
+static inline void record(double *REC, long T, int nb, int b, long row, int nrec,
+                          const int *rec_idx, const double *x, const double *sig,
+                          const double *e, const double *h) {
+    double all[A1(NALL)];
+    memcpy(all, x, sizeof(double) * NX);
+    if (NSIG) memcpy(all + NX, sig, sizeof(double) * NSIG);
+    if (NE) memcpy(all + NX + NSIG, e, sizeof(double) * NE);
+    if (NH) memcpy(all + NX + NSIG + NE, h, sizeof(double) * NH);
+    for (int r = 0; r < nrec; r++) REC[((long)r * T + row) * nb + b] = all[rec_idx[r]];
+}
+
+static inline int finite_all(const double *x) {
+    double z = 0.0;
+    for (int i = 0; i < NX; i++) z += x[i] * 0.0;
+    return z == z;
+}
+
+typedef struct {
+    int nb; long k0; long k1; long n_total; double dt;
+    double *X; const double *P; double *H; Mem *M;
+    Inputs in;
+    const long *periods;
+    double *REC; long T; int nrec; const int *rec_idx; int rec_every;
+    long long *G; long *bad;
+} Run;
+
+/* After the last step: the hits at n_total, then the last row. */
+static void finish(const Run *r, int b, double *x, const double *p, const double *q,
+                   double *h, Mem *m) {
+    double sig[A1(NSIG)], e[A1(NE)], dx[A1(NX)];
+    int g[A1(NG)];
+    long k = r->n_total;
+    hits(k, r->dt, r->periods, m, x, p, q, &r->in, b, h, sig);
+    if (k % r->rec_every == 0 && r->nrec) {
+        load_e(&r->in, 2 * k, b, e);
+        stage0(x, p, q, e, h, k * r->dt, sig, dx, g);
+        record(r->REC, r->T, r->nb, b, k / r->rec_every, r->nrec, r->rec_idx, x, sig, e, h);
+    }
+}
+""".splitlines()
+
+
+def _run_method(method: str) -> list[str]:
+    stages, weights = _TABLEAUX[method]
+    ns = len(stages)
+    L = [f"static void run_{method}(const Run *r, int b) {{",
+         "    double *X = r->X + (long)b * NX;",
+         "    const double *p = r->P + (long)b * NP;",
+         "    double *h = r->H + (long)b * NH;",
+         "    Mem *m = r->M + b;",
+         "    const double dt = r->dt;",
+         "    double q[A1(NQ)], sig[A1(NSIG)], e[A1(NE)], xs[A1(NX)];",
+         f"    double d[{ns}][A1(NX)];",
+         "    int g[A1(NG)];",
+         "    long long gc[A1(NG)];",
+         "    (void)xs;",
+         "    for (int j = 0; j < NG; j++) gc[j] = 0;",
+         "    hoist(p, q);"]
+    for si, (_, incs) in enumerate(stages):
+        for s, w in incs:
+            L.append(f"    const double w{s}_{si} = dt * {w!r};")
+    for s, w in enumerate(weights):
+        L.append(f"    const double b{s} = dt * {w!r};")
+    L += ["    long k;",
+          "    for (k = r->k0; k < r->k1; k++) {",
+          "        hits(k, dt, r->periods, m, X, p, q, &r->in, b, h, sig);"]
+    last_j = None
+    for si, (c, incs) in enumerate(stages):
+        j = int(round(2 * c))
+        if j != last_j:
+            L.append(f"        load_e(&r->in, 2 * k + {j}, b, e);")
+            last_j = j
+        if si == 0:
+            L += ["        stage0(X, p, q, e, h, k * dt, sig, d[0], g);",
+                  "        for (int j = 0; j < NG; j++) gc[j] += g[j] != 0;",
+                  "        if (r->nrec && k % r->rec_every == 0)",
+                  "            record(r->REC, r->T, r->nb, b, k / r->rec_every, r->nrec, "
+                  "r->rec_idx, X, sig, e, h);"]
+        else:
+            inc = " + ".join(f"w{s}_{si} * d[{s}][i]" for s, w in incs)
+            L += [f"        for (int i = 0; i < NX; i++) xs[i] = X[i] + {inc};",
+                  f"        stage(xs, p, q, e, h, (k + {c!r}) * dt, d[{si}]);"]
+    acc = " + ".join(f"b{s} * d[{s}][i]" for s in range(len(weights)))
+    L += [f"        for (int i = 0; i < NX; i++) X[i] = X[i] + {acc};",
+          "        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
+          "    }",
+          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
+          "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
+          "}", ""]
+    return L
+
+
+_DISPATCH = r"""
+EXPORT long cpg_mem_size(void) { return (long)sizeof(Mem); }
+EXPORT int cpg_sizes(int *out) {
+    out[0] = NX; out[1] = NP; out[2] = NE; out[3] = NH; out[4] = NSIG; out[5] = NG;
+    out[6] = NS; out[7] = NQ;
+    return 8;
+}
+
+EXPORT void cpg_init(int nb, const double *P, double *H, Mem *M) {
+    for (int b = 0; b < nb; b++) twin_init(M + b, P + (long)b * NP, H + (long)b * NH);
+}
+
+/* Steps k0..k1-1 of every member; at k1 == n_total also the final hits and row. Returns the
+ * number of members that became non-finite (bad[b] = step + 1). */
+EXPORT int cpg_run(int method, int nb, long k0, long k1, long n_total, double dt,
+                   double *X, const double *P, double *H, Mem *M,
+                   const double *E, const long *e_off, const long *e_ts, const long *e_bs,
+                   const long *periods,
+                   double *REC, long T, int nrec, const int *rec_idx, int rec_every,
+                   long long *G, long *bad) {
+    Run r = {nb, k0, k1, n_total, dt, X, P, H, M, {E, e_off, e_ts, e_bs}, periods,
+             REC, T, nrec, rec_idx, rec_every, G, bad};
+    int nbad = 0;
+    for (int b = 0; b < nb; b++) {
+        if (bad[b]) continue;
+        switch (method) {
+        case 0: run_rk4(&r, b); break;
+        case 1: run_heun(&r, b); break;
+        default: run_euler(&r, b); break;
+        }
+        nbad += bad[b] != 0;
+    }
+    return nbad;
+}
+
+/* Every signal of every member at step k (for sampled blocks run from Python). */
+EXPORT void cpg_evaluate(int nb, long k, double dt, const double *X, const double *P,
+                         const double *H, const double *E, const long *e_off,
+                         const long *e_ts, const long *e_bs, double *SIG) {
+    Inputs in = {E, e_off, e_ts, e_bs};
+    double q[A1(NQ)], e[A1(NE)], dx[A1(NX)];
+    int g[A1(NG)];
+    for (int b = 0; b < nb; b++) {
+        const double *p = P + (long)b * NP;
+        hoist(p, q);
+        load_e(&in, 2 * k, b, e);
+        stage0(X + (long)b * NX, p, q, e, H + (long)b * NH, k * dt, SIG + (long)b * A1(NSIG),
+               dx, g);
+    }
+}
+""".splitlines()

@@ -1,0 +1,192 @@
+"""The native path against the Python path: same names, guards, decimation, and values."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from cpgblocks.blocks.basic import Constant, Gain
+from cpgblocks.blocks.conditioning import SampleHold, WindowRange
+from cpgblocks.blocks.neurons import RSCell
+from cpgblocks.controllers.reference import forced_rs_pair
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import ParameterError, SimulationError
+from cpgblocks.native import compiler_available, native_model, simulate_native
+
+pytestmark = pytest.mark.skipif(not compiler_available(), reason="no C compiler")
+
+
+@pytest.fixture(scope="module")
+def rs_pair():
+    return forced_rs_pair().compile()
+
+
+def forcing(t):
+    return np.sin(2 * np.pi * 0.5 * t)
+
+
+def both(compiled, t_end, dt, **kw):
+    py = compiled.simulate(t_end, dt, backend="python", progress=False, **kw)
+    nat = compiled.simulate(t_end, dt, backend="native", progress=False, **kw)
+    return py, nat
+
+
+def assert_same(py, nat, tol=1e-12):
+    assert nat.names == py.names
+    assert nat.guards == py.guards
+    np.testing.assert_array_equal(nat.time, py.time)
+    for n in py.names:
+        assert nat[n].shape == py[n].shape, n
+        np.testing.assert_allclose(nat[n], py[n], rtol=0, atol=tol, err_msg=n)
+
+
+@pytest.mark.parametrize("method", ["rk4", "heun", "euler"])
+def test_rs_pair_matches_python(rs_pair, method):
+    py, nat = both(rs_pair, 5.0, 1e-3, inputs={"F": forcing}, method=method)
+    assert_same(py, nat)
+    assert nat.meta["backend"] == "native"
+    assert nat.meta["method"] == method
+
+
+def test_record_selection_and_decimation(rs_pair):
+    for every, t_end in ((7, 2.0), (5, 2.0), (1, 0.5)):
+        py, nat = both(rs_pair, t_end, 1e-3, inputs={"F": forcing}, record=["VE", "F"],
+                       record_every=every)
+        assert_same(py, nat)
+        assert nat.names == ["E.V", "F"]
+        assert nat["VE"].shape == (len(py.time),)
+
+
+def test_batch_of_parameter_sets(rs_pair):
+    tau = np.array([0.3, 0.35, 0.4, 0.5])
+    py, nat = both(rs_pair, 3.0, 1e-3, inputs={"F": forcing}, params={"E.tau_m": tau},
+                   record=["E.V", "Fl.y"])
+    assert nat["E.V"].shape == (3001, 4)
+    assert_same(py, nat)
+    # member i equals the single run with that parameter
+    one = rs_pair.simulate(3.0, 1e-3, backend="native", inputs={"F": forcing},
+                           params={"E.tau_m": 0.4}, record=["E.V"])
+    np.testing.assert_array_equal(one["E.V"], nat["E.V"][:, 2])
+
+
+def test_batched_inputs_and_start_values(rs_pair):
+    t = np.linspace(0, 2, 201)
+    vals = np.stack([np.sin(t), np.cos(3 * t), 0 * t], axis=-1)  # (T, B=3)
+    py, nat = both(rs_pair, 2.0, 1e-3, inputs={"F": (t, vals)}, batch=3,
+                   x0={"E.V": np.array([0.1, 0.0, -0.2])})
+    assert_same(py, nat)
+
+
+def test_guards_are_counted(rs_pair):
+    # A_f = 1e-7 below the floor A_min = 1e-6 engages the A_f_floor guard on every step
+    c = forced_rs_pair(A_f=1e-7).compile()
+    py, nat = both(c, 1.0, 1e-3, inputs={"F": 0.0})
+    assert py.guards["E.A_f_floor"] == 1000
+    assert nat.guards == py.guards
+
+
+def _sampled_diagram():
+    d = Diagram("sampled")
+    d.add("src", Gain(), k=2.0)
+    d.add("hold", SampleHold(0.01))
+    d.add("win", WindowRange(window=0.05, period=0.005))
+    d.add("g", Gain(), k=0.5)
+    d.add("one", Constant(), value=1.0)
+    d.add("E", RSCell())
+    d.expose_input("F", "src.u")
+    d.connect("src.y", "hold.u")
+    d.connect("hold.y", "E.F")
+    d.connect("E.V", "win.u")
+    d.connect("win.range", "g.u")
+    d.connect("g.y", "E.y_other")
+    d.connect("one.y", "E.sigma_s", "E.A_f", "E.eps")
+    return d.compile()
+
+
+@pytest.mark.parametrize("mode", ["c", "python"])
+def test_sampled_blocks_twins_and_python(mode):
+    c = _sampled_diagram()
+    py = c.simulate(2.0, 1e-3, backend="python", inputs={"F": forcing})
+    nat = simulate_native(c, 2.0, 1e-3, backend="native", sampled=mode, inputs={"F": forcing})
+    assert nat.meta["sampled"] == mode
+    assert_same(py, nat)
+    assert np.ptp(nat["win.range"]) > 0.01  # the window did move
+
+
+def test_sampled_batch_and_decimation():
+    c = _sampled_diagram()
+    kw = dict(inputs={"F": forcing}, params={"E.tau_m": np.array([0.3, 0.4])},
+              record_every=3)
+    py = c.simulate(1.0, 1e-3, backend="python", **kw)
+    for mode in ("c", "python"):
+        nat = simulate_native(c, 1.0, 1e-3, backend="native", sampled=mode, **kw)
+        assert_same(py, nat)
+
+
+def test_pepper_left_arm_matches_python():
+    from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+    from cpgblocks.experiments.scenarios import hand_trajectory
+
+    c = pepper_left_arm("simple").compile()
+    t = np.arange(0, 3.0001, 0.001)
+    fh, fv = hand_trajectory("frequency", t)
+    py, nat = both(c, 3.0, 1e-3, inputs={"F_H": (t, fh), "F_V": (t, fv)})
+    assert_same(py, nat, tol=1e-11)
+    assert len(c.system.sampled) == 5 and nat.meta["sampled"] == "c"
+
+
+def test_errors_match_python(rs_pair):
+    with pytest.raises(SimulationError, match="backend 'fortran' is not one of"):
+        rs_pair.simulate(1.0, 1e-3, backend="fortran", inputs={"F": 0.0})
+    with pytest.raises(SimulationError, match="method 'rk5'"):
+        rs_pair.simulate(1.0, 1e-3, backend="native", method="rk5", inputs={"F": 0.0})
+    with pytest.raises(ParameterError, match="unknown parameter 'E.tau'"):
+        rs_pair.simulate(1.0, 1e-3, backend="native", params={"E.tau": 1.0}, inputs={"F": 0})
+    with pytest.raises(SimulationError, match="external input 'F' is not given"):
+        rs_pair.simulate(1.0, 1e-3, backend="native")
+    with pytest.raises(SimulationError, match="unknown signal to record"):
+        rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": 0.0}, record=["nope"])
+    with pytest.raises(SimulationError, match="sampled = 'x'"):
+        simulate_native(rs_pair, 1.0, 1e-3, backend="native", sampled="x", inputs={"F": 0.0})
+
+
+def test_non_finite_state_raises_with_partial(rs_pair):
+    with pytest.raises(SimulationError, match="became non-finite") as info:
+        rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": 0.0},
+                         params={"E.tau_m": 1e-4, "E.tau_s": 1e-4}, x0={"E.y": 1e200})
+    part = info.value.partial
+    assert part.time.shape[0] < 1001
+    assert set(part.names) == set(rs_pair.simulate(0.01, 1e-3, backend="python",
+                                                   inputs={"F": 0.0}).names)
+
+
+def test_no_compiler_falls_back_with_a_message(rs_pair, monkeypatch, caplog):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setattr("shutil.which", lambda name: None)
+    c = forced_rs_pair().compile()  # fresh: nothing cached on it
+    with caplog.at_level(logging.WARNING):
+        res = c.simulate(0.5, 1e-3, inputs={"F": forcing})
+    assert "no C compiler found" in caplog.text
+    assert "backend" not in res.meta
+    with pytest.raises(SimulationError, match="no C compiler found"):
+        c.simulate(0.5, 1e-3, backend="native", inputs={"F": forcing})
+
+
+def test_library_is_cached_by_content(rs_pair, tmp_path, monkeypatch):
+    monkeypatch.setenv("CPGBLOCKS_CACHE", str(tmp_path))
+    a = native_model(forced_rs_pair().compile())
+    b = native_model(forced_rs_pair(sigma_s=3.0).compile())  # same structure, other values
+    assert a.path == b.path and str(tmp_path) in a.path
+    c = native_model(forced_rs_pair(inhibition="paper").compile()
+                     if _has_paper_inhibition() else _sampled_diagram())
+    assert c.path != a.path
+
+
+def _has_paper_inhibition() -> bool:
+    try:
+        forced_rs_pair(inhibition="paper")
+    except Exception:
+        return False
+    return True

@@ -1,0 +1,79 @@
+"""``cpgblocks experiment NAME --out DIR``: the paper's four interactions, end to end.
+
+Writes ``DIR/NAME/metrics.json``, ``traces.csv`` and the PNGs (see
+:mod:`cpgblocks.experiments.runner`) and prints one summary line per interaction.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+__all__ = ["register"]
+
+NAMES = ("frequency", "amplitude", "movement", "infinity", "all")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "experiment",
+        help="run one of the paper's interactions (or all) and write metrics, traces, figures",
+        description="Run an interaction of Jouaiti & Hénaff 2019 (section IV) through the "
+        "Fig. 2 controller of Pepper's left arm: writes DIR/NAME/metrics.json, traces.csv and "
+        "PNG figures.",
+    )
+    p.add_argument("name", choices=NAMES, metavar="NAME",
+                   help="frequency, amplitude, movement, infinity or all")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--dt", type=float, default=0.01, metavar="S",
+                   help="integration step (s); sample periods must be multiples of it")
+    p.add_argument("--video", nargs="?", const=True, default=None, metavar="FILE",
+                   help="drive the controller from a video through the hand tracker "
+                        "(without FILE: generate the scenario's synthetic video)")
+    p.add_argument("--robot", choices=("servo", "pybullet", "naoqi"), default="servo",
+                   help="close the loop through the servo model, PyBullet or a NAOqi robot")
+    p.add_argument("--naoqi-url", metavar="URL", help="NAOqi URL, e.g. tcps://host:9503")
+    p.add_argument("--naoqi-user", metavar="U", help="NAOqi user")
+    p.add_argument("--naoqi-token", metavar="T", help="NAOqi token")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="length of the interaction (s), change at half (default 30)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from cpgblocks.cli import UsageError
+    from cpgblocks.experiments.runner import run_experiment, summary
+
+    if not (math.isfinite(args.dt) and 0 < args.dt <= 0.1):
+        raise UsageError(f"--dt {args.dt!r} is not allowed: expected a step in (0, 0.1] s")
+    if args.duration is not None and not (math.isfinite(args.duration)
+                                          and 2 <= args.duration <= 3600):
+        raise UsageError(f"--duration {args.duration!r} is not allowed: expected [2, 3600] s")
+    if args.robot != "naoqi" and (args.naoqi_url or args.naoqi_user or args.naoqi_token):
+        raise UsageError("--naoqi-url/--naoqi-user/--naoqi-token need --robot naoqi")
+    if isinstance(args.video, str) and not Path(args.video).is_file():
+        raise UsageError(f"--video {args.video!r}: no such file")
+    out = run_experiment(
+        args.name, args.out, dt=args.dt, duration=args.duration, video=args.video,
+        robot=args.robot, naoqi_url=args.naoqi_url, naoqi_user=args.naoqi_user,
+        naoqi_token=args.naoqi_token, progress=not args.no_progress,
+    )
+    runs = out["experiments"] if args.name == "all" else {args.name: out}
+    for name, m in runs.items():
+        s = summary(m)
+        parts = []
+        for j in ("SRoll", "SPitch", "EYaw"):
+            parts.append(
+                f"{j}: f0 {_f(s[f'{j}.f0_h1'])}/{_f(s[f'{j}.f0_h2'])} Hz "
+                f"(input {_f(s[f'{j}.f_in_h1'])}/{_f(s[f'{j}.f_in_h2'])}), "
+                f"amp {_f(s[f'{j}.amp_h1'])}/{_f(s[f'{j}.amp_h2'])} rad, "
+                f"PLV(last 10 s) {_f(s[f'{j}.plv_last_10s'])}"
+            )
+        print(f"{name}: " + "; ".join(parts) + f" -> {Path(args.out) / name}", file=sys.stdout)
+    return 0
+
+
+def _f(v) -> str:
+    return "nan" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.3g}"

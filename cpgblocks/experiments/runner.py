@@ -1,0 +1,370 @@
+"""The paper's four interactions, end to end (Jouaiti & Hénaff 2019, §IV).
+
+:func:`run_experiment` feeds a scenario's camera samples (or a video through the hand tracker)
+to the Fig. 2 controller (:func:`cpgblocks.controllers.pepper_left_arm.pepper_left_arm`),
+closed through the joint servo model (or PyBullet, or a NAOqi robot), and measures each joint
+per half. With ``out_dir`` it writes ``out_dir/NAME/metrics.json``, ``traces.csv`` and the
+figures. The metrics contract::
+
+    {"joints": {"LShoulderRoll": {"halves": [{"f_input_hz", "f0_hz", "sigma_s", "plv",
+                                              "amplitude_rad", ...}, {...}],
+                                  "time_to_lock_s", ...}, "LShoulderPitch": ..., "LElbowYaw": ...},
+     "guards": {...}, "parameters": {...}, ...}
+
+``halves`` covers [0, t_change] and [t_change, duration] (0–15 s, 15–30 s), each measured over
+its last 5 s. Per half: ``f_input_hz`` (the scenario's frequency of the joint's input channel;
+for a video file not made from a scenario, the measured one), ``f_input_measured_hz`` (FFT of
+the CPG input), ``f0_hz`` (f0(σs) averaged over the 5 s), ``f0_rel_error``, ``sigma_s`` (mean of
+the E and F cells), ``plv`` (CPG input against the joint's measured position, eq. 11 over the
+5 s), ``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
+``time_to_lock_s`` (from the half's start). Per joint: ``time_to_lock_s`` (from t = 0, against
+the input frequency of each instant; a still input, f = 0, has nothing to lock to and counts
+as locked), ``plv_last_10s``, ``amplitude_ratio`` (second half / first half). NaN is written
+as null.
+
+SR's input channel is F_H; SP's is F_V; EY's is CPG2's output, which follows F_V.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import math
+import tempfile
+import time as _time
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cpgblocks.controllers.joint_cpg import DEFAULTS
+from cpgblocks.controllers.pepper_left_arm import JOINTS, REST_POSTURE, pepper_left_arm
+from cpgblocks.core.errors import ParameterError
+from cpgblocks.experiments import metrics as M
+from cpgblocks.experiments.scenarios import (
+    SCENARIOS,
+    ScenarioOptions,
+    camera_samples,
+    channel_frequencies,
+)
+
+log = logging.getLogger(__name__)
+
+EXPERIMENTS = SCENARIOS
+#: Each half is measured over its last MEASURE_S seconds.
+MEASURE_S = 5.0
+#: PLV window of the infinity acceptance (the last 10 s).
+PLV_TAIL_S = 10.0
+#: Trailing window (s) of the sliding PLV in the figures.
+PLV_WINDOW_S = 2.0
+LOCK_TOL = 0.02
+ROBOTS = ("servo", "pybullet", "naoqi")
+CHANNEL = {"LShoulderRoll": "F_H", "LShoulderPitch": "F_V", "LElbowYaw": "F_V"}
+
+
+def zero_order_hold(times: np.ndarray, values: np.ndarray):
+    """A vectorised callable of time that holds ``values[k]`` on [times[k], times[k+1])."""
+    times = np.asarray(times, dtype=float)
+    values = np.asarray(values, dtype=float)
+
+    def f(t):
+        i = np.searchsorted(times, np.asarray(t, dtype=float) + 1e-9, side="right") - 1
+        return values[np.clip(i, 0, len(values) - 1)]
+
+    return f
+
+
+def _check_name(name: str) -> None:
+    if name not in EXPERIMENTS and name != "all":
+        raise ParameterError(
+            f"experiment {name!r} is unknown (allowed: {', '.join(EXPERIMENTS)}, all)"
+        )
+
+
+def scenario_options(name: str, duration: float | None = None, **kw) -> ScenarioOptions:
+    """Default :class:`ScenarioOptions`, with the change at half of ``duration`` if given."""
+    if duration is None:
+        return ScenarioOptions(**kw)
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 2):
+        raise ParameterError(f"duration = {duration!r} must be a number of seconds ≥ 2")
+    return ScenarioOptions(duration=float(duration), t_change=float(duration) / 2, **kw)
+
+
+def input_samples(name: str, options: ScenarioOptions, video=None,
+                  work_dir: Path | None = None) -> tuple[dict, str]:
+    """Camera-rate input ``{"time", "F_H", "F_V", "detected"}`` and a description of its source.
+
+    ``video``: None (the scenario's camera samples), True (generate the scenario's synthetic
+    video in ``work_dir`` and track it) or a path (track that video).
+    """
+    if video is None or video is False:
+        return camera_samples(name, options), "scenario"
+    from cpgblocks import vision
+
+    if video is True:
+        work_dir = Path(work_dir) if work_dir is not None else Path(tempfile.mkdtemp())
+        work_dir.mkdir(parents=True, exist_ok=True)
+        path, _ = vision.scenario_video(name, options, work_dir)
+        source = f"video (generated): {path}"
+    else:
+        path = Path(video)
+        if not path.is_file():
+            raise FileNotFoundError(f"video file {path} not found")
+        source = f"video: {path}"
+    return vision.track_video(path), source
+
+
+def build_controller(robot: str = "servo", naoqi_url: str | None = None,
+                     naoqi_user: str | None = None, naoqi_token: str | None = None,
+                     **controller_options):
+    """The Fig. 2 diagram closed through ``robot``; returns ``(diagram, arm_unit_or_None)``."""
+    if robot not in ROBOTS:
+        raise ParameterError(f"robot backend {robot!r} unknown (allowed: {', '.join(ROBOTS)})")
+    arm = None
+    if robot == "pybullet":
+        from cpgblocks.robot.backend import make_backend
+
+        arm = make_backend("pybullet")
+    elif robot == "naoqi":
+        from cpgblocks.robot.backend import make_backend
+
+        arm = make_backend("naoqi", url=naoqi_url, user=naoqi_user, token=naoqi_token)
+    return pepper_left_arm(arm=arm, **controller_options), arm
+
+
+def run_experiment(name: str, out_dir: str | Path | None = None, *, dt: float = 0.01,
+                   duration: float | None = None, video=None, robot: str = "servo",
+                   naoqi_url: str | None = None, naoqi_user: str | None = None,
+                   naoqi_token: str | None = None, progress: bool = False,
+                   method: str = "rk4", options: ScenarioOptions | None = None,
+                   figures: bool = True, controller_options: dict | None = None,
+                   compiled=None) -> dict:
+    """Run one interaction (or ``"all"``) and return its metrics (see the module docstring).
+
+    ``options`` overrides the scenario (noise, dropouts, frequency…); ``controller_options`` go
+    to :func:`pepper_left_arm`; ``compiled`` reuses an already compiled controller (servo
+    backend). For ``"all"`` the result is ``{"experiments": {name: metrics}}``.
+    """
+    _check_name(name)
+    if name == "all":
+        ctl, arm = (None, None)
+        if compiled is None:
+            ctl, arm = build_controller(robot, naoqi_url, naoqi_user, naoqi_token,
+                                        **(controller_options or {}))
+            compiled = ctl.compile(dt)
+        names = list(EXPERIMENTS)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(names, desc="experiments", unit="run")
+        out = {}
+        try:
+            for n in names:
+                out[n] = run_experiment(n, out_dir, dt=dt, duration=duration, video=video,
+                                        robot=robot, progress=False, method=method,
+                                        options=options, figures=figures,
+                                        controller_options=controller_options,
+                                        compiled=compiled)
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+            _close(arm)
+        return {"experiments": out}
+
+    opts = options if options is not None else scenario_options(name, duration)
+    if options is not None and duration is not None:
+        opts = replace(options, duration=float(duration), t_change=float(duration) / 2)
+    exp_dir = Path(out_dir) / name if out_dir is not None else None
+    samples, source = input_samples(name, opts, video, exp_dir)
+    arm = None
+    if compiled is None:
+        ctl, arm = build_controller(robot, naoqi_url, naoqi_user, naoqi_token,
+                                    **(controller_options or {}))
+        compiled = ctl.compile(dt)
+    inputs = {ch: zero_order_hold(samples["time"], samples[ch]) for ch in ("F_H", "F_V")}
+    t0 = _time.perf_counter()
+    try:
+        result = compiled.simulate(opts.duration, dt, inputs=inputs, method=method,
+                                   progress=progress)
+    finally:
+        _close(arm)
+    elapsed = _time.perf_counter() - t0
+    nominal = None if (video not in (None, False, True)) else channel_frequencies(name, opts)
+    metrics, traces = measure(result, opts, nominal, compiled)
+    metrics["experiment"] = name
+    metrics["input_source"] = source
+    metrics["detected_fraction"] = float(np.mean(samples["detected"]))
+    metrics["simulation_s"] = elapsed
+    metrics["parameters"] = parameters(compiled, dt, method, robot, opts, controller_options)
+    if exp_dir is not None:
+        write_outputs(exp_dir, name, metrics, traces, figures)
+    return metrics
+
+
+def _close(arm) -> None:
+    if arm is not None and hasattr(arm, "close"):
+        with contextlib.suppress(TypeError):  # a close(state) signature: states are freed
+            arm.close()
+
+
+def parameters(compiled, dt, method, robot, opts, controller_options) -> dict:
+    """The parameters of a run, for metrics.json."""
+    values = {p.name: p.value.tolist() for p in compiled.system.params}
+    return {
+        "cpg_defaults": dict(DEFAULTS),
+        "controller_options": dict(controller_options or {}),
+        "dt_s": dt,
+        "method": method,
+        "robot": robot,
+        "rest_posture_rad": {j: REST_POSTURE[j] for j in JOINTS},
+        "scenario": asdict(opts),
+        "diagram": values,
+    }
+
+
+def _sigma_s(result, i: int) -> np.ndarray:
+    return 0.5 * (result[f"cpg{i}.fl_E.sigma_s"] + result[f"cpg{i}.fl_F.sigma_s"])
+
+
+def _cell_constants(compiled, i: int) -> tuple[float, float, float]:
+    vals = {p.name: float(p.value) for p in compiled.system.params}
+    return (vals[f"cpg{i}.Fl.tau_m"], vals[f"cpg{i}.Fl.tau_s"], vals[f"cpg{i}.Fl.sigma_f"])
+
+
+def _nan_to_none(x):
+    if isinstance(x, dict):
+        return {k: _nan_to_none(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_nan_to_none(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return None if not math.isfinite(float(x)) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tuple[dict, dict]:
+    """Metrics (module docstring) and the traces (name → array) of one run."""
+    t = result.time
+    dt = float(t[1] - t[0])
+    fs = 1.0 / dt
+    tc, T = float(opts.t_change), float(opts.duration)
+    halves = [(0.0, tc), (tc, T)]
+    traces: dict[str, np.ndarray] = {"time": t, "F_H": result["F_H"], "F_V": result["F_V"]}
+    joints = {}
+    for i, joint in enumerate(JOINTS, start=1):
+        rest = REST_POSTURE[joint]
+        inp = result[f"input_{joint}"]
+        pos = result[f"pos_{joint}"] - rest
+        cmd = result[f"cmd_{joint}"] - rest
+        sig = _sigma_s(result, i)
+        tau_m, tau_s, sigma_f = _cell_constants(compiled, i)
+        f0 = M.f0_from_sigma_s(sig, tau_m, tau_s, sigma_f)
+        ph_in = M.instantaneous_phase(inp) if np.ptp(inp) > 1e-9 else None
+        ph_pos = M.instantaneous_phase(pos) if np.ptp(pos) > 1e-9 else None
+
+        def plv_over(a, b, ph_in=ph_in, ph_pos=ph_pos, inp=inp):
+            k = (t >= a - 1e-9) & (t <= b + 1e-9)
+            if ph_in is None or ph_pos is None or np.ptp(inp[k]) < 1e-6:
+                return float("nan")
+            return M.plv(ph_in[k], ph_pos[k], phases=True)
+
+        f_in_t = np.zeros_like(t)
+        hs = []
+        for h, (a, b) in enumerate(halves):
+            k = (t >= b - MEASURE_S - 1e-9) & (t <= b + 1e-9)
+            f_meas = M.dominant_frequency(inp[k], fs) if np.ptp(inp[k]) > 1e-6 else 0.0
+            f_nom = nominal[CHANNEL[joint]][h] if nominal is not None else f_meas
+            f_in_t[(t >= a - 1e-9) & (t <= b + 1e-9)] = f_nom
+            f0_mean = float(np.nanmean(f0[k]))
+            n_period = int(round(fs / f_nom)) if f_nom > 0 else int(round(fs))
+            f0_smooth = M.moving_average(f0, n_period)
+            kh = (t >= a - 1e-9) & (t <= b + 1e-9)
+            lock = (M.time_to_lock(t[kh], f0_smooth[kh], f_nom, LOCK_TOL)
+                    if f_nom > 0 else None)
+            hs.append({
+                "t_start_s": a, "t_end_s": b, "measured_from_s": b - MEASURE_S,
+                "f_input_hz": f_nom,
+                "f_input_measured_hz": f_meas,
+                "f0_hz": f0_mean,
+                "f0_rel_error": (f0_mean / f_nom - 1.0) if f_nom > 0 else float("nan"),
+                "sigma_s": float(np.mean(sig[k])),
+                "plv": plv_over(b - MEASURE_S, b),
+                "amplitude_rad": M.amplitude(cmd[k]),
+                "amplitude_measured_rad": M.amplitude(pos[k]),
+                "input_amplitude": M.amplitude(inp[k]),
+                "time_to_lock_s": None if lock is None else lock - a,
+            })
+        n_period = int(round(fs / max(np.max(f_in_t), 1e-3)))
+        f0_smooth = M.moving_average(f0, n_period)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok_t = np.where(f_in_t > 0, f0_smooth, np.nan)
+        lock_all = M.time_to_lock(t, np.where(f_in_t > 0, ok_t, 1.0),
+                                  np.where(f_in_t > 0, f_in_t, 1.0), LOCK_TOL)
+        a1, a2 = hs[0]["amplitude_rad"], hs[1]["amplitude_rad"]
+        joints[joint] = {
+            "halves": hs,
+            "time_to_lock_s": lock_all,
+            "plv_last_10s": plv_over(T - PLV_TAIL_S, T),
+            "amplitude_ratio": a2 / a1 if a1 > 0 else float("nan"),
+            "input_channel": CHANNEL[joint] if joint != "LElbowYaw" else "CPG2 output",
+        }
+        pre = f"{joint}."
+        traces.update({
+            pre + "input": inp, pre + "offset": result[f"offset_{joint}"],
+            pre + "cmd": result[f"cmd_{joint}"], pre + "pos": result[f"pos_{joint}"],
+            pre + "sigma_s_E": result[f"cpg{i}.fl_E.sigma_s"],
+            pre + "sigma_s_F": result[f"cpg{i}.fl_F.sigma_s"], pre + "f0_hz": f0,
+            pre + "eps_F": result[f"cpg{i}.wl_F.eps"], pre + "A_f_F": result[f"cpg{i}.al_F.A_f"],
+            pre + "V_E": result[f"cpg{i}.E.V"], pre + "V_F": result[f"cpg{i}.Fl.V"],
+            pre + "plv_sliding": (M.sliding_plv(inp, pos, fs, PLV_WINDOW_S)
+                                  if np.ptp(inp) > 1e-9 and np.ptp(pos) > 1e-9
+                                  else np.full(t.shape, np.nan)),
+        })
+    all_traces_finite = bool(all(np.all(np.isfinite(v)) for k, v in result.columns.items()))
+    metrics = {
+        "joints": joints,
+        "guards": dict(result.guards),
+        "guards_engaged": result.guards_engaged,
+        "guard_steps": int(len(t) - 1),
+        "all_finite": all_traces_finite,
+        "duration_s": T,
+        "t_change_s": tc,
+    }
+    return metrics, traces
+
+
+def write_outputs(exp_dir: Path, name: str, metrics: dict, traces: dict, figures: bool) -> None:
+    """metrics.json, traces.csv and (``figures``) the PNGs in ``exp_dir``."""
+    exp_dir.mkdir(parents=True, exist_ok=True)
+    (exp_dir / "metrics.json").write_text(json.dumps(_nan_to_none(metrics), indent=2) + "\n")
+    cols = list(traces)
+    arr = np.column_stack([np.asarray(traces[c], dtype=float) for c in cols])
+    np.savetxt(exp_dir / "traces.csv", arr, delimiter=",", header=",".join(cols), comments="",
+               fmt="%.9g")
+    if figures:
+        from cpgblocks.experiments.figures import interaction_figures
+
+        metrics["figures"] = [str(p.name) for p in interaction_figures(exp_dir, name, traces,
+                                                                      metrics)]
+        (exp_dir / "metrics.json").write_text(json.dumps(_nan_to_none(metrics), indent=2) + "\n")
+
+
+def summary(metrics: dict) -> dict[str, Any]:
+    """The acceptance numbers of one interaction, flat (for logs and the README)."""
+    out = {}
+    for joint, m in metrics["joints"].items():
+        s = joint.replace("LShoulder", "S").replace("LElbow", "E")
+        for h, half in enumerate(m["halves"], start=1):
+            out[f"{s}.f0_h{h}"] = half["f0_hz"]
+            out[f"{s}.f_in_h{h}"] = half["f_input_hz"]
+            out[f"{s}.amp_h{h}"] = half["amplitude_rad"]
+            out[f"{s}.plv_h{h}"] = half["plv"]
+        out[f"{s}.plv_last_10s"] = m["plv_last_10s"]
+        out[f"{s}.time_to_lock_s"] = m["time_to_lock_s"]
+    return out

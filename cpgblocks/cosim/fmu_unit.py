@@ -1,0 +1,400 @@
+"""An FMU (FMI 2.0 or 3.0 co-simulation, from this project or any tool) as a diagram unit.
+
+:class:`FmuUnit` is a :class:`~cpgblocks.core.declaration.SampledBlock`: its ports and parameters
+come from the FMU's ``modelDescription.xml`` (through fmpy), and each :meth:`~FmuUnit.update` at
+a sample hit ``t`` sets the inputs, calls ``doStep(t, period)`` and reads the outputs. The outputs
+returned after the update at ``t`` are the FMU's values at ``t + period``:
+
+* in :func:`cpgblocks.cosim.master.cosimulate` they are recorded at ``t + period``;
+* in the project's scheduler (:meth:`CompiledDiagram.simulate`) a sampled block holds what it
+  returns over ``[t, t + period)``, so an FmuUnit's output shows there one period early.
+
+Variable names are kept for :data:`start_values`; port and parameter names are the FMU names with
+every character that is not a letter, digit or ``_`` replaced by ``_`` (``"E.tau_m"`` →
+``"E_tau_m"``), since a diagram addresses ports as ``"block.port"``. Batch runs get one FMU
+instance per batch member.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import re
+import shutil
+import weakref
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cpgblocks.core.declaration import Param, Port, SampledBlock
+from cpgblocks.core.errors import FmuError
+
+log = logging.getLogger(__name__)
+
+_REAL = ("Real", "Float64", "Float32")
+
+
+def port_name(variable_name: str) -> str:
+    """The diagram name of an FMU variable: non-identifier characters become ``_``."""
+    name = re.sub(r"\W", "_", variable_name)
+    return f"_{name}" if name[:1].isdigit() else name
+
+
+def _float(x: Any, default: float) -> float:
+    if x is None or x == "":
+        return default
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return default
+
+
+class FmuUnit(SampledBlock):
+    """An FMU stepped at its communication step ``period`` (s) as a sampled unit.
+
+    ``start_values`` (FMU variable names) are set in every instance before initialisation;
+    ``name`` labels the unit in messages (default: the model name). The FMU must support
+    co-simulation (FMI 2.0 or 3.0) and expose real-valued inputs and outputs; an FMI 3
+    ``fixedInternalStepSize`` must divide ``period``.
+    """
+
+    def __init__(self, path: str | Path, period: float | None = None,
+                 start_values: Mapping[str, Any] | None = None, *, name: str | None = None,
+                 logging_on: bool = False):
+        import fmpy
+
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FmuError(f"FMU unit: file {str(self.path)!r} does not exist")
+        try:
+            md = fmpy.read_model_description(str(self.path), validate=False)
+        except Exception as exc:
+            raise FmuError(f"FMU unit: cannot read the model description of {self.path}: "
+                           f"{exc}") from None
+        self.md = md
+        self.name = name or md.modelName
+        self.fmi_version = int(md.fmiVersion.split(".")[0])
+        if self.fmi_version not in (2, 3):
+            raise FmuError(f"FMU unit {self.name}: FMI {md.fmiVersion} is not supported "
+                           "(allowed: FMI 2.0 or 3.0 co-simulation)")
+        if md.coSimulation is None:
+            raise FmuError(f"FMU unit {self.name}: {self.path.name} has no co-simulation "
+                           "interface (only model exchange); allowed: co-simulation FMUs")
+        if period is None:
+            de = md.defaultExperiment
+            period = _float(getattr(de, "stepSize", None), math.nan) if de else math.nan
+            if not math.isfinite(period):
+                raise FmuError(f"FMU unit {self.name}: no communication step given and the "
+                               "FMU declares no DefaultExperiment stepSize; pass period=…")
+        super().__init__(period)
+        self.logging_on = logging_on
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.start_values = dict(start_values or {})
+        for vname in self.start_values:
+            if vname not in self.variables:
+                raise FmuError(f"FMU unit {self.name}: start value for unknown variable "
+                               f"{vname!r}")
+
+        def ports(causality: str) -> tuple[list[Port], list[Any]]:
+            out, vars_ = [], []
+            for v in md.modelVariables:
+                if v.causality != causality:
+                    continue
+                if v.type not in _REAL:
+                    raise FmuError(f"FMU unit {self.name}: {causality} {v.name!r} has type "
+                                   f"{v.type}; allowed: real ({', '.join(_REAL)})")
+                if getattr(v, "dimensions", None):
+                    raise FmuError(f"FMU unit {self.name}: {causality} {v.name!r} is an array; "
+                                   "allowed: scalar variables")
+                out.append(Port(port_name(v.name), 1, v.unit or "1", v.description or ""))
+                vars_.append(v)
+            return out, vars_
+
+        ins, self._in_vars = ports("input")
+        outs, self._out_vars = ports("output")
+        self.inputs = tuple(ins)
+        self.outputs = tuple(outs)
+        params, self._param_vars = [], []
+        for v in md.modelVariables:
+            if v.causality != "parameter" or v.type not in _REAL:
+                continue
+            default = _float(self.start_values.get(v.name, v.start), 0.0)
+            lo, hi = _float(v.min, -math.inf), _float(v.max, math.inf)
+            params.append(Param(port_name(v.name), default, v.unit or "1",
+                                (min(lo, default), max(hi, default)), v.description or ""))
+            self._param_vars.append(v)
+        self.params = tuple(params)
+        for kind, items in (("port", ins + outs), ("parameter", params)):
+            seen: dict[str, str] = {}
+            for item in items:
+                if item.name in seen:
+                    raise FmuError(f"FMU unit {self.name}: two {kind}s map to the name "
+                                   f"{item.name!r}; rename a variable of the FMU")
+                seen[item.name] = item.name
+        self.check_step(self.period)
+        self._unzipdir: str | None = None
+
+    # -- checks ---------------------------------------------------------------------------------
+    def allowed_steps(self) -> str:
+        """A phrase saying which communication steps this FMU takes."""
+        fixed = self.fixed_internal_step()
+        if fixed:
+            return f"positive integer multiples of its fixedInternalStepSize {fixed:g} s"
+        return "any positive step"
+
+    def fixed_internal_step(self) -> float | None:
+        """The FMI 3 ``fixedInternalStepSize`` (or this project's ``internalStepSize`` start)."""
+        cs = self.md.coSimulation
+        fixed = getattr(cs, "fixedInternalStepSize", None) if self.fmi_version == 3 else None
+        if fixed is not None and "internalStepSize" in self.start_values:
+            fixed = float(self.start_values["internalStepSize"])
+        return float(fixed) if fixed else None
+
+    def check_step(self, step: float) -> None:
+        """Raise :class:`FmuError` if the FMU cannot take communication steps of ``step`` s."""
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise FmuError(f"FMU unit {self.name}: communication step {step!r} s is not a "
+                           f"positive number; allowed: {self.allowed_steps()}")
+        fixed = self.fixed_internal_step()
+        if fixed:
+            ratio = step / fixed
+            if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+                raise FmuError(
+                    f"FMU unit {self.name}: communication step {step:g} s is not a multiple of "
+                    f"its fixedInternalStepSize {fixed:g} s (ratio {ratio:.6g}); allowed: "
+                    f"{self.allowed_steps()}")
+
+    # -- instances ------------------------------------------------------------------------------
+    def _extract(self) -> str:
+        if self._unzipdir is None:
+            import fmpy
+
+            self._unzipdir = fmpy.extract(str(self.path))
+            weakref.finalize(self, shutil.rmtree, self._unzipdir, True)
+        return self._unzipdir
+
+    def _instance(self, index: int, params: Mapping[str, np.ndarray]) -> _Instance:
+        inst = _Instance(self, f"{self.name}_{index}" if index else self.name)
+        values: dict[str, float] = {}
+        for vname, value in self.start_values.items():
+            values[vname] = value
+        for p, v in zip(self.params, self._param_vars, strict=True):
+            arr = np.asarray(params.get(p.name, p.default), dtype=float)
+            values[v.name] = float(arr if arr.ndim == 0 else arr[index])
+        inst.start(values)
+        return inst
+
+    def initial_state(self, params: Mapping[str, np.ndarray], batch: int) -> FmuState:
+        self._extract()
+        state = FmuState(self, [])
+        try:
+            for b in range(batch):
+                state.instances.append(self._instance(b, params))
+        except Exception:
+            state.close()
+            raise
+        state.y = np.stack([inst.outputs() for inst in state.instances])
+        return state
+
+    def update(self, state: FmuState, u: Mapping[str, np.ndarray], t: float,
+               params: Mapping[str, np.ndarray]) -> FmuState:
+        n = len(state.instances)
+        cols = [np.asarray(u[p.name], dtype=float).reshape(n, -1)[:, 0] for p in self.inputs]
+        y = np.empty((n, len(self.outputs)))
+        for b, inst in enumerate(state.instances):
+            inst.step(t, self.period, [float(c[b]) for c in cols])
+            y[b] = inst.outputs()
+        state.y = y
+        state.t = t + self.period
+        return state
+
+    def output(self, state: FmuState, params: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {p.name: state.y[:, k:k + 1] for k, p in enumerate(self.outputs)}
+
+
+class FmuState:
+    """The instances of one FmuUnit (one per batch member), their time and latest outputs."""
+
+    def __init__(self, unit: FmuUnit, instances: list[_Instance]):
+        self.unit = unit
+        self.instances = instances
+        self.t = 0.0
+        self.y = np.zeros((0, len(unit.outputs)))
+        self._finalizer = weakref.finalize(self, _free_all, instances)
+
+    def close(self) -> None:
+        """Terminate and free every instance (also done when the state is garbage-collected)."""
+        self._finalizer()
+
+
+def _free_all(instances: list[_Instance]) -> None:
+    for inst in instances:
+        inst.free()
+    instances.clear()
+
+
+class _Instance:
+    """One fmpy slave with the unit's value references and a log buffer for error messages."""
+
+    def __init__(self, unit: FmuUnit, instance_name: str):
+        self.unit = unit
+        self.instance_name = instance_name
+        self.messages: list[str] = []
+        self.slave: Any = None
+        self.live = False
+        from ctypes import c_double, c_uint32
+
+        self.in_vrs = [v.valueReference for v in unit._in_vars]
+        self.out_vrs = [v.valueReference for v in unit._out_vars]
+        self._in_vr = (c_uint32 * max(1, len(self.in_vrs)))(*self.in_vrs)
+        self._out_vr = (c_uint32 * max(1, len(self.out_vrs)))(*self.out_vrs)
+        self._in_val = (c_double * max(1, len(self.in_vrs)))()
+        self._out_val = (c_double * max(1, len(self.out_vrs)))()
+
+    # -- logging ----------------------------------------------------------------------------------
+    def _log(self, status: int, message: bytes | str) -> None:
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        label = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"][status] \
+            if 0 <= status <= 5 else str(status)
+        self.messages.append(f"[{label}] {text}")
+        del self.messages[:-20]
+        log.debug("FMU %s: [%s] %s", self.instance_name, label, text)
+
+    def _fail(self, what: str, exc: Exception) -> FmuError:
+        u = self.unit
+        tail = "; FMU log: " + " | ".join(self.messages[-5:]) if self.messages else ""
+        return FmuError(f"FMU unit {u.name} ({u.path.name}, instance {self.instance_name}): "
+                        f"{what} failed: {exc}{tail}")
+
+    # -- life cycle -------------------------------------------------------------------------------
+    def start(self, values: Mapping[str, Any]) -> None:
+        u = self.unit
+        md = u.md
+        kw = dict(guid=md.guid, unzipDirectory=u._unzipdir,
+                  modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=self.instance_name)
+        try:
+            if u.fmi_version == 2:
+                from ctypes import byref
+
+                from fmpy.fmi2 import (
+                    FMU2Slave,
+                    calloc,
+                    fmi2CallbackAllocateMemoryTYPE,
+                    fmi2CallbackFreeMemoryTYPE,
+                    fmi2CallbackFunctions,
+                    fmi2CallbackLoggerTYPE,
+                    free,
+                )
+
+                self.slave = FMU2Slave(**kw)
+                cb = fmi2CallbackFunctions()
+                cb.logger = fmi2CallbackLoggerTYPE(
+                    lambda _c, _n, status, _cat, msg: self._log(status, msg))
+                cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                try:
+                    from fmpy.logging import addLoggerProxy
+
+                    addLoggerProxy(byref(cb))
+                except Exception:  # pragma: no cover - the proxy only formats printf arguments
+                    pass
+                self._callbacks = cb
+                self.slave.instantiate(callbacks=cb, loggingOn=u.logging_on)
+                self.live = True
+                self.slave.setupExperiment(startTime=0.0)
+            else:
+                from fmpy.fmi3 import FMU3Slave
+
+                self.slave = FMU3Slave(**kw)
+                self.slave.instantiate(
+                    loggingOn=u.logging_on,
+                    logMessage=lambda _env, status, _cat, msg: self._log(status, msg))
+                self.live = True
+        except FmuError:
+            raise
+        except Exception as exc:
+            raise self._fail("instantiation", exc) from None
+        for vname, value in values.items():
+            self.set_variable(vname, value)
+        try:
+            if u.fmi_version == 2:
+                self.slave.enterInitializationMode()
+            else:
+                self.slave.enterInitializationMode(startTime=0.0)
+            self.slave.exitInitializationMode()
+        except Exception as exc:
+            raise self._fail("initialisation", exc) from None
+
+    def set_variable(self, vname: str, value: Any) -> None:
+        v = self.unit.variables[vname]
+        vr = [v.valueReference]
+        try:
+            if v.type in _REAL:
+                setter = self.slave.setReal if self.unit.fmi_version == 2 \
+                    else self.slave.setFloat64
+                setter(vr, [float(value)])
+            elif v.type == "Boolean":
+                self.slave.setBoolean(vr, [bool(value)])
+            elif self.unit.fmi_version == 2:
+                self.slave.setInteger(vr, [int(value)])
+            else:
+                getattr(self.slave, f"set{v.type}")(vr, [int(value)])
+        except Exception as exc:
+            raise self._fail(f"setting {vname} = {value!r}", exc) from None
+
+    def outputs(self) -> np.ndarray:
+        n = len(self.out_vrs)
+        if not n:
+            return np.zeros(0)
+        try:
+            if self.unit.fmi_version == 2:
+                self.slave.fmi2GetReal(self.slave.component, self._out_vr, n, self._out_val)
+            else:
+                self.slave.fmi3GetFloat64(self.slave.component, self._out_vr, n, self._out_val,
+                                          n)
+        except Exception as exc:
+            raise self._fail("reading the outputs", exc) from None
+        return np.frombuffer(self._out_val, dtype=float, count=n).copy()
+
+    def step(self, t: float, h: float, u: list[float]) -> None:
+        unit = self.unit
+        if self.in_vrs:
+            if not all(math.isfinite(x) for x in u):
+                bad = [p.name for p, x in zip(unit.inputs, u, strict=True) if not math.isfinite(x)]
+                raise FmuError(f"FMU unit {unit.name}: input {', '.join(bad)} is not finite at "
+                               f"t = {t:.6g} s")
+            n = len(u)
+            self._in_val[:n] = u
+            try:
+                if unit.fmi_version == 2:
+                    self.slave.fmi2SetReal(self.slave.component, self._in_vr, n, self._in_val)
+                else:
+                    self.slave.fmi3SetFloat64(self.slave.component, self._in_vr, n,
+                                              self._in_val, n)
+            except Exception as exc:
+                raise self._fail(f"setting the inputs at t = {t:.6g} s", exc) from None
+        try:
+            res = self.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        except Exception as exc:
+            raise self._fail(
+                f"doStep(t = {t:.9g} s, step = {h:g} s) (allowed steps: {unit.allowed_steps()})",
+                exc) from None
+        if unit.fmi_version == 3 and res and res[1]:
+            raise FmuError(f"FMU unit {unit.name}: doStep at t = {t:.6g} s asked to terminate "
+                           "the simulation")
+
+    def free(self) -> None:
+        if self.slave is None:
+            return
+        if self.live:
+            with contextlib.suppress(Exception):  # free even after a failed terminate
+                self.slave.terminate()
+        with contextlib.suppress(Exception):
+            self.slave.freeInstance()
+        self.slave = None
+        self.live = False
+

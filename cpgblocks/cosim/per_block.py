@@ -1,0 +1,126 @@
+"""One FMU per leaf block of a diagram, and the diagram rebuilt as a system of FMU units.
+
+Each leaf is exported through the export engineer's :func:`cpgblocks.fmi.export.export_diagram`
+with its own parameter values and start values built in, its ports exposed under their own
+names. Leaves with the same block type, configuration, values and starts share one FMU file
+(named ``<Type>_<hash>``); the export caches make rebuilding cheap.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from collections.abc import Iterable
+from pathlib import Path
+
+from cpgblocks.core.declaration import Block
+from cpgblocks.core.diagram import Diagram, Leaf
+from cpgblocks.core.errors import DiagramError
+from cpgblocks.fmi.spec import FMUS_DIR
+
+log = logging.getLogger(__name__)
+
+#: Where the per-leaf FMUs go by default (ignored by git, like the rest of ``build/``).
+DEFAULT_DIR = FMUS_DIR.parent / "build" / "cosim"
+
+
+def unit_name(path: str) -> str:
+    """The unit (or SSP component) name of leaf ``path``: dots become ``__``."""
+    return path.replace(".", "__")
+
+
+def _config(block: Block) -> str:
+    items = []
+    for k, v in sorted(vars(block).items()):
+        if k.startswith("_") or k in ("symbols", "eqs"):
+            continue
+        if isinstance(v, (int, float, str, bool, tuple, type(None))):
+            items.append((k, v))
+    return repr((type(block).__module__, type(block).__qualname__, items))
+
+
+def leaf_key(leaf: Leaf) -> str:
+    """A key equal for leaves that make the same FMU."""
+    return _config(leaf.block) + repr(sorted(leaf.values.items())) + repr(
+        sorted(leaf.starts.items()))
+
+
+def fmu_name(leaf: Leaf) -> str:
+    return f"{leaf.block.type_name}_{hashlib.sha1(leaf_key(leaf).encode()).hexdigest()[:8]}"
+
+
+def leaf_diagram(leaf: Leaf, name: str) -> Diagram:
+    """A diagram holding the leaf as ``name`` with its values and starts, every port exposed."""
+    blk = leaf.block
+    d = Diagram(name, f"{blk.type_name} (leaf {leaf.path})")
+    d.add(name, blk, start=dict(leaf.starts), **leaf.values)
+    for p in blk.inputs:
+        d.expose_input(p.name, f"{name}.{p.name}", size=p.size, unit=p.unit,
+                       description=p.description)
+    for p in blk.outputs:
+        d.expose_output(p.name, f"{name}.{p.name}")
+    return d
+
+
+def leaf_fmus(diagram: Diagram, fmi_version: int = 2, out_dir: Path | str | None = None, *,
+              internal_step: float = 1e-3, only: Iterable[str] | None = None,
+              reuse: bool = False) -> dict[str, Path]:
+    """Build one FMU per leaf of ``diagram`` (shared between identical leaves).
+
+    Returns leaf path -> FMU file in ``out_dir/fmi{V}/`` (default :data:`DEFAULT_DIR`).
+    ``internal_step`` is the FMUs' fixed RK4 step. ``reuse`` takes an FMU file already in
+    ``out_dir`` as it is (no rebuild, even if the code generator changed since).
+    """
+    from cpgblocks.fmi.export import export_diagram
+
+    out = Path(out_dir or DEFAULT_DIR) / f"fmi{fmi_version}"
+    flat = diagram.flatten()
+    wanted = set(only) if only is not None else None
+    built: dict[str, Path] = {}
+    result: dict[str, Path] = {}
+    for path, leaf in flat.leaves.items():
+        if wanted is not None and path not in wanted:
+            continue
+        name = fmu_name(leaf)
+        if name not in built:
+            target = out / f"{name}.fmu"
+            if reuse and target.exists():
+                built[name] = target
+                result[path] = target
+                continue
+            built[name] = export_diagram(leaf_diagram(leaf, name), fmi_version, target,
+                                         name=name, step=internal_step)
+            log.info("leaf %s -> %s", path, target)
+        result[path] = built[name]
+    return result
+
+
+def fmu_system(diagram: Diagram, step: float, *, fmi_version: int = 2,
+               out_dir: Path | str | None = None, internal_step: float = 1e-3,
+               fmus: dict[str, Path] | None = None) -> Diagram:
+    """``diagram`` flattened into a diagram of :class:`FmuUnit` s, one per leaf, stepped at
+    ``step``: the same connections, exposed inputs and outputs. Unit names are the leaf paths
+    with ``.`` replaced by ``__`` (``"cpg1.E"`` → ``"cpg1__E"``)."""
+    from cpgblocks.cosim.fmu_unit import FmuUnit
+
+    flat = diagram.flatten()
+    fmus = fmus or leaf_fmus(diagram, fmi_version, out_dir, internal_step=internal_step)
+    names = {p: unit_name(p) for p in flat.leaves}
+    if len(set(names.values())) != len(names):
+        raise DiagramError(f"diagram {diagram.name}: two leaves map to one unit name "
+                           f"(leaf paths with '__')")
+    sysd = Diagram(f"{diagram.name}_fmus", f"{diagram.name} as one FMU per block")
+    for p in flat.leaves:
+        sysd.add(names[p], FmuUnit(fmus[p], period=step, name=names[p]))
+    ext_targets: dict[str, list[str]] = {n: [] for n in flat.ext_inputs}
+    for (dst, port), drv in flat.drivers.items():
+        if drv[0] == "ext":
+            ext_targets[drv[1]].append(f"{names[dst]}.{port}")
+        else:
+            sysd.connect(f"{names[drv[1]]}.{drv[2]}", f"{names[dst]}.{port}")
+    for n, port in flat.ext_inputs.items():
+        sysd.expose_input(n, *ext_targets[n], size=port.size, unit=port.unit,
+                          description=port.description)
+    for n, (p, q) in flat.ext_outputs.items():
+        sysd.expose_output(n, f"{names[p]}.{q}")
+    return sysd

@@ -134,4 +134,31 @@ def intrinsic_sigma_s(freq_hz, tau_m=0.35, tau_s=3.5, sigma_f=1.0, W=0.005):
     return w**2 * tau_m * tau_s / (1 - W / 2) - 1 + sigma_f
 
 
-__all__ = ["DriftGrid", "drift_grid", "intrinsic_sigma_s", "PLASTIC_STATES"]
+def plastic_orbit(num: NumericSystem, frequency: float, amplitude: float = 1.0,
+                  sigma_s_guess: float = 10.0, eps: float = 1.0, A_f: float = 1.0) -> dict:
+    """The locked orbit WITH frequency learning (7) on (A_f, ε frozen), by shooting.
+
+    σs is then a state of the periodic orbit: it ripples within the period, and its time mean is
+    the exact (non-averaged) equilibrium. The Floquet multipliers include the σs directions, so
+    all of them inside the unit circle means the learned frequency is stable.
+    """
+    from cpgblocks.analysis.floquet import diagram_rhs, flow, forced_orbit, sine_input
+
+    params = {**frozen_params(), "fl_E.sign": 1.0, "fl_F.sign": 1.0}
+    frozen = [s for s in PLASTIC_STATES if not s.startswith("fl_")]
+    x = num.x_vector({"E.y": 0.0, "Fl.y": 0.0, "fl_E.sigma_s": sigma_s_guess,
+                      "fl_F.sigma_s": sigma_s_guess, "al_E.A_f": A_f, "al_F.A_f": A_f,
+                      "wl_E.eps": eps, "wl_F.eps": eps})
+    orb = forced_orbit(num, "F", amplitude, frequency, params=params, x_guess=x, freeze=frozen,
+                       settle_periods=10)
+    free = [num.state_index(n) for n in orb.state_names]
+    f, _ = diagram_rhs(num, params, sine_input(num, "F", amplitude, frequency), free, x)
+    sol = flow(f, orb.x0, 0.0, orb.period, t_eval=np.linspace(0.0, orb.period, 801))
+    s = sol.y[orb.state_names.index("fl_F.sigma_s")]
+    mean = float(np.mean(0.5 * (s[1:] + s[:-1])))
+    return {"frequency_hz": float(frequency), "sigma_s_mean": mean,
+            "sigma_s_min": float(s.min()), "sigma_s_max": float(s.max()),
+            "orbit": orb.to_json(), "stable": orb.stable}
+
+
+__all__ = ["DriftGrid", "drift_grid", "intrinsic_sigma_s", "plastic_orbit", "PLASTIC_STATES"]

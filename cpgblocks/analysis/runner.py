@@ -366,7 +366,7 @@ def _tied_map(loop, sf_values, p2: str, v2):
 def analyze_plasticity(out: Path) -> dict:
     from cpgblocks.analysis.linearize import NumericSystem
     from cpgblocks.analysis.models import joint_cpg_diagram
-    from cpgblocks.analysis.plasticity import drift_grid, intrinsic_sigma_s
+    from cpgblocks.analysis.plasticity import drift_grid, intrinsic_sigma_s, plastic_orbit
 
     num = NumericSystem(joint_cpg_diagram())
     freqs = np.array([0.3, 0.4, 0.5, 0.6, 0.7])
@@ -374,8 +374,11 @@ def analyze_plasticity(out: Path) -> dict:
     ga = drift_grid(num, "al_F.A_f", [0.5], np.geomspace(0.05, 100.0, 16), settle_time=30.0)
     zs = gs.zeros()
     za = ga.zeros()[0]
+    orbits = [plastic_orbit(num, f, sigma_s_guess=z[0]["value"] if z else 10.0)
+              for f, z in zip(freqs[::2], zs[::2], strict=True)]
     result = {"frequency_learning": {**gs.to_json(),
                                      "intrinsic_sigma_s": intrinsic_sigma_s(freqs).tolist()},
+              "plastic_orbits": orbits,
               "amplitude_rule": ga.to_json(),
               "amplitude_rule_equilibria": za}
     fig = _figure(8, 3.2)
@@ -398,6 +401,8 @@ def analyze_plasticity(out: Path) -> dict:
     ax = fig.add_subplot(111)
     ax.plot(freqs, stars, "o-", label="averaged equilibrium σs*")
     ax.plot(freqs, intrinsic_sigma_s(freqs), "--", label="σs with ω0 = input ω")
+    ax.plot([o["frequency_hz"] for o in orbits], [o["sigma_s_mean"] for o in orbits], "s",
+            mfc="none", label="plastic orbit (shooting), mean σs")
     ax.set_xlabel("input frequency (Hz)")
     ax.set_ylabel("σs")
     ax.legend(fontsize=7)

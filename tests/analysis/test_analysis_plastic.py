@@ -69,3 +69,15 @@ def test_tongue_wider_with_plasticity():
 def test_tongue_rejects_bad_window():
     with pytest.raises(ParameterError, match="window"):
         tongue_map(t_end=5.0, window=10.0)
+
+
+def test_plastic_locked_orbit_is_stable_with_sigma_s_free(cpg):
+    from cpgblocks.analysis.plasticity import plastic_orbit
+
+    r = plastic_orbit(cpg, 0.5, sigma_s_guess=12.0)
+    assert r["stable"]
+    mods = np.abs(np.array([complex(*m) for m in r["orbit"]["multipliers"]]))
+    assert len(mods) == 6 and mods.max() < 0.7  # 4 RS + 2 σs directions
+    assert abs(r["sigma_s_mean"] - 12.41) < 0.05
+    # σs ripples within the period: learning is not slow next to the 2 s period at ε = 1
+    assert r["sigma_s_max"] - r["sigma_s_min"] > 1.0

@@ -1,0 +1,137 @@
+"""The report's sections: each runs one part of the main job and lays out its results."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from cpgblocks.report.html import Cell, Section
+
+log = logging.getLogger(__name__)
+
+JOINT_SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
+
+
+def _status(ok: bool) -> Cell:
+    return Cell("yes" if ok else "no", "ok" if ok else "fail")
+
+
+def _num(x) -> float:
+    return float("nan") if x is None else float(x)
+
+
+# ------------------------------------------------------------------------ interactions
+def paper_claims(name: str, m: dict) -> list[list]:
+    """The paper's reported behaviour of one interaction against what this run measured."""
+    j = m["joints"]
+    sr, sp = j["LShoulderRoll"], j["LShoulderPitch"]
+    rows = []
+    if name == "frequency":
+        for jn in ("LShoulderRoll", "LShoulderPitch"):
+            for h, half in enumerate(j[jn]["halves"], start=1):
+                err = abs(_num(half["f0_hz"]) / _num(half["f_input_hz"]) - 1)
+                rows.append([f"{JOINT_SHORT[jn]} learns the input frequency (half {h})",
+                             f"f0 = {_num(half['f0_hz']):.3f} Hz vs input "
+                             f"{_num(half['f_input_hz']):.3f} Hz ({100 * err:.1f} %)",
+                             _status(err <= 0.03)])
+        s1 = _num(sr["halves"][0]["sigma_s"])
+        rows.append(["σs settles near 10 for the slow motion (Fig. 4)",
+                     f"σs = {s1:.2f}", _status(abs(s1 - 10) < 2.5)])
+    elif name == "amplitude":
+        for jn in ("LShoulderRoll", "LShoulderPitch"):
+            r = _num(j[jn].get("amplitude_ratio"))
+            rows.append([f"{JOINT_SHORT[jn]} command amplitude falls with the human's (Fig. 5)",
+                         f"second/first half = {r:.2f}", _status(r < 1)])
+    elif name == "movement":
+        a1 = _num(sp["halves"][0]["amplitude_rad"])
+        a2 = _num(sp["halves"][1]["amplitude_rad"])
+        rows.append(["SP nearly still during the horizontal wave, moving in the circle (Fig. 6)",
+                     f"SP amplitude {a1:.3f} rad → {a2:.3f} rad", _status(a2 > 5 * max(a1, 1e-9))])
+    elif name == "infinity":
+        for jn in ("LShoulderRoll", "LShoulderPitch", "LElbowYaw"):
+            plv = _num(j[jn].get("plv_last_10s"))
+            need = jn != "LElbowYaw"
+            rows.append([f"{JOINT_SHORT[jn]} coordinated with the input (PLV, Fig. 7)",
+                         f"PLV over the last 10 s = {plv:.3f}",
+                         _status(plv >= 0.9) if need else Cell("reported", "")])
+    return rows
+
+
+def interactions(out: Path, say) -> Section:
+    from cpgblocks.experiments.runner import EXPERIMENTS, build_controller, run_experiment
+
+    sec = Section("The four interactions", "interactions")
+    sec.text("Each interaction lasts 30 s with a change at 15 s. A synthetic video of a hand "
+             "(320×240, 10 fps, with noise, flicker, a white robot-hand distractor and "
+             "dropouts) goes through the OpenCV tracker; the hand position drives the Fig. 2 "
+             "controller closed through the Pepper joint servo model. Each half is measured "
+             "over its last 5 s.")
+    exp_dir = out / "experiments"
+    claims, rows = [], []
+    controller, _ = build_controller("servo")
+    compiled = controller.compile(0.01)  # one compile serves the four interactions
+    for name in EXPERIMENTS:
+        say(f"    interaction {name} (video → tracker → CPGs → servo)")
+        m = run_experiment(name, exp_dir, video=True, compiled=compiled)
+        for c in paper_claims(name, m):
+            claims.append([name] + c)
+        for jn, jm in m["joints"].items():
+            h1, h2 = jm["halves"]
+            rows.append([name, JOINT_SHORT[jn], _num(h1["f_input_hz"]), _num(h1["f0_hz"]),
+                         _num(h2["f_input_hz"]), _num(h2["f0_hz"]), _num(h1["sigma_s"]),
+                         _num(h2["sigma_s"]), _num(h1["amplitude_rad"]),
+                         _num(h2["amplitude_rad"]), _num(jm.get("plv_last_10s")),
+                         _num(jm.get("time_to_lock_s"))])
+        sec.heading(f"{name.capitalize()} interaction")
+        guards = m.get("guards_engaged") or {}
+        sec.text(f"Tracker detection rate {100 * m.get('detected_fraction', float('nan')):.1f} %; "
+                 f"simulation {m.get('simulation_s', float('nan')):.2f} s; guards engaged: "
+                 + (", ".join(f"{k} ({v} steps)" for k, v in guards.items()) or "none") + ".")
+        for png in sorted((exp_dir / name).glob("*.png")):
+            sec.figure(png, f"{name}: {png.stem.replace('_', ' ')}")
+    sec.heading("Against the paper's reported behaviour")
+    sec.table(["interaction", "paper", "measured", "reproduced"], claims)
+    sec.heading("Metrics per joint")
+    sec.table(["interaction", "joint", "f_in h1 (Hz)", "f0 h1 (Hz)", "f_in h2 (Hz)",
+               "f0 h2 (Hz)", "σs h1", "σs h2", "amp h1 (rad)", "amp h2 (rad)",
+               "PLV last 10 s", "time to lock (s)"], rows,
+              caption="metrics.json of each interaction, in experiments/NAME/")
+    sec.ok = all(c[-1].css != "fail" for c in claims if isinstance(c[-1], Cell))
+    return sec
+
+
+# ------------------------------------------------------------------------ FMUs
+def fmus(out: Path, say) -> Section:
+    from cpgblocks.fmi.catalog import catalog
+    from cpgblocks.fmi.check import check_fmu
+    from cpgblocks.fmi.export import export_named
+
+    sec = Section("FMUs", "fmus")
+    sec.text("Every symbolic block and the composites JointCPG, PepperLeftArm and "
+             "PepperJointServo, exported as FMI 2.0 and 3.0 FMUs (co-simulation and model "
+             "exchange, x86_64-linux binary and sources). Each is validated with "
+             "fmpy.validation.validate_fmu and simulated in fmpy in CS (RK4 at the internal "
+             "step) and ME (fmpy's Euler), against the project's own simulation.")
+    fmu_dir = out / "fmus"
+    rows, ok = [], True
+    for name, ent in catalog().items():
+        compiled = ent.make().compile(dt=1e-3)
+        for v in (2, 3):
+            say(f"    FMU {name} (FMI {v}.0)")
+            path = export_named(name, v, fmu_dir)
+            res = check_fmu(path, compiled)
+            ok &= res.ok
+            rows.append([name, f"{v}.0", _status(not res.problems),
+                         "; ".join(res.problems)[:200] or "–", res.cs_error, res.me_error,
+                         f"{path.stat().st_size / 1024:.0f} kB"])
+    sec.table(["FMU", "FMI", "valid", "problems", "CS max |error|", "ME max |error|", "size"],
+              rows, caption=f"FMUs in {fmu_dir.name}/fmi2 and {fmu_dir.name}/fmi3")
+    sec.ok = ok
+    return sec
+
+
+# ------------------------------------------------------------------------ analysis
+def analysis(out: Path, say) -> Section:
+    from cpgblocks.analysis.report import analysis_section
+
+    return analysis_section(out / "analysis", say)

@@ -270,10 +270,8 @@ class NaoqiState:
         if self._estop is not None:
             self._estop.__exit__(None, None, None)
         self.watchdog.stop()
-        if self.watchdog.tripped and self.watchdog.trip_time is not None:
-            t = self.watchdog._thread
-            if t is not None and t is not threading.current_thread():
-                t.join(timeout=self.opts.hold_time + 2 * self.opts.connect_timeout)
+        if self.watchdog.tripped:
+            self.watchdog.join(self.opts.hold_time + 2 * self.opts.connect_timeout)
         else:
             self._rest()
         self.session.close()

@@ -243,8 +243,12 @@ class Watchdog:
 
     def stop(self) -> None:
         self._stop.set()
+        self.join(1.0)
+
+    def join(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s for the watchdog thread (and a trip action) to finish."""
         if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=1.0)
+            self._thread.join(timeout=timeout)
 
 
 class EmergencyStop(contextlib.AbstractContextManager):

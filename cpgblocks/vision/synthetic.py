@@ -58,7 +58,7 @@ class SyntheticConfig:
     robot_hand: bool = True
     robot_delay_s: float = 0.5
     robot_color: tuple[int, int, int] = (235, 235, 235)
-    hidden_intervals: tuple[tuple[float, float], ...] | None = None  # None: 1 s at 60 %
+    hidden_intervals: tuple[tuple[float, float], ...] = ()  # (t0, t1) spans without the hand
     exposure_s: float = 0.03  # motion blur: the hand is averaged over this exposure (s)
     edge_margin: float = 0.2
     codec: str = "MJPG"
@@ -99,12 +99,6 @@ class SyntheticConfig:
                 f"SyntheticConfig.codec={self.codec!r} is not allowed: expected a FOURCC "
                 "such as 'MJPG' or 'FFV1'"
             )
-
-    def hidden(self, duration: float) -> tuple[tuple[float, float], ...]:
-        if self.hidden_intervals is not None:
-            return self.hidden_intervals
-        start = 0.6 * duration
-        return ((start, start + 1.0),)
 
 
 def _blob(center: tuple[float, float], radii: tuple[float, float], angle: float) -> np.ndarray:
@@ -154,7 +148,11 @@ def render_frames(
     """Yield ``(bgr_frame, truth_row)`` for each camera frame of scenario ``name``.
 
     ``truth_row`` has the keys of :data:`TRUTH_COLUMNS`; ``x, y`` is the drawn hand position
-    (scenario trajectory plus ``options.noise``), also when the hand is hidden.
+    (scenario trajectory plus ``options.noise``), also when the hand is hidden. Position noise
+    and drop-outs use the same random draws as
+    :func:`~cpgblocks.experiments.scenarios.camera_samples` with the same options: the video
+    shows its positions, and the hand is absent exactly on its undetected frames (plus any
+    ``config.hidden_intervals``).
     """
     options = options if options is not None else ScenarioOptions()
     config = config if config is not None else SyntheticConfig()
@@ -181,7 +179,7 @@ def render_frames(
     r_h, r_v = hand_trajectory(name, times - config.robot_delay_s, options)
     rpx, rpy = to_pixels(-0.8 * r_h, 0.35 * r_v - 0.55, size, config.edge_margin)
     visible = np.ones(n, dtype=bool)
-    for t0, t1 in config.hidden(options.duration):
+    for t0, t1 in config.hidden_intervals:
         visible &= ~((times >= t0) & (times < t1))
     n_drop = int(round(options.dropout * n))
     if n_drop:

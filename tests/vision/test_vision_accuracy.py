@@ -2,8 +2,8 @@
 
 RMS position error <= 2 px at 320x240 and <= 3 px at 640x480 on detected frames, detection rate
 >= 98 % on frames where the hand is visible, recovery within 1 s of the hand's return.
-Videos (MJPG .avi, with sensor noise, flicker, the white robot hand and a 1 s gap without the
-hand) are generated at run time; 8 s clips keep the suite fast.
+Videos (MJPG .avi, with sensor noise, flicker, motion blur, the white robot hand and a 1 s gap
+without the hand) are generated at run time; 8 s clips keep the suite fast.
 """
 
 from __future__ import annotations
@@ -12,11 +12,18 @@ import numpy as np
 import pytest
 
 from cpgblocks.experiments.scenarios import SCENARIOS, ScenarioOptions, camera_samples
-from cpgblocks.vision.synthetic import SIZES, read_truth, scenario_video
+from cpgblocks.vision.synthetic import (
+    SIZES,
+    SyntheticConfig,
+    read_truth,
+    scenario_video,
+    write_video,
+)
 from cpgblocks.vision.track import track_file, track_video
 
 OPTIONS = ScenarioOptions(duration=8.0, t_change=4.0, seed=1)
 RMS_LIMIT = {(320, 240): 2.0, (640, 480): 3.0}
+GAP = ((4.8, 5.8),)  # 1 s without the hand
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +32,8 @@ def suite(tmp_path_factory):
     out = {}
     for size in SIZES:
         for name in SCENARIOS:
-            video, truth = scenario_video(name, OPTIONS, root, size=size)
+            syn = SyntheticConfig(size=size, hidden_intervals=GAP)
+            video, truth = write_video(name, OPTIONS, root / f"{name}_{size[0]}.avi", syn)
             out[name, size] = (video, read_truth(truth), track_file(video))
     return out
 
@@ -66,6 +74,21 @@ def test_recovers_within_one_second(suite, size):
     assert {log.status[i] for i in hidden} == {"no_hand"}
 
 
+def test_scenario_video_is_camera_samples(tmp_path):
+    """``scenario_video`` shows what ``camera_samples`` reports: same positions, the hand absent
+    exactly on its undetected frames; ``track_video`` gives back the same arrays."""
+    opts = ScenarioOptions(duration=6.0, t_change=3.0, noise=0.02, dropout=0.1, seed=9)
+    video, truth_csv = scenario_video("frequency", opts, tmp_path)
+    assert video.name == "frequency_320x240.avi" and truth_csv.exists()
+    truth = read_truth(truth_csv)
+    ref = camera_samples("frequency", opts)
+    np.testing.assert_array_equal(truth["visible"], ref["detected"])
+    got = track_video(video)
+    np.testing.assert_array_equal(got["detected"], ref["detected"])
+    assert np.max(np.abs(got["F_H"] - ref["F_H"])) < 0.05
+    assert np.max(np.abs(got["F_V"] - ref["F_V"])) < 0.05
+
+
 def test_track_video_matches_camera_samples_layout(suite):
     video, truth, _ = suite["frequency", (320, 240)]
     got = track_video(video)
@@ -81,13 +104,18 @@ def test_track_video_matches_camera_samples_layout(suite):
 
 
 def test_harder_options_noise_asymmetry_dropout(tmp_path):
-    """Position jitter, skewed waveform, random missing frames and stronger flicker/noise."""
-    from cpgblocks.vision.synthetic import SyntheticConfig, write_video
-
+    """Position jitter, skewed waveform, random missing frames, stronger flicker, noise, blur."""
     opts = ScenarioOptions(
         duration=6.0, t_change=3.0, asymmetry=0.7, noise=0.02, dropout=0.1, amplitude=0.9, seed=4
     )
-    syn = SyntheticConfig(noise_std=6.0, flicker=0.15, robot_delay_s=0.2, quality=80)
+    syn = SyntheticConfig(
+        noise_std=6.0,
+        flicker=0.15,
+        robot_delay_s=0.2,
+        quality=80,
+        exposure_s=0.05,
+        hidden_intervals=GAP,
+    )
     video, truth_csv = write_video("movement", opts, tmp_path / "hard.avi", syn)
     truth = read_truth(truth_csv)
     log = track_file(video)

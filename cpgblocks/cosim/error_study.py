@@ -1,0 +1,139 @@
+"""The co-simulation error of the three-joint controller against the communication step.
+
+The Fig. 2 controller (:func:`cpgblocks.controllers.pepper_left_arm.pepper_left_arm`, 61 leaf
+blocks) runs twice:
+
+* **monolithically**: the compiled diagram, every block in one fused system, RK4 at the FMUs'
+  internal step (1 ms);
+* **as a system of per-block FMUs** (one FMI 2 co-simulation FMU per leaf, internal RK4 at
+  1 ms), exchanging data every communication step ``H`` through the master
+  (:func:`cpgblocks.cosim.master.cosimulate`), Gauss–Seidel or Jacobi.
+
+The error is the largest absolute difference of the three joint positions ``pos_<joint>`` (rad)
+over the communication points, and its RMS. Between exchanges each FMU holds its inputs, so the
+error is first order in ``H``; at ``H`` = the internal step what is left is the splitting of
+one RK4 step into blocks.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import SimulationError
+
+log = logging.getLogger(__name__)
+
+#: Communication steps of the table (s); each divides the 20 ms and 100 ms sample periods.
+DEFAULT_STEPS = (0.02, 0.01, 0.005, 0.002, 0.001)
+ORDERINGS = ("gauss-seidel", "jacobi")
+JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
+
+
+def study_inputs() -> dict:
+    """The hand motion fed to both runs: 0.5 Hz horizontal, 0.3 Hz vertical (normalised)."""
+    return {"F_H": lambda t: np.sin(2 * np.pi * 0.5 * t),
+            "F_V": lambda t: 0.8 * np.sin(2 * np.pi * 0.3 * t)}
+
+
+@dataclass(frozen=True)
+class ErrorRow:
+    """One line of the table: communication step, ordering, errors (rad) per joint and overall."""
+
+    step: float
+    ordering: str
+    max_error: float
+    rms_error: float
+    per_joint: dict[str, float]
+
+
+def _grid_values(res, name: str, times: np.ndarray, dt: float) -> np.ndarray:
+    idx = np.rint(times / dt).astype(int)
+    return np.asarray(res[name])[idx]
+
+
+def error_table(
+    steps: tuple[float, ...] = DEFAULT_STEPS,
+    *,
+    t_end: float = 10.0,
+    orderings: tuple[str, ...] = ORDERINGS,
+    diagram: Diagram | None = None,
+    internal_step: float = 1e-3,
+    fmi_version: int = 2,
+    out_dir: Path | str | None = None,
+    reuse: bool = False,
+    inputs: dict | None = None,
+) -> list[ErrorRow]:
+    """The co-simulation error rows for each communication step and ordering.
+
+    ``diagram`` defaults to ``pepper_left_arm()``; ``reuse`` takes per-block FMUs already built
+    in ``out_dir`` as they are.
+    """
+    from cpgblocks.cosim.master import cosimulate
+    from cpgblocks.cosim.per_block import fmu_system, leaf_fmus
+
+    if diagram is None:
+        from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+
+        diagram = pepper_left_arm()
+    inputs = inputs or study_inputs()
+    for h in steps:
+        ratio = h / internal_step
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise SimulationError(f"communication step {h:g} s is not a multiple of the internal "
+                                  f"step {internal_step:g} s")
+    outputs = [f"pos_{j}" for j in JOINTS if f"pos_{j}" in diagram.outputs_exposed] or list(
+        diagram.outputs_exposed)
+    mono = diagram.compile(dt=internal_step).simulate(t_end, internal_step, inputs=inputs,
+                                                     record=outputs)
+    fmus = leaf_fmus(diagram, fmi_version, out_dir, internal_step=internal_step, reuse=reuse)
+    rows = []
+    for h in steps:
+        for ordering in orderings:
+            system = fmu_system(diagram, h, fmus=fmus)
+            res = cosimulate(system, t_end, h, ordering=ordering, inputs=inputs)
+            per: dict[str, float] = {}
+            sq, n = 0.0, 0
+            for name in outputs:
+                diff = np.asarray(res[name]) - _grid_values(mono, name, res.time, internal_step)
+                per[name] = float(np.max(np.abs(diff)))
+                sq += float(np.sum(diff ** 2))
+                n += diff.size
+            row = ErrorRow(h, ordering, max(per.values()), math.sqrt(sq / n), per)
+            log.info("H = %g s, %s: max error %.3g", h, ordering, row.max_error)
+            rows.append(row)
+    return rows
+
+
+def table_rows(rows: list[ErrorRow]) -> list[list[str]]:
+    """Rows of strings for a report: step (ms), then max and RMS error per ordering."""
+    orderings = list(dict.fromkeys(r.ordering for r in rows))
+    by = {(r.step, r.ordering): r for r in rows}
+    out = [["H (ms)"] + [f"{o} {k} (rad)" for o in orderings for k in ("max", "RMS")]]
+    for h in dict.fromkeys(r.step for r in rows):
+        line = [f"{h * 1e3:g}"]
+        for o in orderings:
+            r = by.get((h, o))
+            line += [f"{r.max_error:.3e}", f"{r.rms_error:.3e}"] if r else ["", ""]
+        out.append(line)
+    return out
+
+
+def markdown(rows: list[ErrorRow]) -> str:
+    """The table in Markdown."""
+    t = table_rows(rows)
+    lines = ["| " + " | ".join(t[0]) + " |", "|" + "---|" * len(t[0])]
+    lines += ["| " + " | ".join(r) + " |" for r in t[1:]]
+    return "\n".join(lines) + "\n"
+
+
+def orders_of_convergence(rows: list[ErrorRow], ordering: str) -> list[float]:
+    """log(e_i / e_{i+1}) / log(H_i / H_{i+1}) between consecutive steps of one ordering."""
+    rs = sorted((r for r in rows if r.ordering == ordering), key=lambda r: -r.step)
+    return [math.log(a.max_error / b.max_error) / math.log(a.step / b.step)
+            for a, b in zip(rs, rs[1:], strict=False)]

@@ -1,0 +1,207 @@
+"""Export a diagram as an SSP 1.0 file: ``SystemStructure.ssd`` plus one FMI 2 co-simulation FMU
+per leaf block in ``resources/``, zipped into ``NAME.ssp``.
+
+The system is flat: one ``Component`` per leaf (named as the unit, ``"cpg1.E"`` →
+``"cpg1__E"``), a ``Connection`` per wire, the diagram's exposed inputs and outputs as the
+system's connectors. Parameter and start values are built into each FMU (leaves that differ get
+different FMUs), so the SSD carries no parameter bindings. The communication step is recorded
+in the ``DefaultExperiment`` annotation (``org.cpgblocks.cosim``).
+
+fmpy's simulator (:func:`fmpy.ssp.simulation.simulate_ssp`, fmpy 0.3) is a Jacobi master whose
+connectors start at 0 and which feeds a system input to a component one step late; its row at
+``time = t`` holds the values after the step from ``t`` to ``t + H``.
+:func:`project_equivalent` runs the project's master with the same data flow, and
+:func:`fmpy_rows` puts fmpy's rows on the master's time grid, so the two can be compared.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import FmuError
+
+log = logging.getLogger(__name__)
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+}
+ANNOTATION_TYPE = "org.cpgblocks.cosim"
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def system_structure(diagram: Diagram, fmu_names: dict[str, str], step: float,
+                     t_end: float = 10.0) -> str:
+    """The ``SystemStructure.ssd`` text; ``fmu_names`` maps leaf path -> FMU file name."""
+    from cpgblocks.cosim.per_block import unit_name
+
+    for prefix, uri in NS.items():
+        ET.register_namespace(prefix, uri)
+    flat = diagram.flatten()
+    root = ET.Element(_q("ssd", "SystemStructureDescription"),
+                      {"version": "1.0", "name": diagram.name, "generationTool": "cpgblocks"})
+    system = ET.SubElement(root, _q("ssd", "System"), {"name": diagram.name,
+                                                       "description": diagram.description})
+
+    def connector(parent: ET.Element, name: str, kind: str, unit: str = "") -> None:
+        c = ET.SubElement(parent, _q("ssd", "Connector"), {"name": name, "kind": kind})
+        ET.SubElement(c, _q("ssc", "Real"), {"unit": unit} if unit and unit != "1" else {})
+
+    def scalar_names(name: str, size: int) -> list[str]:
+        return [name] if size == 1 else [f"{name}[{i}]" for i in range(size)]
+
+    sys_conns = ET.SubElement(system, _q("ssd", "Connectors"))
+    used_inputs = {drv[1] for drv in flat.drivers.values() if drv[0] == "ext"}
+    for name, port in flat.ext_inputs.items():
+        if port.size != 1:
+            raise FmuError(f"SSP export of {diagram.name}: input {name} has size {port.size}; "
+                           "allowed: scalar ports")
+        if name in used_inputs:
+            connector(sys_conns, name, "input", port.unit)
+    for name in flat.ext_outputs:
+        connector(sys_conns, name, "output")
+    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    for path, leaf in flat.leaves.items():
+        comp = ET.SubElement(elements, _q("ssd", "Component"), {
+            "name": unit_name(path), "type": "application/x-fmu-sharedlibrary",
+            "source": f"resources/{fmu_names[path]}"})
+        cc = ET.SubElement(comp, _q("ssd", "Connectors"))
+        for port in leaf.block.inputs:
+            if port.size != 1:
+                raise FmuError(f"SSP export of {diagram.name}: {path}.{port.name} has size "
+                               f"{port.size}; allowed: scalar ports")
+            connector(cc, port.name, "input", port.unit)
+        for port in leaf.block.outputs:
+            for n in scalar_names(port.name, port.size):
+                connector(cc, n, "output", port.unit)
+    conns = ET.SubElement(system, _q("ssd", "Connections"))
+    for (dst, port), drv in flat.drivers.items():
+        attrs = {"endElement": unit_name(dst), "endConnector": port}
+        if drv[0] == "ext":
+            attrs = {"startConnector": drv[1], **attrs}
+        else:
+            attrs = {"startElement": unit_name(drv[1]), "startConnector": drv[2], **attrs}
+        ET.SubElement(conns, _q("ssd", "Connection"), attrs)
+    for name, (p, q) in flat.ext_outputs.items():
+        ET.SubElement(conns, _q("ssd", "Connection"), {
+            "startElement": unit_name(p), "startConnector": q, "endConnector": name})
+    de = ET.SubElement(root, _q("ssd", "DefaultExperiment"),
+                       {"startTime": "0.0", "stopTime": repr(float(t_end))})
+    ann = ET.SubElement(ET.SubElement(de, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                        {"type": ANNOTATION_TYPE})
+    ET.SubElement(ann, "CoSimulation", {"communicationStepSize": repr(float(step)),
+                                        "ordering": "jacobi"})
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+def export_ssp(diagram: Diagram, path: Path | str, *, step: float = 0.01, t_end: float = 10.0,
+               internal_step: float = 1e-3, out_dir: Path | str | None = None,
+               reuse: bool = False) -> Path:
+    """Write ``diagram`` as the SSP file ``path`` (FMI 2 CS FMUs, one per leaf); returns it.
+
+    ``step`` is the communication step written into the SSD, ``internal_step`` the FMUs' RK4
+    step; ``out_dir``/``reuse`` as in :func:`cpgblocks.cosim.per_block.leaf_fmus`.
+    """
+    from cpgblocks.cosim.per_block import leaf_fmus
+
+    path = Path(path)
+    fmus = leaf_fmus(diagram, 2, out_dir, internal_step=internal_step, reuse=reuse)
+    names = {p: f.name for p, f in fmus.items()}
+    ssd = system_structure(diagram, names, step, t_end)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".part", delete=False) as tmp:
+        part = Path(tmp.name)
+    try:
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", ssd)
+            for f in sorted(set(fmus.values())):
+                zf.write(f, f"resources/{f.name}")
+        shutil.move(part, path)
+    finally:
+        part.unlink(missing_ok=True)
+    log.info("wrote %s (%d components, %d FMUs)", path, len(fmus), len(set(fmus.values())))
+    return path
+
+
+def ssp_step(path: Path | str) -> float | None:
+    """The communication step recorded in an SSP written by :func:`export_ssp` (else None)."""
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    for ann in root.iter(_q("ssc", "Annotation")):
+        if ann.get("type") == ANNOTATION_TYPE:
+            cs = ann.find("CoSimulation")
+            if cs is not None and cs.get("communicationStepSize"):
+                return float(cs.get("communicationStepSize"))
+    return None
+
+
+def simulate_with_fmpy(path: Path | str, t_end: float, step: float, inputs: dict | None = None):
+    """fmpy's SSP simulation (structured array with ``time``; see :func:`fmpy_rows`)."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    return simulate_ssp(str(path), stop_time=t_end, step_size=step, input=dict(inputs or {}))
+
+
+def fmpy_rows(result: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times, row indices) of fmpy's SSP result on the master's grid: fmpy's row at ``time=t``
+    holds the values at ``t + step``."""
+    times = result["time"] + step
+    return np.rint(times / step) * step, np.arange(len(result))
+
+
+def _one_step_late(value, step: float, name: str):
+    from cpgblocks.cosim.master import _input_function
+
+    fn = _input_function(name, value)
+    return lambda t: fn(t - step) if t >= step - 1e-12 * step else np.zeros(1)
+
+
+def project_equivalent(path: Path | str, t_end: float, step: float, *,
+                       inputs: dict | None = None):
+    """The project's master on the SSP's FMUs with fmpy's data flow (Jacobi, connectors start
+    at 0, system inputs one step late); returns a :class:`SimResult` whose ``"<component>.<port>"``
+    columns correspond to fmpy's ``"<system>.<component>.<port>"`` columns."""
+    from cpgblocks.cosim.fmu_unit import FmuUnit
+    from cpgblocks.cosim.master import cosimulate
+
+    unzip = tempfile.mkdtemp(prefix="cpgblocks-ssp-")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(unzip)
+        root = ET.parse(Path(unzip) / "SystemStructure.ssd").getroot()
+        system = root.find("ssd:System", NS)
+        d = Diagram(system.get("name"))
+        for comp in system.findall("ssd:Elements/ssd:Component", NS):
+            d.add(comp.get("name"), FmuUnit(Path(unzip) / comp.get("source"), period=step,
+                                            name=comp.get("name")))
+        delayed = {}
+        ext: dict[str, list[str]] = {}
+        for c in system.findall("ssd:Connections/ssd:Connection", NS):
+            se, sc, ee, ec = (c.get(a) for a in ("startElement", "startConnector",
+                                                 "endElement", "endConnector"))
+            if se is None:
+                ext.setdefault(sc, []).append(f"{ee}.{ec}")
+            elif ee is None:
+                d.expose_output(ec, f"{se}.{sc}")
+            else:
+                d.connect(f"{se}.{sc}", f"{ee}.{ec}")
+        for name, targets in ext.items():
+            d.expose_input(name, *targets)
+            delayed[name] = _one_step_late((inputs or {}).get(name), step, name)
+        return cosimulate(d, t_end, step, ordering="jacobi", order="diagram", initial="zero",
+                          inputs=delayed)
+    finally:
+        shutil.rmtree(unzip, ignore_errors=True)

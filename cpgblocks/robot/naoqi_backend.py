@@ -210,13 +210,13 @@ class NaoqiState:
         time.sleep(self.opts.hold_time)
         self._rest()
 
-    def _rest(self) -> None:
+    def _rest(self, level: int = logging.WARNING) -> None:
         try:
             fut = self.motion.rest(_async=True)
             fut.wait(int(max(self.opts.connect_timeout, 1.0) * 1000))
             if fut.isFinished() and not fut.hasError():
                 self.events.append(("rest", time.monotonic()))
-                log.warning("safety: robot at rest")
+                log.log(level, "NAOqi: robot at rest")
             else:
                 log.error("safety: rest() failed: %s",
                           fut.error() if fut.isFinished() else "no reply")
@@ -273,7 +273,7 @@ class NaoqiState:
         if self.watchdog.tripped:
             self.watchdog.join(self.opts.hold_time + 2 * self.opts.connect_timeout)
         else:
-            self._rest()
+            self._rest(logging.INFO)
         self.session.close()
 
 

@@ -141,7 +141,8 @@ def pepper_left_arm(
     for i, joint in enumerate(JOINTS, start=1):
         cpg = f"cpg{i}"
         opts = dict(cpg_options or {})
-        if i == 3 and renormalize_cpg3 == "window" and opts.get("weighted", True) is True:
+        external_range = renormalize_cpg3 == "window" and opts.get("weighted", True) is True
+        if i == 3 and external_range:
             opts["weighted"] = "external"
         d.add(cpg, joint_cpg(cpg, period=period, **opts, **joint_values.get(joint, {})))
         lo, hi, _ = URDF_LIMITS[joint]
@@ -168,7 +169,8 @@ def pepper_left_arm(
         d.connect("rng_3.max", "norm_3.max")
         d.connect("rng_3.min", "norm_3.min")
         d.connect("norm_3.y", "cpg3.F")
-        d.connect("cpg2.range", "cpg3.range")
+        if external_range:
+            d.connect("cpg2.range", "cpg3.range")
         d.expose_output("input_LElbowYaw", "norm_3.y")
     elif renormalize_cpg3:
         d.add("norm_3", InputNormalizer("fixed"), lo=-CPG3_INPUT_SPAN, hi=CPG3_INPUT_SPAN)

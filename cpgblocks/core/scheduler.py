@@ -141,6 +141,7 @@ def simulate(
     record: list[str] | None = None,
     record_every: int = 1,
     progress: bool | None = None,
+    backend: str = "auto",
 ) -> SimResult:
     """Simulate ``compiled`` from 0 to ``t_end`` with base step ``dt``.
 
@@ -148,7 +149,17 @@ def simulate(
     scalar), or ``(times, values)`` (linear interpolation). ``params``/``x0`` override
     parameters (``"block.param"``) and start values (``"block.state"``); a 1-D array gives one
     value per batch member. ``record`` limits the recorded signals; ``record_every`` decimates.
+    ``backend``: ``"native"`` (generated C, :mod:`cpgblocks.native`), ``"python"``, or
+    ``"auto"`` (native where a C compiler is present and the diagram is supported).
     """
+    if backend != "python":
+        from cpgblocks.native.simulate import simulate_native
+
+        res = simulate_native(compiled, t_end, dt, backend=backend, inputs=inputs,
+                              params=params, x0=x0, method=method, batch=batch, record=record,
+                              record_every=record_every, progress=progress)
+        if res is not None:
+            return res
     sysm = compiled.system
     if method not in METHODS:
         raise SimulationError(f"method {method!r} is not one of {', '.join(METHODS)}")

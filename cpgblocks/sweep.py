@@ -1,0 +1,430 @@
+"""Parameter and scenario sweeps: locally over processes, or on a Dask cluster.
+
+A sweep is a list of points. Each point is a dict whose keys are
+
+* parameter names (``"cpg1.E.tau_m"``): the value overrides that parameter;
+* ``"x0:<state>"``: a start value;
+* ``"scenario"`` and ``"scenario.<option>"``: the hand-motion scenario of
+  :mod:`cpgblocks.experiments.scenarios` and its :class:`ScenarioOptions` fields, turned into the
+  inputs ``F_H``/``F_V`` by :func:`scenario_inputs` (or any other input builder).
+
+The points are cut into chunks; each chunk runs as one vectorised batch (the native path where a
+C compiler is present) in a worker process, or as a task on a Dask cluster. Every finished chunk
+is written to the checkpoint folder at once (``chunk-NNNNN.npz``, atomically), so a killed sweep
+resumes where it stopped and recomputes nothing. Results do not depend on where or how the
+chunks ran.
+
+    >>> pts = grid({"cpg1.E.tau_m": [0.3, 0.35], "scenario": ["frequency", "amplitude"]})
+    >>> res = run_sweep(ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm",
+    ...                           {"servo_factory": "simple"}), pts, t_end=30, dt=0.01,
+    ...                 record=["pos_LShoulderRoll"], record_every=10)  # doctest: +SKIP
+    >>> res["pos_LShoulderRoll"].shape  # (points, samples)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import itertools
+import json
+import logging
+import math
+import os
+import sys
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cpgblocks.core.errors import ParameterError, SimulationError
+
+log = logging.getLogger(__name__)
+
+__all__ = ["ModelSpec", "SweepResult", "grid", "random_points", "run_sweep", "run_chunk",
+           "scenario_inputs"]
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """How a worker builds the diagram: ``"module:function"`` and its keyword arguments.
+
+    Keyword values must be plain data (numbers, strings, tuples) so the spec pickles to any
+    worker and hashes into the checkpoint key.
+    """
+
+    factory: str
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def key(self) -> str:
+        return json.dumps([self.factory, sorted(dict(self.kwargs).items())], default=repr)
+
+    def __hash__(self):
+        return hash(self.key())
+
+    def build(self):
+        return _resolve(self.factory, "factory")(**dict(self.kwargs))
+
+
+def _resolve(ref: str, what: str) -> Callable:
+    mod, _, name = str(ref).partition(":")
+    if not mod or not name:
+        raise ParameterError(f"sweep {what} {ref!r} must be 'package.module:function'")
+    try:
+        return getattr(importlib.import_module(mod), name)
+    except (ImportError, AttributeError) as exc:
+        raise ParameterError(f"sweep {what} {ref!r} cannot be imported: {exc}") from None
+
+
+@lru_cache(maxsize=4)
+def _compiled(spec: ModelSpec, dt: float):
+    """One compiled diagram per worker process and model (the native library loads once)."""
+    return spec.build().compile(dt=dt)
+
+
+# -- points ------------------------------------------------------------------------------------
+
+def grid(axes: Mapping[str, Sequence]) -> list[dict]:
+    """Every combination of the values of ``axes`` (the last axis varies fastest)."""
+    names = list(axes)
+    for n in names:
+        if len(axes[n]) == 0:
+            raise ParameterError(f"sweep grid axis {n!r} has no values")
+    return [dict(zip(names, combo, strict=True))
+            for combo in itertools.product(*(list(axes[n]) for n in names))]
+
+
+def random_points(n: int, ranges: Mapping[str, tuple[float, float]], seed: int = 0,
+                  fixed: Mapping[str, Any] | None = None) -> list[dict]:
+    """``n`` points drawn uniformly from ``ranges`` (``name: (lo, hi)``), plus ``fixed`` keys."""
+    if not (isinstance(n, int) and n >= 1):
+        raise ParameterError(f"sweep: number of random points {n!r} must be a positive integer")
+    rng = np.random.default_rng(seed)
+    cols = {}
+    for name, (lo, hi) in ranges.items():
+        if not (math.isfinite(lo) and math.isfinite(hi) and hi >= lo):
+            raise ParameterError(f"sweep range of {name!r} = ({lo}, {hi}) must be finite, lo ≤ hi")
+        cols[name] = rng.uniform(lo, hi, n)
+    return [{**(fixed or {}), **{k: float(v[i]) for k, v in cols.items()}} for i in range(n)]
+
+
+# -- inputs ------------------------------------------------------------------------------------
+
+def scenario_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
+    """``F_H``/``F_V`` of each point's scenario (default ``"frequency"``) on the step grid.
+
+    Options come from ``"scenario.<field>"`` keys (:class:`ScenarioOptions`); the duration is
+    ``t_end``. Returns ``(t, values)`` inputs with a batch axis when there is more than one point.
+    """
+    from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+
+    t = np.arange(int(round(t_end / dt)) + 2) * dt
+    fh, fv = [], []
+    for pt in points:
+        opts = {k.split(".", 1)[1]: v for k, v in pt.items() if k.startswith("scenario.")}
+        opts.setdefault("duration", float(t_end))
+        h, v = hand_trajectory(pt.get("scenario", "frequency"), t, ScenarioOptions(**opts))
+        fh.append(h)
+        fv.append(v)
+    if len(points) == 1:
+        return {"F_H": (t, fh[0]), "F_V": (t, fv[0])}
+    return {"F_H": (t, np.stack(fh, -1)), "F_V": (t, np.stack(fv, -1))}
+
+
+# -- one chunk ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Job:
+    model: ModelSpec
+    t_end: float
+    dt: float
+    method: str
+    record: tuple[str, ...]
+    record_every: int
+    inputs: str | None  # "module:function" builder, or None
+    const_inputs: tuple  # ((name, value), ...) used when no builder
+    backend: str
+    metrics: str | None  # "module:function"(SimResult, points) -> {name: (B, ...)}
+
+
+def run_chunk(job: _Job, points: list[dict]) -> dict[str, np.ndarray]:
+    """Simulate ``points`` as one batch; arrays with a leading axis of ``len(points)``."""
+    compiled = _compiled(job.model, job.dt)
+    B = len(points)
+    params: dict[str, np.ndarray] = {}
+    x0: dict[str, np.ndarray] = {}
+    keys = sorted({k for pt in points for k in pt})
+    for k in keys:
+        if k == "scenario" or k.startswith("scenario."):
+            continue
+        vals = [pt.get(k, np.nan) for pt in points]
+        if any(isinstance(v, float) and math.isnan(v) for v in vals):
+            raise ParameterError(f"sweep: key {k!r} is missing from some points of a chunk")
+        arr = np.asarray(vals, dtype=float)
+        if k.startswith("x0:"):
+            x0[k[3:]] = arr
+        else:
+            params[k] = arr
+    if job.inputs:
+        inputs = _resolve(job.inputs, "inputs")(points, job.t_end, job.dt)
+    else:
+        inputs = dict(job.const_inputs)
+    res = compiled.simulate(job.t_end, job.dt, inputs=inputs, params=params or None,
+                            x0=x0 or None, method=job.method, batch=B,
+                            record=list(job.record) or None, record_every=job.record_every,
+                            progress=False, backend=job.backend)
+    if job.metrics:
+        out = _resolve(job.metrics, "metrics")(res, points)
+        return {k: np.asarray(v) for k, v in out.items()}
+    out = {"time": res.time}
+    for name in job.record or res.names:
+        out[name] = np.moveaxis(np.asarray(res[name]), 1, 0)  # (B, T, ...)
+    out["guards"] = np.array([res.guards[g] for g in sorted(res.guards)], dtype=np.int64)
+    return out
+
+
+def _chunk_task(job: _Job, points: list[dict], index: int) -> tuple[int, dict]:
+    return index, run_chunk(job, points)
+
+
+# -- results and checkpoints -------------------------------------------------------------------
+
+@dataclass
+class SweepResult:
+    """The points and, per output name, an array whose first axis runs over the points.
+
+    ``time`` is the recorded time grid (when traces were recorded); ``computed`` lists the
+    chunk indices run by this call (the rest came from the checkpoint).
+    """
+
+    points: list[dict]
+    values: dict[str, np.ndarray]
+    time: np.ndarray | None
+    computed: list[int]
+    chunks: list[tuple[int, int]]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.values[name]
+        except KeyError:
+            raise KeyError(f"no output {name!r} in the sweep; have {', '.join(self.values)}") \
+                from None
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        extra = {"time": self.time} if self.time is not None else {}
+        np.savez(path, points=np.array(json.dumps(self.points)), **extra, **self.values)
+        return path
+
+
+def _digest(obj, h) -> None:
+    """Feed ``obj`` (nested tuples/lists/dicts of numbers, strings and arrays) into ``h``."""
+    if isinstance(obj, np.ndarray):
+        h.update(f"a{obj.dtype}{obj.shape}".encode())
+        h.update(np.ascontiguousarray(obj).tobytes())
+    elif isinstance(obj, (list, tuple)):
+        h.update(f"l{len(obj)}".encode())
+        for o in obj:
+            _digest(o, h)
+    elif isinstance(obj, dict):
+        _digest(sorted(obj.items(), key=lambda kv: str(kv[0])), h)
+    else:
+        h.update(repr(obj).encode() + b"\0")
+
+
+def _sweep_key(job: _Job, points: list[dict], chunks) -> str:
+    h = hashlib.sha256()
+    _digest([job.model.key(), job.t_end, job.dt, job.method, job.record, job.record_every,
+             job.inputs, job.const_inputs, job.metrics, job.backend, points, chunks], h)
+    return h.hexdigest()[:24]
+
+
+def _save_chunk(folder: Path, index: int, data: dict) -> None:
+    path = folder / f"chunk-{index:05d}.npz"
+    part = folder / f".chunk-{index:05d}.{os.getpid()}.part.npz"
+    np.savez(part, **data)
+    os.replace(part, path)
+
+
+def _load_chunk(folder: Path, index: int) -> dict | None:
+    path = folder / f"chunk-{index:05d}.npz"
+    if not path.exists():
+        return None
+    try:
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError):  # a torn file: recompute that chunk
+        log.warning("sweep checkpoint %s is unreadable; recomputing it", path)
+        return None
+
+
+# -- the driver --------------------------------------------------------------------------------
+
+def run_sweep(
+    model: ModelSpec | str,
+    points: Sequence[dict],
+    *,
+    t_end: float,
+    dt: float,
+    method: str = "rk4",
+    record: Iterable[str] | None = None,
+    record_every: int = 1,
+    inputs: str | Mapping[str, Any] | None = "cpgblocks.sweep:scenario_inputs",
+    metrics: str | None = None,
+    chunk_size: int | None = None,
+    workers: int | None = None,
+    scheduler: str | Any | None = None,
+    checkpoint: str | Path | None = None,
+    progress: bool | None = None,
+    backend: str = "auto",
+) -> SweepResult:
+    """Run every point; see the module docstring.
+
+    ``inputs``: an input builder ``"module:function"(points, t_end, dt)`` or one mapping for all
+    points. ``metrics``: ``"module:function"(SimResult, points) -> {name: array (B, ...)}``
+    reduces each batch (default: the recorded traces, shape (points, samples)). ``workers``
+    local processes (default: the CPU count; 1 runs in this process). ``scheduler``: a Dask
+    scheduler address or a ``distributed.Client``; the chunks then run on that cluster.
+    ``checkpoint``: a folder; finished chunks are kept there and reused on the next call.
+    """
+    if isinstance(model, str):
+        model = ModelSpec(model)
+    points = [dict(p) for p in points]
+    if not points:
+        raise ParameterError("sweep: no points to run")
+    if not (isinstance(record_every, int) and record_every >= 1):
+        raise ParameterError(f"sweep: record_every = {record_every!r} must be a positive integer")
+    n = len(points)
+    nproc = workers if workers is not None else (os.cpu_count() or 1)
+    if not (isinstance(nproc, int) and nproc >= 1):
+        raise ParameterError(f"sweep: workers = {workers!r} must be a positive integer")
+    if chunk_size is None:
+        lanes = nproc if scheduler is None else 8
+        chunk_size = max(1, min(250, math.ceil(n / (2 * lanes))))
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ParameterError(f"sweep: chunk_size = {chunk_size!r} must be a positive integer")
+    builder = inputs if isinstance(inputs, str) else None
+    const = tuple(sorted((inputs or {}).items())) if not isinstance(inputs, str) else ()
+    job = _Job(model, float(t_end), float(dt), method, tuple(record or ()), record_every,
+               builder, const, backend, metrics)
+    chunks = [(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
+
+    folder = Path(checkpoint) if checkpoint is not None else None
+    done: dict[int, dict] = {}
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+        key = _sweep_key(job, points, chunks)
+        manifest = folder / "sweep.json"
+        if manifest.exists():
+            old = json.loads(manifest.read_text())
+            if old.get("key") != key:
+                raise ParameterError(
+                    f"checkpoint folder {folder} holds another sweep (key {old.get('key')}, "
+                    f"this one {key}); use another folder or delete it"
+                )
+        else:
+            tmp = manifest.with_suffix(f".{os.getpid()}.part")
+            tmp.write_text(json.dumps({"key": key, "points": n, "chunks": chunks,
+                                       "t_end": t_end, "dt": dt, "model": model.key()}))
+            os.replace(tmp, manifest)
+        for i in range(len(chunks)):
+            data = _load_chunk(folder, i)
+            if data is not None:
+                done[i] = data
+        if done:
+            log.info("sweep: %d of %d chunks from the checkpoint %s", len(done), len(chunks),
+                     folder)
+    todo = [i for i in range(len(chunks)) if i not in done]
+    show = progress if progress is not None else sys.stderr.isatty()
+    bar = None
+    if show and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n, initial=n - sum(chunks[i][1] - chunks[i][0] for i in todo),
+                   unit="sim", desc="sweep")
+
+    def finished(i: int, data: dict) -> None:
+        done[i] = data
+        if folder is not None:
+            _save_chunk(folder, i, data)
+        if bar is not None:
+            bar.update(chunks[i][1] - chunks[i][0])
+
+    try:
+        if not todo:
+            pass
+        elif scheduler is not None:
+            _run_dask(scheduler, job, points, chunks, todo, finished)
+        elif nproc == 1 or len(todo) == 1:
+            for i in todo:
+                a, b = chunks[i]
+                finished(i, run_chunk(job, points[a:b]))
+        else:
+            _run_local(nproc, job, points, chunks, todo, finished)
+    finally:
+        if bar is not None:
+            bar.close()
+    return _assemble(points, chunks, done, todo)
+
+
+def _run_local(nproc, job, points, chunks, todo, finished) -> None:
+    import multiprocessing as mp
+
+    # fork shares the parent's imports; each worker compiles the diagram once (lru_cache)
+    fork = "fork" in mp.get_all_start_methods()
+    ctx = mp.get_context("fork" if fork else "spawn")
+    if fork:  # compile (and build the native library) once, before the workers start
+        compiled = _compiled(job.model, job.dt)
+        if job.backend != "python":
+            from cpgblocks.native.simulate import native_model
+
+            try:
+                native_model(compiled)
+            except Exception as exc:  # noqa: BLE001 - the workers fall back and log it
+                log.info("sweep: no native library (%s)", exc)
+    with ProcessPoolExecutor(max_workers=min(nproc, len(todo)), mp_context=ctx) as pool:
+        pending = {pool.submit(_chunk_task, job, points[chunks[i][0]:chunks[i][1]], i)
+                   for i in todo}
+        while pending:
+            ready, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in ready:
+                i, data = f.result()
+                finished(i, data)
+
+
+def _run_dask(scheduler, job, points, chunks, todo, finished) -> None:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:  # pragma: no cover - the dask extra
+        raise SimulationError("sweep on a Dask cluster needs the 'distributed' package "
+                              "(pip install 'cpgblocks[dask]')") from exc
+    own = not hasattr(scheduler, "submit")
+    client = Client(scheduler) if own else scheduler
+    try:
+        futures = [client.submit(_chunk_task, job, points[chunks[i][0]:chunks[i][1]], i,
+                                 key=f"cpgblocks-sweep-{_sweep_key(job, points, chunks)}-{i}",
+                                 pure=False)
+                   for i in todo]
+        for fut in as_completed(futures):
+            i, data = fut.result()
+            finished(i, data)
+    finally:
+        if own:
+            client.close()
+
+
+def _assemble(points, chunks, done, todo) -> SweepResult:
+    names = list(done[0])
+    time = done[0].get("time")
+    values = {}
+    for name in names:
+        if name in ("time", "guards"):
+            continue
+        values[name] = np.concatenate([done[i][name] for i in range(len(chunks))], axis=0)
+    if "guards" in done[0]:
+        values["guards"] = np.sum([done[i]["guards"] for i in range(len(chunks))], axis=0)
+    return SweepResult(points, values, time, sorted(todo), chunks)

@@ -1,0 +1,62 @@
+"""Shared fixtures: per-block FMUs are built once per session (and cached across sessions by the
+export's content-hash caches)."""
+
+from __future__ import annotations
+
+import functools
+
+import pytest
+
+from cpgblocks.blocks.basic import Gain, SineSource
+from cpgblocks.blocks.output import JointCommand
+from cpgblocks.blocks.servo_simple import simple_servo_for
+from cpgblocks.controllers.joint_cpg import joint_cpg
+from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.cosim.per_block import DEFAULT_DIR, leaf_fmus
+from cpgblocks.fmi.build import build_fmu
+from cpgblocks.fmi.testmodels import oscillator
+
+OUT = DEFAULT_DIR / "tests"
+
+
+def cpg_loop() -> Diagram:
+    """A closed loop: sine → gain → one plastic CPG → joint command → servo → CPG's SN."""
+    d = Diagram("cpg_loop", "one plastic CPG driving a joint servo")
+    d.add("src", SineSource(), frequency=0.5, amplitude=0.8)
+    d.add("gain", Gain(), k=1.0)
+    d.add("cpg", joint_cpg("cpg"))
+    d.add("cmd", JointCommand(), rest=1.0, lower=-2.0, upper=2.0)
+    d.add("servo", simple_servo_for("LShoulderPitch"))
+    d.connect("src.y", "gain.u")
+    d.connect("gain.y", "cpg.F")
+    d.connect("cpg.offset", "cmd.offset")
+    d.connect("cmd.cmd", "servo.cmd")
+    d.connect("servo.pos", "cpg.pos_mes")
+    d.expose_output("pos", "servo.pos")
+    d.expose_output("offset", "cpg.offset")
+    return d
+
+
+@functools.cache
+def _oscillator(version: int):
+    return build_fmu(oscillator(), version, OUT / f"fmi{version}" / "Oscillator.fmu")
+
+
+@pytest.fixture(scope="session")
+def oscillator_fmu():
+    """``oscillator_fmu(version)`` -> the hand-written runtime test model (FMI 2 or 3)."""
+    return _oscillator
+
+
+@pytest.fixture(scope="session")
+def arm():
+    """The three-joint controller diagram and its per-block FMI 2 FMUs."""
+    d = pepper_left_arm()
+    return d, leaf_fmus(d, 2, OUT)
+
+
+@pytest.fixture(scope="session")
+def loop():
+    d = cpg_loop()
+    return d, leaf_fmus(d, 2, OUT)

@@ -6,7 +6,8 @@ A sweep is a list of points. Each point is a dict whose keys are
 * ``"x0:<state>"``: a start value;
 * ``"scenario"`` and ``"scenario.<option>"``: the hand-motion scenario of
   :mod:`cpgblocks.experiments.scenarios` and its :class:`ScenarioOptions` fields, turned into the
-  inputs ``F_H``/``F_V`` by :func:`scenario_inputs` (or any other input builder).
+  inputs ``F_H``/``F_V`` by :func:`scenario_inputs` (or any other input builder);
+* ``"forcing.hz"``/``"forcing.amplitude"``: the sine forcing of :func:`forcing_inputs`.
 
 The points are cut into chunks; each chunk runs as one vectorised batch (the native path where a
 C compiler is present) in a worker process, or as a task on a Dask cluster. Every finished chunk
@@ -44,8 +45,8 @@ from cpgblocks.core.errors import ParameterError, SimulationError
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ModelSpec", "SweepResult", "grid", "random_points", "run_sweep", "run_chunk",
-           "scenario_inputs"]
+__all__ = ["ModelSpec", "SweepResult", "forcing_inputs", "grid", "random_points", "run_chunk",
+           "run_sweep", "scenario_inputs"]
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,15 @@ def scenario_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
     return {"F_H": (t, np.stack(fh, -1)), "F_V": (t, np.stack(fv, -1))}
 
 
+def forcing_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
+    """``F = amplitude·sin(2π·hz·t)`` per point (keys ``"forcing.hz"``, default 0.5 Hz, and
+    ``"forcing.amplitude"``, default 1): the forced RS pair's input, e.g. for Arnold tongues."""
+    t = np.arange(int(round(t_end / dt)) + 2) * dt
+    cols = [pt.get("forcing.amplitude", 1.0) * np.sin(2 * np.pi * pt.get("forcing.hz", 0.5) * t)
+            for pt in points]
+    return {"F": (t, cols[0] if len(points) == 1 else np.stack(cols, -1))}
+
+
 # -- one chunk ---------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -158,7 +168,7 @@ def run_chunk(job: _Job, points: list[dict]) -> dict[str, np.ndarray]:
     x0: dict[str, np.ndarray] = {}
     keys = sorted({k for pt in points for k in pt})
     for k in keys:
-        if k == "scenario" or k.startswith("scenario."):
+        if k == "scenario" or k.startswith(("scenario.", "forcing.")):
             continue
         vals = [pt.get(k, np.nan) for pt in points]
         if any(isinstance(v, float) and math.isnan(v) for v in vals):

@@ -60,3 +60,9 @@ def arm():
 def loop():
     d = cpg_loop()
     return d, leaf_fmus(d, 2, OUT)
+
+
+@pytest.fixture(scope="session")
+def cosim_out():
+    """Where the tests' per-block FMUs go."""
+    return OUT

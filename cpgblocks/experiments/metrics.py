@@ -4,7 +4,9 @@ Conventions
     * **Phase.** The instantaneous phase of a signal is the angle of its analytic signal
       (Hilbert transform, :func:`scipy.signal.hilbert`) after removing the mean. The signal is
       mirror-padded by ``pad`` samples at both ends before the transform and the padding is cut
-      afterwards, which keeps the FFT's wrap-around out of the ends of the record.
+      afterwards, which keeps the FFT's wrap-around out of the ends of the record; within about
+      one period of either end the phase still errs slightly (a constant lag gives a PLV of
+      0.995 rather than 1 over a 20 s record, and > 0.999 two periods away from the ends).
     * **PLV (eq. 11).** PLV = |(1/N) Σ e^{j(φ1 − φ2)}| over N samples. :func:`plv` takes one
       window (the whole arrays); :func:`sliding_plv` evaluates eq. (11) over a trailing window of
       ``window_s`` seconds (default 2 s, about one period of the slowest motion) at each sample

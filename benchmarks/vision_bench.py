@@ -31,7 +31,7 @@ from cpgblocks.vision.synthetic import (
     SyntheticConfig,
     read_truth,
     render_frames,
-    scenario_video,
+    write_video,
 )
 from cpgblocks.vision.track import track_file
 from cpgblocks.vision.tracker import STAGES, HandTracker
@@ -81,12 +81,15 @@ def bench(size, config, n_frames, repeat):
 
 
 def accuracy(duration: float, workdir: Path) -> list[dict]:
-    """The synthetic suite (4 interactions x 2 sizes, MJPG videos): RMS error, detection."""
+    """The synthetic suite (4 interactions x 2 sizes, MJPG videos with a 1 s gap at 60 %):
+    RMS error on detected frames, detection rate on frames with the hand visible."""
     rows = []
     opts = ScenarioOptions(duration=duration, t_change=duration / 2)
     for size in SIZES:
         for name in SCENARIOS:
-            video, truth_csv = scenario_video(name, opts, workdir, size=size)
+            gap = ((0.6 * duration, 0.6 * duration + 1.0),)  # 1 s without the hand
+            syn = SyntheticConfig(size=size, hidden_intervals=gap)
+            video, truth_csv = write_video(name, opts, workdir / f"{name}_{size[0]}.avi", syn)
             truth = read_truth(truth_csv)
             out = track_file(video)
             vis = truth["visible"]

@@ -61,14 +61,7 @@ def joint_cpg_diagram(weighted: bool = False, **values) -> Diagram:
     """
     from cpgblocks.controllers.joint_cpg import joint_cpg
 
-    d = joint_cpg("cpg", weighted=weighted, **values)
-    if not weighted and "rng" in d.blocks and not any(
-        ("rng", "u") in targets for _, targets in d.inputs_exposed.values()
-    ) and ("rng", "u") not in d.connections:
-        # The unweighted JointCPG may still carry its (then unused, unconnected) range block.
-        for table in (d.blocks, d.values, d.starts):
-            table.pop("rng", None)
-    return d
+    return joint_cpg("cpg", weighted=weighted, **values)
 
 
 def servo_diagram(joint: str = "LShoulderRoll") -> Diagram:

@@ -14,7 +14,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import hilbert
 
 from cpgblocks.analysis.models import frozen_params, joint_cpg_diagram
 from cpgblocks.core.errors import ParameterError
@@ -23,10 +22,13 @@ PLV_LOCKED = 0.9
 
 
 def plv(a: np.ndarray, b: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Phase-locking value of ``a`` and ``b`` along ``axis`` (Hilbert phases, means removed).
+    """Phase-locking value of ``a`` and ``b`` along ``axis``, for every other index at once.
 
-    Vectorised over the other axes, so a (T, B) batch gives B values.
+    A batch wrapper of :func:`cpgblocks.experiments.metrics.plv` (eq. 11, Hilbert phases with
+    the experiments' edge padding), so that a (T, B) batch gives B values.
     """
+    from cpgblocks.experiments.metrics import plv as plv_1d
+
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     if a.shape != b.shape:
@@ -34,9 +36,12 @@ def plv(a: np.ndarray, b: np.ndarray, axis: int = 0) -> np.ndarray:
     if a.shape[axis] < 4:
         raise ParameterError(f"plv: need at least 4 samples along axis {axis}, got "
                              f"{a.shape[axis]}")
-    pa = np.angle(hilbert(a - a.mean(axis=axis, keepdims=True), axis=axis))
-    pb = np.angle(hilbert(b - b.mean(axis=axis, keepdims=True), axis=axis))
-    return np.abs(np.mean(np.exp(1j * (pa - pb)), axis=axis))
+    A = np.moveaxis(a, axis, -1)
+    B = np.moveaxis(b, axis, -1)
+    flat_a = A.reshape(-1, A.shape[-1])
+    flat_b = B.reshape(-1, B.shape[-1])
+    out = np.array([plv_1d(x, y) for x, y in zip(flat_a, flat_b, strict=True)])
+    return out.reshape(A.shape[:-1])
 
 
 @dataclass

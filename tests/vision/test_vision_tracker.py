@@ -243,3 +243,37 @@ def test_load_config(tmp_path):
     with pytest.raises(ParameterError, match="does not exist"):
         load_config(tmp_path / "missing.toml")
     assert TrackerConfig.from_dict(TrackerConfig().to_dict()) == TrackerConfig()
+
+
+def test_synthetic_config_and_writer_errors(tmp_path):
+    from cpgblocks.core.errors import CpgBlocksError
+    from cpgblocks.vision.synthetic import write_video
+
+    for kwargs, word in (
+        ({"size": (10, 10)}, "size"),
+        ({"noise_std": -1.0}, "noise_std"),
+        ({"flicker": 0.9}, "flicker"),
+        ({"exposure_s": 1.0}, "exposure_s"),
+        ({"robot_delay_s": -1.0}, "robot_delay_s"),
+        ({"codec": "MJPEG"}, "codec"),
+    ):
+        with pytest.raises(ParameterError, match=word):
+            SyntheticConfig(**kwargs)
+    with pytest.raises(CpgBlocksError, match="cannot write video"):
+        write_video(
+            "frequency",
+            ScenarioOptions(duration=1),
+            tmp_path / "x.zzz",
+            SyntheticConfig(codec="ZZZZ"),
+        )
+
+
+def test_geometry_round_trip():
+    rng = np.random.default_rng(0)
+    for size in ((320, 240), (640, 480)):
+        x, y = rng.uniform(-1, 1, 100), rng.uniform(-1, 1, 100)
+        px, py = to_pixels(x, y, size)
+        assert np.all((px > 0) & (px < size[0] - 1) & (py > 0) & (py < size[1] - 1))
+        bx, by = to_normalised(px, py, size)
+        np.testing.assert_allclose(bx, x, atol=1e-12)
+        np.testing.assert_allclose(by, y, atol=1e-12)

@@ -92,3 +92,11 @@ def test_structural_reduce_drops_disconnected_states():
     red = structural_reduce(ss)
     assert red.nstates == 1
     assert float(np.real(red.dcgain())) == pytest.approx(1.0)
+
+
+def test_sine_dwell_sees_the_nonlinearity_at_large_amplitude(cpg):
+    # at the resonance the cubic term of tanh(σf V/A_f) compresses the gain: the dwell must see it
+    sd = sine_dwell(cpg, "F", "offset", [0.4535], 0.2, _rest(cpg), {"F": 0.0, "pos_mes": 0.0},
+                    params=frozen_params(), dt=0.01)
+    assert sd.gain_error_db[0] < -2.0
+    assert abs(sd.phase_error_deg[0]) > 3.0

@@ -13,16 +13,20 @@ fails is reported in the page and in the return value; the other parts still run
 
 from __future__ import annotations
 
+import html
 import logging
 import time
 import traceback
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from cpgblocks.report import sections
 from cpgblocks.report.html import Section, write_report
 
 log = logging.getLogger(__name__)
+#: Progress lines of the main job go here (INFO); the CLI shows them on stderr.
+progress_log = logging.getLogger("cpgblocks.progress")
 
 #: (title, anchor, function(out_dir, progress) -> Section)
 PARTS: tuple[tuple[str, str, Callable], ...] = (
@@ -32,33 +36,59 @@ PARTS: tuple[tuple[str, str, Callable], ...] = (
 )
 
 
+def _run_part(title: str, anchor: str, fn: Callable, out: Path, live: bool):
+    """Run one part (in a worker process); returns (section, seconds, progress lines).
+
+    With ``live`` the part's progress lines also go to :data:`progress_log` as they happen.
+    """
+    lines: list[str] = []
+
+    def say(msg: str) -> None:
+        lines.append(msg)
+        if live:
+            progress_log.info(msg)
+
+    t0 = time.perf_counter()
+    try:
+        sec = fn(out, say)
+    except Exception as exc:  # a failed part is reported, the others still run
+        log.debug("part %s failed", anchor, exc_info=True)
+        sec = Section(title, anchor).failure(f"{type(exc).__name__}: {exc}")
+        sec.raw(f"<pre class='muted'>{html.escape(traceback.format_exc()[-3000:])}</pre>")
+    return sec, time.perf_counter() - t0, lines
+
+
 def run_demo(out_dir: str | Path = "out", progress: bool | Callable[[str], None] = True,
-             parts: tuple[str, ...] | None = None) -> dict:
+             parts: tuple[str, ...] | None = None, jobs: int = 2) -> dict:
     """Run the main job and write ``out_dir/report.html``; returns status and timings.
 
     ``progress`` is True (log lines), False, or a callable taking one message line.
-    ``parts`` selects anchors from :data:`PARTS` (default: all).
+    ``parts`` selects anchors from :data:`PARTS` (default: all). The parts are independent and
+    run in ``jobs`` worker processes.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    say = progress if callable(progress) else (log.warning if progress else (lambda _m: None))
+    say = progress if callable(progress) else (progress_log.info if progress else
+                                               (lambda _m: None))
+    live = progress is True
     chosen = [p for p in PARTS if parts is None or p[1] in parts]
     done: list[Section] = []
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
-    for i, (title, anchor, fn) in enumerate(chosen, start=1):
-        say(f"[{i}/{len(chosen)}] {title} …")
-        t0 = time.perf_counter()
-        try:
-            sec = fn(out, say)
-        except Exception as exc:  # a failed part is reported, the others still run
-            log.debug("part %s failed", anchor, exc_info=True)
-            sec = Section(title, anchor).failure(f"{type(exc).__name__}: {exc}")
-            sec.raw(f"<pre class='muted'>{traceback.format_exc()[-3000:]}</pre>")
-        timings[title] = time.perf_counter() - t0
-        say(f"[{i}/{len(chosen)}] {title}: {'done' if sec.ok else 'FAILED'} "
-            f"in {timings[title]:.1f} s")
-        done.append(sec)
+    with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(chosen)))) as pool:
+        futures = {}
+        for i, (title, anchor, fn) in enumerate(chosen, start=1):
+            say(f"[{i}/{len(chosen)}] {title} …")
+            futures[anchor] = pool.submit(_run_part, title, anchor, fn, out, live)
+        for i, (title, anchor, _) in enumerate(chosen, start=1):
+            sec, seconds, lines = futures[anchor].result()
+            if not live:
+                for line in lines:
+                    say(line)
+            timings[title] = seconds
+            say(f"[{i}/{len(chosen)}] {title}: {'done' if sec.ok else 'FAILED'} "
+                f"in {seconds:.1f} s")
+            done.append(sec)
     total = time.perf_counter() - t_all
     timing = Section("Timings", "timings").table(
         ["part", "seconds"], [[k, v] for k, v in timings.items()] + [["total", total]],

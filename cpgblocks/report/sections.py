@@ -131,7 +131,81 @@ def fmus(out: Path, say) -> Section:
 
 
 # ------------------------------------------------------------------------ analysis
-def analysis(out: Path, say) -> Section:
-    from cpgblocks.analysis.report import analysis_section
+#: The key analyses of the main job (``cpgblocks analyze KIND`` runs each alone).
+ANALYSES = ("equilibria", "floquet", "bode", "tongue")
 
-    return analysis_section(out / "analysis", say)
+
+def _cpx(pairs) -> str:
+    return ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in pairs)
+
+
+def analysis(out: Path, say) -> Section:
+    from cpgblocks.analysis.runner import run_analysis
+
+    sec = Section("Analysis", "analysis")
+    sec.text("Linearised stability and frequency response of the paper's controller, from the "
+             "exact symbolic Jacobians (see docs/analysis.md for the method).")
+    a_dir = out / "analysis"
+    res = {}
+    for kind in ANALYSES:
+        say(f"    analysis {kind}")
+        res[kind] = run_analysis(kind, a_dir)
+
+    eq = res["equilibria"]
+    sec.heading("Rest state")
+    rs = eq["rs_cell"]
+    cf = rs.get("closed_form", {})
+    rows = [["RS cell, closed form (MODEL_NOTES.md)", _cpx(cf.get("eigenvalues", [])),
+             "stable" if cf.get("damping_term", 0) < 0 else "unstable"]]
+    for e in rs.get("equilibria", []):
+        rows.append([f"RS cell at {e['state']}", _cpx(e["eigenvalues"]), e["classification"]])
+    for e in eq.get("joint_cpg", {}).get("equilibria", [])[:2]:
+        rows.append(["JointCPG (learning on)", _cpx(e["eigenvalues"]), e["classification"]])
+    sec.table(["system", "eigenvalues", "class"], rows,
+              caption=f"paper's parameters; f0 = {cf.get('f0_hz', float('nan')):.4f} Hz, "
+                      f"ζ = {cf.get('zeta', float('nan')):.4f}: a damped resonator at σf = 1")
+    note = eq.get("joint_cpg", {}).get("note")
+    if note:
+        sec.text(note)
+
+    fq = res["floquet"]
+    sec.heading("Locked orbit: Floquet multipliers")
+    rows = []
+    for key in ("joint_cpg_forced", "closed_loop_forced"):
+        orb = fq.get(key)
+        if orb:
+            rows.append([orb["description"], _cpx(orb["multipliers"]),
+                         max(orb["moduli"]), _status(bool(orb["stable"]))])
+    sec.table(["orbit", "multipliers", "max |μ|", "stable"], rows,
+              caption=f"forced at {fq.get('input_frequency_hz')} Hz, learning frozen")
+
+    bd = res["bode"]
+    sec.heading("Frequency response and margins")
+    rows = []
+    for key, label in (("servo", "joint servo (cmd → pos)"), ("cpg", "JointCPG (F → output)")):
+        sd = bd.get(key, {}).get("sine_dwell", {})
+        if sd:
+            rows.append([label, len(sd["freqs_hz"]), sd["max_abs_gain_error_db"],
+                         sd["max_abs_phase_error_deg"]])
+    sec.table(["system", "frequencies", "max |gain error| (dB)", "max |phase error| (°)"], rows,
+              caption="linear Bode against a small-amplitude sine dwell of the nonlinear model")
+    m = bd.get("open_loop_sn", {}).get("margins", {})
+    if m:
+        sec.table(["open loop through SN", "value"],
+                  [["gain margin (dB)", _num(m.get("gain_margin_db"))],
+                   ["phase margin (°)", _num(m.get("phase_margin_deg"))],
+                   ["DC loop gain", _num(m.get("dc_gain"))]],
+                  caption="control.margin of the loop closed through the sensory neuron")
+
+    tg = res["tongue"]
+    sec.heading("Entrainment map")
+    rows = [[k, _num(v.get("off")), _num(v.get("on"))]
+            for k, v in tg.get("locked_fraction", {}).items()]
+    sec.table(["cell", "locked fraction, plasticity off", "locked fraction, on"], rows,
+              caption=f"PLV ≥ {tg.get('threshold')} over the last 10 s, one batched simulation "
+                      "over input frequency × amplitude")
+
+    for kind in ANALYSES:
+        for png in res[kind].get("plots", []):
+            sec.figure(a_dir / png, f"{kind}: {Path(png).stem.replace('_', ' ')}")
+    return sec

@@ -241,7 +241,7 @@ def cosimulate(
     aliases = {n: f"{p}.{q}" for n, (p, q) in flat.ext_outputs.items()}
     return SimResult(time, cols, {}, aliases,
                      {"dt": step, "method": f"cosim-{ordering}", "batch": batch, "order": paths,
-                      "initial": initial})
+                      "initial": initial, "ext_inputs": list(flat.ext_inputs)})
 
 
 def _outputs(block: SampledBlock, out: Mapping[str, Any], nb: int, path: str

@@ -7,6 +7,7 @@ Writes ``DIR/NAME/metrics.json``, ``traces.csv`` and the PNGs (see
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -53,6 +54,9 @@ def _run(args) -> int:
         raise UsageError(f"--duration {args.duration!r} is not allowed: expected [2, 3600] s")
     if args.robot != "naoqi" and (args.naoqi_url or args.naoqi_user or args.naoqi_token):
         raise UsageError("--naoqi-url/--naoqi-user/--naoqi-token need --robot naoqi")
+    if args.robot == "naoqi" and not (args.naoqi_url or os.environ.get("NAOQI_URL")):
+        raise UsageError("--robot naoqi needs --naoqi-url URL (tcps://<robot-ip>:9503) or "
+                         "NAOQI_URL")
     if isinstance(args.video, str) and not Path(args.video).is_file():
         raise UsageError(f"--video {args.video!r}: no such file")
     out = run_experiment(

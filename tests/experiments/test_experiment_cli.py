@@ -24,9 +24,11 @@ def test_experiment_cli_writes_metrics_traces_and_figures(tmp_path, capsys):
     (["--dt", "-0.01"], "--dt"),
     (["--duration", "1"], "--duration"),
     (["--naoqi-url", "tcps://x:9503"], "--robot naoqi"),
+    (["--robot", "naoqi"], "--naoqi-url"),
     (["--video", "/nonexistent/clip.avi"], "no such file"),
 ])
-def test_experiment_cli_usage_errors_exit_2(tmp_path, capsys, argv, needle):
+def test_experiment_cli_usage_errors_exit_2(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.delenv("NAOQI_URL", raising=False)
     rc = main(["experiment", "frequency", "--out", str(tmp_path), "--no-progress", *argv])
     assert rc == 2
     assert needle in capsys.readouterr().err

@@ -156,3 +156,15 @@ def test_unknown_experiment_is_refused():
     with pytest.raises(ParameterError, match="robot"):
         build_controller("gazebo")
     assert pepper_left_arm("simple").name == "pepper_left_arm"
+
+
+@pytest.mark.parametrize("sigma_s0", [20.0, 5.0])
+def test_slow_half_learns_sigma_s_near_10_from_another_start(sigma_s0):
+    """The paper: σs "decreases in the first part … and stabilizes around 10"."""
+    m = run_experiment("frequency", figures=False,
+                       controller_options={"cpg_options": {"sigma_s0": sigma_s0}})
+    for j in JOINTS:
+        slow, fast = m["joints"][j]["halves"]
+        assert slow["sigma_s"] == pytest.approx(10.0, abs=0.75)
+        assert slow["f0_hz"] == pytest.approx(0.45, rel=0.03)
+        assert fast["f0_hz"] == pytest.approx(0.9, rel=0.03)

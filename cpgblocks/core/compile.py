@@ -261,7 +261,7 @@ def compile_diagram(diagram: Diagram, dt: float | None = None) -> CompiledDiagra
             ))
     system = FusedSystem(t, states, list(params.values()), inputs, held, signals, assignments,
                          derivatives, guards, sampled, order,
-                         {n: f"{p}.{q}" for n, (p, q) in flat.ext_outputs.items()})
+                         dict(flat.aliases))
     compiled = CompiledDiagram(diagram, flat, system)
     if dt is not None:
         compiled.check_step(dt)

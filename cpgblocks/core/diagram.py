@@ -42,6 +42,8 @@ class Flat:
     ext_inputs: dict[str, Port]
     #: exposed output name -> (leaf path, port)
     ext_outputs: dict[str, tuple[str, str]] = field(default_factory=dict)
+    #: every exposed output, of this diagram and of nested subsystems ("sub.out") -> "leaf.port"
+    aliases: dict[str, str] = field(default_factory=dict)
 
 
 class Diagram:
@@ -218,7 +220,17 @@ class Diagram:
         self._flatten_into("", leaves, drivers, {})
         ext = {n: p for n, (p, _) in self.inputs_exposed.items()}
         outs = {n: self._resolve_output("", n) for n in self.outputs_exposed}
-        return Flat(leaves, drivers, ext, outs)
+        return Flat(leaves, drivers, ext, outs, self._aliases(""))
+
+    def _aliases(self, prefix: str) -> dict[str, str]:
+        out = {}
+        for n in self.outputs_exposed:
+            path, port = self._resolve_output(prefix, n)
+            out[f"{prefix}{n}"] = f"{path}.{port}"
+        for name, blk in self.blocks.items():
+            if isinstance(blk, Diagram):
+                out.update(blk._aliases(f"{prefix}{name}."))
+        return out
 
     def _resolve_output(self, prefix: str, name: str) -> tuple[str, str]:
         path, port = self.outputs_exposed[name]

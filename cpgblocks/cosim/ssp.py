@@ -165,15 +165,18 @@ def fmpy_rows(result: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
 def _one_step_late(value, step: float, name: str):
     from cpgblocks.cosim.master import _input_function
 
-    fn = _input_function(name, value)
+    fn = _input_function(name, 0.0 if value is None else value)
     return lambda t: fn(t - step) if t >= step - 1e-12 * step else np.zeros(1)
 
 
 def project_equivalent(path: Path | str, t_end: float, step: float, *,
                        inputs: dict | None = None):
     """The project's master on the SSP's FMUs with fmpy's data flow (Jacobi, connectors start
-    at 0, system inputs one step late); returns a :class:`SimResult` whose ``"<component>.<port>"``
-    columns correspond to fmpy's ``"<system>.<component>.<port>"`` columns."""
+    at 0, system inputs one step late, and 0 where ``inputs`` gives none).
+
+    Returns a :class:`SimResult` whose ``"<component>.<port>"`` columns and system outputs
+    carry the same names as fmpy's columns; row ``k + 1`` matches fmpy's row ``k``
+    (:func:`fmpy_rows`)."""
     from cpgblocks.cosim.fmu_unit import FmuUnit
     from cpgblocks.cosim.master import cosimulate
 

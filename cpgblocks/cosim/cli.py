@@ -1,0 +1,99 @@
+"""``cpgblocks cosim error-table`` and ``cpgblocks ssp export|simulate``."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("cosim", help="co-simulation of per-block FMUs (master, error)")
+    sub = p.add_subparsers(dest="cosim_command", metavar="ACTION")
+    e = sub.add_parser("error-table",
+                       help="co-simulation error of the three-joint controller vs the "
+                            "communication step (one FMU per block vs the compiled diagram)")
+    e.add_argument("--steps", type=float, nargs="+", default=None, metavar="H",
+                   help="communication steps in s (default: 0.02 0.01 0.005 0.002 0.001)")
+    e.add_argument("--t-end", type=float, default=10.0, help="simulated time (s)")
+    e.add_argument("--ordering", choices=("gauss-seidel", "jacobi", "both"), default="both")
+    e.add_argument("--write", type=Path, metavar="MD", help="also write the table to this file")
+    e.add_argument("--reuse", action="store_true",
+                   help="take per-block FMUs already built as they are (no rebuild)")
+    e.set_defaults(func=_error_table)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+    s = subparsers.add_parser("ssp", help="export a diagram as an SSP (one FMI 2 FMU per block)")
+    ssub = s.add_subparsers(dest="ssp_command", metavar="ACTION")
+    x = ssub.add_parser("export", help="write NAME.ssp for a catalog block or composite")
+    x.add_argument("name", metavar="NAME", help="catalog name, e.g. JointCPG or PepperLeftArm")
+    x.add_argument("--out", type=Path, default=Path("build") / "ssp", help="output folder")
+    x.add_argument("--step", type=float, default=0.01, help="communication step (s)")
+    x.add_argument("--t-end", type=float, default=10.0, help="stop time written to the SSD")
+    x.set_defaults(func=_ssp_export)
+    r = ssub.add_parser("simulate", help="simulate an SSP with fmpy and with the project's "
+                                         "master; print the largest difference")
+    r.add_argument("path", type=Path, metavar="SSP")
+    r.add_argument("--t-end", type=float, default=2.0, help="simulated time (s)")
+    r.add_argument("--step", type=float, default=None,
+                   help="communication step (s; default: the one in the SSP)")
+    r.set_defaults(func=_ssp_simulate)
+    s.set_defaults(func=lambda args: (s.print_help(), 2)[1])
+
+
+def _error_table(args) -> int:
+    from cpgblocks.cli import UsageError
+    from cpgblocks.cosim.error_study import DEFAULT_STEPS, ORDERINGS, error_table, markdown
+
+    steps = tuple(args.steps) if args.steps else DEFAULT_STEPS
+    if any(not h > 0 for h in steps) or not args.t_end > 0:
+        raise UsageError("--steps and --t-end must be > 0")
+    orderings = ORDERINGS if args.ordering == "both" else (args.ordering,)
+    rows = error_table(steps, t_end=args.t_end, orderings=orderings, reuse=args.reuse)
+    text = markdown(rows)
+    sys.stdout.write(text)
+    if args.write:
+        args.write.parent.mkdir(parents=True, exist_ok=True)
+        args.write.write_text(text)
+    return 0
+
+
+def _ssp_export(args) -> int:
+    from cpgblocks.cli import UsageError
+    from cpgblocks.cosim.ssp import export_ssp
+    from cpgblocks.fmi.catalog import catalog
+
+    cat = catalog()
+    if args.name not in cat:
+        raise UsageError(f"unknown name {args.name!r}; known: {', '.join(cat)}")
+    if not args.step > 0:
+        raise UsageError(f"--step {args.step} must be > 0")
+    path = export_ssp(cat[args.name].make(), args.out / f"{args.name}.ssp", step=args.step,
+                      t_end=args.t_end)
+    sys.stdout.write(f"{path}\n")
+    return 0
+
+
+def _ssp_simulate(args) -> int:
+    import numpy as np
+
+    from cpgblocks.cli import UsageError
+    from cpgblocks.cosim.ssp import fmpy_rows, project_equivalent, simulate_with_fmpy, ssp_step
+
+    step = args.step or ssp_step(args.path)
+    if not step:
+        raise UsageError(f"{args.path}: no communication step recorded; pass --step")
+    ref = simulate_with_fmpy(args.path, args.t_end, step)
+    proj = project_equivalent(args.path, args.t_end, step)
+    _, rows = fmpy_rows(ref, step)
+    n = min(len(rows), len(proj.time) - 1)
+    err, count = 0.0, 0
+    for name in ref.dtype.names[1:]:
+        if name in proj and name not in proj.meta.get("ext_inputs", ()):
+            err = max(err, float(np.max(np.abs(ref[name][:n] - np.asarray(proj[name])[1:n + 1]))))
+            count += 1
+    sys.stdout.write(f"{args.path}: {n} steps of {step:g} s, {count} outputs, "
+                     f"max |fmpy - cpgblocks| = {err:.3g}\n")
+    return 0

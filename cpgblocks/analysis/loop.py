@@ -67,6 +67,34 @@ class Loop:
     def rest_state(self) -> np.ndarray:
         return self.closed.x_vector({"cpg.E.y": 0.0, "cpg.Fl.y": 0.0, "servo.q": self.rest})
 
+    def stability_map(self, sigma_f_values, p2: str, v2):
+        """max Re λ of the rest state (learning frozen) over σf × ``p2``; σf is tied across
+        both cells and their rules, ``p2`` is a loop parameter or ``"sigma_s"`` (both cells'
+        frozen σs)."""
+        from cpgblocks.analysis.hopf import StabilityMap, max_real_eig
+        from cpgblocks.core.errors import SimulationError
+
+        out = np.full((len(v2), len(sigma_f_values)), np.nan)
+        for i, b in enumerate(v2):
+            guess = self.rest_state()
+            for j, a in enumerate(sigma_f_values):
+                pars = {**self.params}
+                for blk in ("E", "Fl", "fl_E", "fl_F", "al_E", "al_F"):
+                    pars[f"cpg.{blk}.sigma_f"] = a
+                if p2 == "sigma_s":
+                    pars["cpg.fl_E.sigma_s"] = b
+                    pars["cpg.fl_F.sigma_s"] = b
+                else:
+                    pars[p2] = b
+                try:
+                    m, x, _ = max_real_eig(self.closed, pars, guess, freeze=self.freeze)
+                except SimulationError:
+                    continue
+                out[i, j] = m
+                guess = x
+        return StabilityMap("sigma_f", np.asarray(sigma_f_values, float), p2,
+                            np.asarray(v2, float), out)
+
     def open_loop(self, x_closed: np.ndarray, F: float = 0.0, t: float = 0.0
                   ) -> control.StateSpace:
         """L(s) = −∂cmd_out/∂cmd_in at a (frozen-time) point of the closed loop."""

@@ -62,10 +62,16 @@ def _clean(obj: Any):
 
 # -- kinds ---------------------------------------------------------------------------------------
 def analyze_equilibria(out: Path) -> dict:
-    from cpgblocks.analysis.equilibria import find_equilibria
+    from cpgblocks.analysis.equilibria import Equilibrium, find_equilibria
     from cpgblocks.analysis.hopf import rs_rest_closed_form
     from cpgblocks.analysis.linearize import NumericSystem
-    from cpgblocks.analysis.models import PAPER, PLASTIC_STATES, joint_cpg_diagram, rs_cell
+    from cpgblocks.analysis.models import (
+        PAPER,
+        PLASTIC_STATES,
+        frozen_params,
+        joint_cpg_diagram,
+        rs_cell,
+    )
 
     rs = NumericSystem(rs_cell())
     eq_rs = find_equilibria(rs, n_random=8, spread=2.0)
@@ -73,16 +79,12 @@ def analyze_equilibria(out: Path) -> dict:
     cpg = NumericSystem(joint_cpg_diagram())
     eq_on = find_equilibria(cpg, {"F": 0.0, "pos_mes": 0.0}, fixed=PLASTIC_STATES, n_random=4,
                             spread=2.0)
-    from cpgblocks.analysis.models import frozen_params
-
     frozen = []
     for e in eq_on:
         free = [i for i, n in enumerate(cpg.state_names) if n not in PLASTIC_STATES]
         A = cpg.A(0.0, e.x, cpg.u_vector(None), cpg.p_vector(frozen_params()))
         lam = np.linalg.eigvals(A[np.ix_(free, free)])
         lam = lam[np.lexsort((lam.imag, lam.real))]
-        from cpgblocks.analysis.equilibria import Equilibrium
-
         frozen.append(Equilibrium(e.x[free], [cpg.state_names[i] for i in free], lam, e.residual))
     result = {
         "rs_cell": {"parameters": {**PAPER, "sigma_s": 10.0, "A_f": 1.0},
@@ -311,8 +313,8 @@ def analyze_loop(out: Path) -> dict:
     lp = loop_analysis()
     loop = Loop()
     sf = np.linspace(0.9, 1.3, 17)
-    m1 = _tied_map(loop, sf, "servo.tau", np.geomspace(0.01, 1.0, 9))
-    m2 = _tied_map(loop, sf, "sigma_s", np.linspace(-0.5, 1.0, 16))
+    m1 = loop.stability_map(sf, "servo.tau", np.geomspace(0.01, 1.0, 9))
+    m2 = loop.stability_map(sf, "sigma_s", np.linspace(-0.5, 1.0, 16))
     g = lp["_gain"]
     result = {k: v for k, v in lp.items() if not k.startswith("_")}
     result["k_of_t"] = {"t": g["t"].tolist(), "k": g["k"].tolist()}
@@ -334,33 +336,6 @@ def analyze_loop(out: Path) -> dict:
     ax.set_ylabel("k = ∂cmd/∂pos")
     result["plots"] = [_save(fig, out / "loop_maps.png")]
     return result
-
-
-def _tied_map(loop, sf_values, p2: str, v2):
-    """Stability map with σf tied across the cells and rules; ``p2`` = param or ``sigma_s``."""
-    from cpgblocks.analysis.hopf import StabilityMap, max_real_eig
-    from cpgblocks.core.errors import SimulationError
-
-    num = loop.closed
-    out = np.full((len(v2), len(sf_values)), np.nan)
-    for i, b in enumerate(v2):
-        guess = loop.rest_state()
-        for j, a in enumerate(sf_values):
-            pars = {**loop.params}
-            for blk in ("E", "Fl", "fl_E", "fl_F", "al_E", "al_F"):
-                pars[f"cpg.{blk}.sigma_f"] = a
-            if p2 == "sigma_s":
-                pars["cpg.fl_E.sigma_s"] = b
-                pars["cpg.fl_F.sigma_s"] = b
-            else:
-                pars[p2] = b
-            try:
-                m, x, _ = max_real_eig(num, pars, guess, freeze=loop.freeze)
-            except SimulationError:
-                continue
-            out[i, j] = m
-            guess = x
-    return StabilityMap("sigma_f", np.asarray(sf_values, float), p2, np.asarray(v2, float), out)
 
 
 def analyze_plasticity(out: Path) -> dict:

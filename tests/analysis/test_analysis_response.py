@@ -100,3 +100,12 @@ def test_sine_dwell_sees_the_nonlinearity_at_large_amplitude(cpg):
                     params=frozen_params(), dt=0.01)
     assert sd.gain_error_db[0] < -2.0
     assert abs(sd.phase_error_deg[0]) > 3.0
+
+
+def test_closed_loop_map_boundary_is_the_hopf_line_for_any_servo_lag():
+    from cpgblocks.analysis.loop import Loop
+
+    m = Loop().stability_map([1.05, 1.15], "servo.tau", [0.01, 0.3])
+    assert np.all(m.max_real[:, 0] < 0) and np.all(m.max_real[:, 1] > 0)
+    m2 = Loop().stability_map([1.0], "sigma_s", [-0.2, 0.2])  # saddle below σs = σf − 1
+    assert m2.max_real[0, 0] > 0 > m2.max_real[1, 0]

@@ -18,7 +18,9 @@ def register(subparsers) -> None:
     e.add_argument("--steps", type=float, nargs="+", default=None, metavar="H",
                    help="communication steps in s (default: 0.02 0.01 0.005 0.002 0.001)")
     e.add_argument("--t-end", type=float, default=10.0, help="simulated time (s)")
-    e.add_argument("--ordering", choices=("gauss-seidel", "jacobi", "both"), default="both")
+    e.add_argument("--ordering", choices=("gauss-seidel", "jacobi", "single-fmu", "all"),
+                   default="all", help="per-block ordering, or the whole controller as one "
+                                       "FMU (single-fmu)")
     e.add_argument("--write", type=Path, metavar="MD", help="also write the table to this file")
     e.add_argument("--reuse", action="store_true",
                    help="take per-block FMUs already built as they are (no rebuild)")
@@ -45,12 +47,12 @@ def register(subparsers) -> None:
 
 def _error_table(args) -> int:
     from cpgblocks.cli import UsageError
-    from cpgblocks.cosim.error_study import DEFAULT_STEPS, ORDERINGS, error_table, markdown
+    from cpgblocks.cosim.error_study import DEFAULT_STEPS, ORDERINGS, SINGLE, error_table, markdown
 
     steps = tuple(args.steps) if args.steps else DEFAULT_STEPS
     if any(not h > 0 for h in steps) or not args.t_end > 0:
         raise UsageError("--steps and --t-end must be > 0")
-    orderings = ORDERINGS if args.ordering == "both" else (args.ordering,)
+    orderings = (*ORDERINGS, SINGLE) if args.ordering == "all" else (args.ordering,)
     rows = error_table(steps, t_end=args.t_end, orderings=orderings, reuse=args.reuse)
     text = markdown(rows)
     sys.stdout.write(text)

@@ -7,7 +7,9 @@ blocks) runs twice:
   internal step (1 ms);
 * **as a system of per-block FMUs** (one FMI 2 co-simulation FMU per leaf, internal RK4 at
   1 ms), exchanging data every communication step ``H`` through the master
-  (:func:`cpgblocks.cosim.master.cosimulate`), Gauss–Seidel or Jacobi.
+  (:func:`cpgblocks.cosim.master.cosimulate`), Gauss–Seidel or Jacobi;
+* for reference (``"single-fmu"``), as **one FMI 3 FMU for the whole controller**, stepped at
+  ``H``: only the hand inputs are held over a communication step there.
 
 The error is the largest absolute difference of the three joint positions ``pos_<joint>`` (rad)
 over the communication points, and its RMS. Between exchanges each FMU holds its inputs, so the
@@ -32,6 +34,8 @@ log = logging.getLogger(__name__)
 #: Communication steps of the table (s); each divides the 20 ms and 100 ms sample periods.
 DEFAULT_STEPS = (0.02, 0.01, 0.005, 0.002, 0.001)
 ORDERINGS = ("gauss-seidel", "jacobi")
+#: The pseudo-ordering of the reference column: the whole controller as one FMI 3 FMU.
+SINGLE = "single-fmu"
 JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
 
 
@@ -61,7 +65,7 @@ def error_table(
     steps: tuple[float, ...] = DEFAULT_STEPS,
     *,
     t_end: float = 10.0,
-    orderings: tuple[str, ...] = ORDERINGS,
+    orderings: tuple[str, ...] = (*ORDERINGS, SINGLE),
     diagram: Diagram | None = None,
     internal_step: float = 1e-3,
     fmi_version: int = 2,
@@ -71,8 +75,8 @@ def error_table(
 ) -> list[ErrorRow]:
     """The co-simulation error rows for each communication step and ordering.
 
-    ``diagram`` defaults to ``pepper_left_arm()``; ``reuse`` takes per-block FMUs already built
-    in ``out_dir`` as they are.
+    ``orderings`` may include ``"single-fmu"`` (:data:`SINGLE`). ``diagram`` defaults to
+    ``pepper_left_arm()``; ``reuse`` takes FMUs already built in ``out_dir`` as they are.
     """
     from cpgblocks.cosim.master import cosimulate
     from cpgblocks.cosim.per_block import fmu_system, leaf_fmus
@@ -91,12 +95,19 @@ def error_table(
         diagram.outputs_exposed)
     mono = diagram.compile(dt=internal_step).simulate(t_end, internal_step, inputs=inputs,
                                                      record=outputs)
-    fmus = leaf_fmus(diagram, fmi_version, out_dir, internal_step=internal_step, reuse=reuse)
+    per_block = [o for o in orderings if o != SINGLE]
+    fmus = leaf_fmus(diagram, fmi_version, out_dir, internal_step=internal_step,
+                     reuse=reuse) if per_block else {}
+    whole = _whole_fmu(diagram, out_dir, internal_step, reuse) if SINGLE in orderings else None
     rows = []
     for h in steps:
         for ordering in orderings:
-            system = fmu_system(diagram, h, fmus=fmus)
-            res = cosimulate(system, t_end, h, ordering=ordering, inputs=inputs)
+            if ordering == SINGLE:
+                system = _single_unit_system(diagram, whole, h)
+                res = cosimulate(system, t_end, h, inputs=inputs)
+            else:
+                system = fmu_system(diagram, h, fmus=fmus)
+                res = cosimulate(system, t_end, h, ordering=ordering, inputs=inputs)
             per: dict[str, float] = {}
             sq, n = 0.0, 0
             for name in outputs:
@@ -108,6 +119,29 @@ def error_table(
             log.info("H = %g s, %s: max error %.3g", h, ordering, row.max_error)
             rows.append(row)
     return rows
+
+
+def _whole_fmu(diagram: Diagram, out_dir, internal_step: float, reuse: bool) -> Path:
+    from cpgblocks.cosim.per_block import DEFAULT_DIR
+    from cpgblocks.fmi.export import export_diagram
+
+    target = Path(out_dir or DEFAULT_DIR) / "whole" / f"{diagram.name}.fmu"
+    if reuse and target.exists():
+        return target
+    return export_diagram(diagram, 3, target, name=diagram.name, step=internal_step)
+
+
+def _single_unit_system(diagram: Diagram, path: Path, h: float) -> Diagram:
+    from cpgblocks.cosim.fmu_unit import FmuUnit
+
+    unit = FmuUnit(path, period=h, name=diagram.name)
+    d = Diagram(f"{diagram.name}_single")
+    d.add("fmu", unit)
+    for n in diagram.inputs_exposed:
+        d.expose_input(n, f"fmu.{n}")
+    for n in diagram.outputs_exposed:
+        d.expose_output(n, f"fmu.{n}")
+    return d
 
 
 def table_rows(rows: list[ErrorRow]) -> list[list[str]]:

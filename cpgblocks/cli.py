@@ -39,8 +39,31 @@ class UsageError(CpgBlocksError):
     """A bad command line: exit code 2."""
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default, except where there is none to show."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False, argparse.SUPPRESS) or "%(default)" in (
+                action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line plus where to look, exit code 2; help shows defaults."""
+
+    def __init__(self, *args, **kwargs):
+        if kwargs.get("formatter_class") in (None, argparse.HelpFormatter,
+                                             argparse.ArgumentDefaultsHelpFormatter):
+            kwargs["formatter_class"] = _HelpFormatter
+        super().__init__(*args, **kwargs)
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n  fix: see '{self.prog} --help'\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="cpgblocks",
         description="Plastic CPG controller for Pepper (Jouaiti & Hénaff 2019): "
         "experiments, FMUs, analysis, vision and robot backends.",
@@ -53,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="read option defaults from a TOML file: one table per command, e.g. "
         "[experiment] dt = 0.01 (keys are the long option names, '-' or '_')",
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         if not _available(name):
             continue

@@ -143,6 +143,12 @@ class FmuUnit(SampledBlock):
         fixed = self.fixed_internal_step()
         if fixed:
             return f"positive integer multiples of its fixedInternalStepSize {fixed:g} s"
+        if not getattr(self.md.coSimulation, "canHandleVariableCommunicationStepSize", True):
+            de = self.md.defaultExperiment
+            hint = _float(getattr(de, "stepSize", None), math.nan) if de else math.nan
+            return ("one constant step (canHandleVariableCommunicationStepSize is false"
+                    + (f"; its DefaultExperiment stepSize is {hint:g} s)" if math.isfinite(hint)
+                       else ")"))
         return "any positive step"
 
     def fixed_internal_step(self) -> float | None:

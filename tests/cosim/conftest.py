@@ -66,3 +66,26 @@ def loop():
 def cosim_out():
     """Where the tests' per-block FMUs go."""
     return OUT
+
+
+@pytest.fixture(scope="session")
+def foreign_fmu(tmp_path_factory):
+    """A hand-written FMI 2 CS FMU independent of the project's runtime (``foreign/``)."""
+    import shutil
+    import subprocess
+    import zipfile
+    from pathlib import Path
+
+    from cpgblocks.fmi.spec import FMUS_DIR
+
+    here = Path(__file__).parent / "foreign"
+    tmp = tmp_path_factory.mktemp("foreign")
+    so = tmp / "stepper.so"
+    cc = shutil.which("gcc") or "cc"
+    subprocess.run([cc, "-std=c99", "-O2", "-fPIC", "-shared", "-I", str(FMUS_DIR / "include"),
+                    "-o", str(so), str(here / "stepper.c")], check=True)
+    fmu = tmp / "Stepper.fmu"
+    with zipfile.ZipFile(fmu, "w") as zf:
+        zf.write(here / "modelDescription.xml", "modelDescription.xml")
+        zf.write(so, "binaries/linux64/stepper.so")
+    return fmu

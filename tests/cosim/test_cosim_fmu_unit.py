@@ -118,3 +118,47 @@ def test_port_names_are_identifiers():
     assert port_name("der(x)") == "der_x_"
     assert port_name("y[1]") == "y_1_"
     assert port_name("2x") == "_2x"
+
+
+def test_someone_elses_fmu_with_structured_names(foreign_fmu):
+    unit = FmuUnit(foreign_fmu, period=0.01)
+    assert [p.name for p in unit.inputs] == ["body_u"]
+    assert [p.name for p in unit.outputs] == ["body_x"]
+    assert [(p.name, p.default, p.range) for p in unit.params] == [("gain", 1.0, (0.0, 10.0))]
+    d = Diagram("foreign")
+    d.add("st", unit, gain=3.0)
+    d.expose_input("u", "st.body_u")
+    d.expose_output("x", "st.body_x")
+    res = cosimulate(d, 0.5, 0.01, inputs={"u": 2.0})
+    np.testing.assert_allclose(res["x"], 6.0 * res.time, atol=1e-12)
+    # the default step comes from its DefaultExperiment
+    assert FmuUnit(foreign_fmu).period == 0.01
+
+
+def test_a_step_the_foreign_fmu_refuses_is_reported_with_its_own_message(foreign_fmu):
+    d = Diagram("foreign")
+    d.add("st", FmuUnit(foreign_fmu, period=0.02))
+    d.expose_input("u", "st.body_u")
+    with pytest.raises(FmuError) as e:
+        cosimulate(d, 0.1, 0.02, inputs={"u": 1.0})
+    msg = str(e.value)
+    assert "FMU unit Stepper" in msg and "doStep(t = 0 s, step = 0.02 s)" in msg
+    assert "one constant step (canHandleVariableCommunicationStepSize is false; its " \
+           "DefaultExperiment stepSize is 0.01 s)" in msg
+    assert "only takes communication steps of 0.01 s" in msg  # the FMU's log, via fmpy's proxy
+
+
+def test_model_exchange_only_fmus_are_refused(oscillator_fmu, tmp_path):
+    import re
+    import zipfile
+
+    src = oscillator_fmu(2)
+    dst = tmp_path / "me_only.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb"<CoSimulation.*?</CoSimulation>", b"", data, flags=re.S)
+            zout.writestr(item, data)
+    with pytest.raises(FmuError, match="Oscillator: me_only.fmu has no co-simulation interface"):
+        FmuUnit(dst, period=0.01)

@@ -1,17 +1,22 @@
-"""One command that prints the performance table (median of repeated runs, ratios in-run).
+"""One command that prints the performance table (medians of repeated runs, ratios in-run).
 
     python benchmarks/run.py [--json FILE] [--repeat N] [--only A,B] [--models 1,2]
-                             [--markdown docs/performance.md]
+                             [--markdown docs/performance.md] [--budget SECONDS]
 
-Each contender returns the output trace of its model; its maximum absolute difference to the
-hand-written scalar loop (``scalar-loop``) is reported beside its time. ``batch`` reports
-seconds per simulation.
+Model 1: the forced RS cell pair, 30 s at dt = 1 ms, RK4. Model 2: the three-joint
+``pepper_left_arm`` controller with its servos, the paper's frequency interaction, 30 s at
+dt = 1 ms. Every contender returns its output trace; its maximum absolute difference to the
+model's reference (model 1: the hand-written scalar loop; model 2: the project's Python path,
+a generated scalar loop of the same equations) is reported beside its time. ``batch`` reports
+seconds per simulation. Peers missing from the environment get a "not installed" row
+(``pip install -r benchmarks/requirements.txt``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -22,93 +27,416 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import peers  # noqa: E402
 import rs_pair_reference as m1  # noqa: E402
 
 from cpgblocks.controllers.reference import forced_rs_pair  # noqa: E402
 
-BATCH_N = 1000
+ROOT = Path(__file__).resolve().parents[1]
+BATCH_N = {1: 1000, 2: 100}
+M2_T_END, M2_DT = 30.0, 1e-3
+M2_OUT = "pos_LShoulderRoll"
 
 
-def _compiled():
-    return forced_rs_pair().compile()
+# -- model 1 -----------------------------------------------------------------------------------
+
+def _m1_kw():
+    return dict(inputs={"F": m1.forcing}, params=m1.diagram_params(), record=["E.V"],
+                progress=False)
 
 
-def contender_scalar_loop():
+def m1_scalar_loop():
     return lambda: m1.scalar_loop()
 
 
-def contender_compiled():
-    c = _compiled()
-    kw = dict(inputs={"F": m1.forcing}, params=m1.diagram_params(), record=["E.V"],
-              progress=False)
-    c.simulate(0.01, m1.DT, **kw)  # generate the code once, outside the timing
+def _m1_sim(backend, batch=None):
+    c = forced_rs_pair().compile()
+    kw = _m1_kw()
+    if batch:
+        kw["params"]["E.tau_m"] = np.full(batch, m1.PARAMS["tau_m"])
+    c.simulate(0.01, m1.DT, backend=backend, **kw)  # generate/build once, outside the timing
 
     def run():
-        return c.simulate(m1.T_END, m1.DT, **kw)["E.V"]
+        out = c.simulate(m1.T_END, m1.DT, backend=backend, **kw)["E.V"]
+        return out[:, 0] if batch else out
 
+    if batch:
+        run.per_simulation = batch
     return run
 
 
-def contender_batch():
-    c = _compiled()
-    params = m1.diagram_params()
-    params["E.tau_m"] = np.full(BATCH_N, m1.PARAMS["tau_m"])
-    kw = dict(inputs={"F": m1.forcing}, params=params, record=["E.V"], progress=False)
-    c.simulate(0.01, m1.DT, **kw)
+def m1_compiled():
+    r = _m1_sim("python")
+    r.note = "Python path (generated scalar loop): the no-compiler fallback"
+    return r
+
+
+def m1_native():
+    r = _m1_sim("auto")
+    r.note = "default path (backend='auto' -> native)"
+    return r
+
+
+def m1_batch():
+    r = _m1_sim("auto", BATCH_N[1])
+    r.note = f"default path, batch of {BATCH_N[1]}, seconds per simulation"
+    return r
+
+
+def m1_batch_python():
+    r = _m1_sim("python", BATCH_N[1])
+    r.note = f"numpy path, batch of {BATCH_N[1]}, seconds per simulation"
+    return r
+
+
+def _fmu_run(diagram, name, inputs: dict, out: str, t_end: float, step: float):
+    import shutil
+    import tempfile
+
+    import fmpy
+
+    from cpgblocks.fmi.export import export_diagram
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-fmu-"))
+    path = export_diagram(diagram, 3, tmp / f"{name}.fmu", name=name, step=step)
+    unzip = fmpy.extract(str(path))
+    md = fmpy.read_model_description(unzip)
+    T = np.arange(int(round(t_end / step)) + 1) * step
+    sig = np.zeros(len(T), dtype=[("time", float)] + [(k, float) for k in inputs])
+    sig["time"] = T
+    for k, f in inputs.items():
+        sig[k] = f(T)
 
     def run():
-        return c.simulate(m1.T_END, m1.DT, **kw)["E.V"][:, 0]
+        res = fmpy.simulate_fmu(unzip, model_description=md, fmi_type="CoSimulation",
+                                stop_time=t_end, step_size=step, output_interval=step,
+                                input=sig, output=[out], validate=False,
+                                start_values={"internalStepSize": step})
+        return np.interp(T, res["time"], res[out])
 
-    run.per_simulation = BATCH_N
+    run.cleanup = lambda: shutil.rmtree(tmp, ignore_errors=True)
+    run.fmu_path = path
     return run
 
 
+def m1_fmu():
+    r = _fmu_run(forced_rs_pair(), "ForcedRSPair", {"F": m1.forcing}, "VE", m1.T_END, m1.DT)
+    r.note = "FMI 3 CS through fmpy, h = comm step = 1 ms (input held over each step)"
+    return r
+
+
+def m1_pathsim():
+    r = peers.make_pathsim()
+    r.note = "pathsim RK4, fixed step dt"
+    return r
+
+
+def m1_bdsim():
+    r = peers.make_bdsim()
+    r.note = "bdsim, solve_ivp RK45, max_step = dt"
+    return r
+
+
+def m1_python_control():
+    r = peers.make_python_control()
+    r.note = "nlsys + input_output_response, RK45, max_step = dt"
+    return r
+
+
+def m1_pythonfmu():
+    r = peers.make_pythonfmu()
+    r.note = "pythonfmu FMI 2 CS through fmpy, RK4 in Python, h = 1 ms (input held)"
+    return r
+
+
+def m1_solve_ivp():
+    r = peers.make_solve_ivp()
+    r.note = "scipy solve_ivp RK45, max_step = dt"
+    return r
+
+
+# -- model 2 -----------------------------------------------------------------------------------
+
+def _m2_inputs():
+    from cpgblocks.experiments.scenarios import hand_trajectory
+
+    t = np.arange(int(round(M2_T_END / M2_DT)) + 3) * M2_DT
+    fh, fv = hand_trajectory("frequency", t)
+    return {"F_H": (t, fh), "F_V": (t, fv)}
+
+
+def _m2_compiled():
+    from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+
+    return pepper_left_arm().compile()
+
+
+def _m2_sim(backend, batch=None, sampled=None):
+    from cpgblocks.native.simulate import simulate_native
+
+    c = _m2_compiled()
+    kw = dict(inputs=_m2_inputs(), record=[M2_OUT], progress=False)
+    if batch:
+        kw["batch"] = batch
+
+    def sim(t_end):
+        if sampled:
+            return simulate_native(c, t_end, M2_DT, backend="native", sampled=sampled, **kw)
+        return c.simulate(t_end, M2_DT, backend=backend, **kw)
+
+    sim(0.1)
+
+    def run():
+        out = sim(M2_T_END)[M2_OUT]
+        return out[:, 0] if batch else out
+
+    if batch:
+        run.per_simulation = batch
+    return run
+
+
+def m2_compiled():
+    r = _m2_sim("python")
+    r.note = "Python path (generated scalar loop): model 2's reference"
+    return r
+
+
+def m2_native():
+    r = _m2_sim("auto")
+    r.note = "default path (native; sampled blocks through their C twins)"
+    return r
+
+
+def m2_native_pysampled():
+    r = _m2_sim("native", sampled="python")
+    r.note = "native between sample hits, sampled blocks from Python"
+    return r
+
+
+def m2_batch():
+    r = _m2_sim("auto", BATCH_N[2])
+    r.note = f"default path, batch of {BATCH_N[2]}, seconds per simulation"
+    return r
+
+
+def m2_fmu():
+    from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+
+    inp = _m2_inputs()
+    funcs = {k: (lambda T, tv=tv: np.interp(T, tv[0], tv[1])) for k, tv in inp.items()}
+    r = _fmu_run(pepper_left_arm(), "PepperLeftArmBench", funcs, M2_OUT, M2_T_END, M2_DT)
+    r.note = "FMI 3 CS through fmpy, h = comm step = 1 ms (inputs held over each step)"
+    return r
+
+
+#: contender -> {model: factory}
 CONTENDERS = {
-    "scalar-loop": (1, contender_scalar_loop),
-    "compiled": (1, contender_compiled),
-    "batch": (1, contender_batch),
+    "scalar-loop": {1: m1_scalar_loop},
+    "compiled": {1: m1_compiled, 2: m2_compiled},
+    "native": {1: m1_native, 2: m2_native},
+    "native-pysampled": {2: m2_native_pysampled},
+    "batch": {1: m1_batch, 2: m2_batch},
+    "batch-numpy": {1: m1_batch_python},
+    "fmu": {1: m1_fmu, 2: m2_fmu},
+    "pathsim": {1: m1_pathsim},
+    "bdsim": {1: m1_bdsim},
+    "python-control": {1: m1_python_control},
+    "pythonfmu": {1: m1_pythonfmu},
+    "solve_ivp": {1: m1_solve_ivp},
 }
+REFERENCE = {1: "scalar-loop", 2: "compiled"}
 
 
-def measure(repeat: int, only: list[str] | None, models: list[int]) -> list[dict]:
-    baseline = {1: m1.scalar_loop()}
+def _time(run, repeat: int, budget: float):
+    """Wall and CPU medians; fewer runs (≥ 1) when one run would blow ``budget`` seconds."""
+    walls, cpus, out = [], [], None
+    for i in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = run()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+        if i == 0 and walls[0] * repeat > budget:
+            repeat = max(1, min(repeat, int(budget // max(walls[0], 1e-9))))
+        if len(walls) >= repeat:
+            break
+    return statistics.median(walls), statistics.median(cpus), out, len(walls)
+
+
+def measure(repeat: int, only: list[str] | None, models: list[int], budget: float,
+            log=print) -> list[dict]:
     rows = []
-    for name, (model, factory) in CONTENDERS.items():
-        if (only and name not in only) or model not in models:
-            continue
-        run = factory()
-        times, out = [], None
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            out = run()
-            times.append(time.perf_counter() - t0)
-        per = getattr(run, "per_simulation", 1)
-        ref = baseline[model]
-        diff = float(np.max(np.abs(np.asarray(out)[: len(ref)] - ref[: len(out)])))
-        rows.append({"contender": name, "model": model,
-                     "seconds_median": statistics.median(times) / per,
-                     "max_abs_diff": diff, "runs": repeat})
-    base = {r["model"]: r["seconds_median"] for r in rows if r["contender"] == "scalar-loop"}
-    for r in rows:
-        if r["model"] in base:
-            r["speedup_vs_scalar_loop"] = base[r["model"]] / r["seconds_median"]
+    refs: dict[int, np.ndarray] = {}
+    order = sorted(CONTENDERS, key=lambda n: n not in REFERENCE.values())  # references first
+    for model in models:
+        for name in order:
+            factory = CONTENDERS[name].get(model)
+            if factory is None or (only and name not in only and name != REFERENCE[model]):
+                continue
+            row = {"contender": name, "model": model}
+            try:
+                run = factory()
+            except peers.NotInstalled as exc:
+                row.update(seconds_median=None, max_abs_diff=None, note=f"not installed: {exc}")
+                rows.append(row)
+                log(f"model {model} {name}: not installed")
+                continue
+            wall, cpu, out, runs = _time(run, repeat, budget)
+            per = getattr(run, "per_simulation", 1)
+            out = np.asarray(out, dtype=float)
+            if name == REFERENCE[model]:
+                refs[model] = out
+            ref = refs.get(model)
+            diff = (float(np.max(np.abs(out[: len(ref)] - ref[: len(out)])))
+                    if ref is not None else None)
+            row.update(seconds_median=wall / per, cpu_seconds_median=cpu / per,
+                       max_abs_diff=diff, runs=runs, note=getattr(run, "note", ""))
+            if name == REFERENCE[model] and only and name not in only:
+                row["reference_only"] = True
+            rows.append(row)
+            if hasattr(run, "cleanup"):
+                run.cleanup()
+            log(f"model {model} {name}: {wall / per:.4g} s (cpu {cpu / per:.4g} s), "
+                f"diff {diff}, {runs} runs")
+    for model in models:
+        base = next((r for r in rows if r["model"] == model
+                     and r["contender"] == REFERENCE[model] and r["seconds_median"]), None)
+        for r in rows:
+            if base and r["model"] == model and r["seconds_median"]:
+                r["speedup_vs_reference"] = base["seconds_median"] / r["seconds_median"]
+                r["cpu_speedup_vs_reference"] = (base["cpu_seconds_median"]
+                                                 / max(r["cpu_seconds_median"], 1e-12))
     return rows
 
 
+# -- derived figures ---------------------------------------------------------------------------
+
+def derived(rows: list[dict]) -> list[tuple[str, str, str]]:
+    """(figure, measured, target) lines computed from the rows of one run."""
+    by = {(r["model"], r["contender"]): r for r in rows if r.get("seconds_median")}
+    out = []
+
+    def ratio(a, b, target, label, cpu=False):
+        if a in by and b in by:
+            key = "cpu_seconds_median" if cpu else "seconds_median"
+            x = by[b][key] / by[a][key]
+            out.append((label, f"{x:.1f}×", target))
+
+    ratio((1, "native"), (1, "scalar-loop"), "≥ 20×", "default path vs scalar loop, model 1")
+    ratio((1, "native"), (1, "scalar-loop"), "≥ 20×", "  same, CPU time", cpu=True)
+    ratio((1, "native"), (1, "pathsim"), "≥ 500×", "default path vs pathsim RK4, model 1")
+    ratio((1, "compiled"), (1, "scalar-loop"), "≥ 1×",
+          "numpy/Python path vs scalar loop, model 1 (one simulation)")
+    steps = int(round(m1.T_END / m1.DT))
+    for key, lab in (("seconds_median", "wall"), ("cpu_seconds_median", "CPU")):
+        if (1, "batch") in by:
+            out.append((f"batch RS-pair steps/s on one core ({lab})",
+                        f"{steps / by[(1, 'batch')][key]:.3g}", "≥ 1.5e6 (aim 5e6)"))
+        if (1, "batch-numpy") in by:
+            out.append((f"numpy batch RS-pair steps/s ({lab})",
+                        f"{steps / by[(1, 'batch-numpy')][key]:.3g}", ""))
+    m2steps = int(round(M2_T_END / M2_DT))
+    for name in ("native", "native-pysampled"):
+        if (2, name) in by:
+            r = by[(2, name)]
+            out.append((f"model 2 {name}: one RK4 step (wall / CPU)",
+                        f"{r['seconds_median'] / m2steps * 1e6:.2f} / "
+                        f"{r['cpu_seconds_median'] / m2steps * 1e6:.2f} µs", "≤ 5 µs"))
+            out.append((f"model 2 {name}: 30 s interaction at 1 ms (wall / CPU)",
+                        f"{r['seconds_median'] * 1e3:.0f} / "
+                        f"{r['cpu_seconds_median'] * 1e3:.0f} ms", "≤ 150 ms"))
+    return out
+
+
+def fmu_step_ratio(repeat: int) -> list[tuple[str, str, str]]:
+    """Per-doStep CPU cost of the project's FMUs against a trivial FMU (Gain), through fmpy."""
+    import tempfile
+
+    from fmu_bench import step_cost
+
+    from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+    from cpgblocks.fmi.export import export_diagram, export_named
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-fmustep-"))
+    trivial = export_named("Gain", 3, tmp)
+    lines = []
+    c_triv = step_cost(trivial, 1e-3, 3000, repeat)
+    for name, diag in (("ForcedRSPair", forced_rs_pair()), ("PepperLeftArm", pepper_left_arm())):
+        path = export_diagram(diag, 3, tmp / f"{name}.fmu", name=name, step=1e-3)
+        c = step_cost(path, 1e-3, 3000, repeat)
+        lines.append((f"FMU {name}: doStep(1 ms) + outputs / trivial Gain FMU (CPU)",
+                      f"{c * 1e6:.1f} / {c_triv * 1e6:.1f} µs = {c / c_triv:.2f}×", "≤ 1.2×"))
+    return lines
+
+
+def sweep_scaling(ns=(10, 100, 1000, 10000), dask_n=2000) -> list[tuple[str, str, str]]:
+    """Model 2 sweeps (30 s, dt = 10 ms): time vs N on 2 local processes, and vs Dask workers."""
+    from cpgblocks.sweep import ModelSpec, random_points, run_sweep
+
+    spec = ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm", {})
+    kw = dict(t_end=30.0, dt=0.01, record=[M2_OUT], record_every=10, progress=False)
+    lines = []
+    # warm the native cache (first build) outside the timings
+    run_sweep(spec, random_points(2, {"cpg1.E.tau_m": (0.3, 0.4)},
+                                  fixed={"scenario": "frequency"}), workers=1, **kw)
+    for n in ns:
+        pts = random_points(n, {"cpg1.E.tau_m": (0.3, 0.4), "scenario.frequency_hz":
+                                (0.3, 0.6)}, seed=n, fixed={"scenario": "frequency"})
+        t0 = time.perf_counter()
+        run_sweep(spec, pts, workers=2, **kw)
+        el = time.perf_counter() - t0
+        target = "≤ 30 s" if n == 2000 else ""
+        lines.append((f"sweep model 2, N = {n}, 2 local processes", f"{el:.2f} s "
+                      f"({el / n * 1e3:.1f} ms/sim)", target))
+    try:
+        import distributed
+    except ImportError:
+        return lines + [("sweep on Dask", "distributed not installed", "")]
+    pts = random_points(dask_n, {"cpg1.E.tau_m": (0.3, 0.4)}, seed=7,
+                        fixed={"scenario": "frequency"})
+    t0 = time.perf_counter()
+    run_sweep(spec, pts, workers=2, **kw)
+    lines.append((f"sweep model 2, N = {dask_n}, 2 local processes (same points as Dask)",
+                  f"{time.perf_counter() - t0:.2f} s", "≤ 30 s"))
+    for workers in (1, 2):
+        with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
+                                      processes=True, dashboard_address=None) as cluster, \
+                distributed.Client(cluster) as client:
+            run_sweep(spec, pts[:workers * 2], scheduler=client, chunk_size=1, **kw)  # warm
+            t0 = time.perf_counter()
+            run_sweep(spec, pts, scheduler=client, **kw)
+            el = time.perf_counter() - t0
+        lines.append((f"sweep model 2, N = {dask_n}, Dask LocalCluster, {workers} worker(s)",
+                      f"{el:.2f} s", ""))
+    return lines
+
+
+# -- output ------------------------------------------------------------------------------------
+
 def table(rows: list[dict]) -> str:
-    lines = ["| model | contender | seconds (median) | × scalar loop | max abs diff |",
-             "|---|---|---|---|---|"]
+    lines = ["| model | contender | seconds (median, wall) | CPU s | × reference (wall) | "
+             "max abs diff | runs | note |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        sp_ = r.get("speedup_vs_scalar_loop")
-        lines.append(f"| {r['model']} | {r['contender']} | {r['seconds_median']:.4g} | "
-                     f"{sp_:.2f} | {r['max_abs_diff']:.2e} |" if sp_ else
-                     f"| {r['model']} | {r['contender']} | {r['seconds_median']:.4g} | – | "
-                     f"{r['max_abs_diff']:.2e} |")
+        if r.get("seconds_median") is None:
+            lines.append(f"| {r['model']} | {r['contender']} | – | – | – | – | 0 | "
+                         f"{r.get('note', '')} |")
+            continue
+        sp_ = r.get("speedup_vs_reference")
+        diff = r["max_abs_diff"]
+        lines.append(
+            f"| {r['model']} | {r['contender']} | {r['seconds_median']:.4g} | "
+            f"{r['cpu_seconds_median']:.4g} | {f'{sp_:.3g}' if sp_ else '–'} | "
+            f"{f'{diff:.2e}' if diff is not None else '–'} | {r['runs']} | {r.get('note', '')} |")
     return "\n".join(lines)
 
 
+def figures_table(lines) -> str:
+    out = ["| figure | measured | target |", "|---|---|---|"]
+    out += [f"| {a} | {b} | {c} |" for a, b, c in lines]
+    return "\n".join(out)
+
+
 def compile_time_30_states() -> float:
-    """Seconds to compile a diagram of 15 forced RS pairs... (30 states)."""
+    """Seconds to compile a diagram of 15 forced RS pairs (30 states), with code generation."""
     from cpgblocks.blocks.basic import Constant, Gain
     from cpgblocks.blocks.neurons import RSCell
     from cpgblocks.core.diagram import Diagram
@@ -127,28 +455,52 @@ def compile_time_30_states() -> float:
                   f"F{i}.A_f", f"F{i}.eps", f"F{i}.F")
     t0 = time.perf_counter()
     c = d.compile()
-    c.simulate(0.01, 1e-3, inputs={"F": 0.0}, progress=False)  # includes code generation
+    c.simulate(0.01, 1e-3, inputs={"F": 0.0}, progress=False, backend="python")
     return time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="write the rows as JSON to this file")
-    ap.add_argument("--markdown", help="write the table and its command to this Markdown file")
+    ap.add_argument("--markdown", help="write the tables and the command to this Markdown file")
     ap.add_argument("--repeat", type=int, default=5, help="runs per contender (median)")
-    ap.add_argument("--only", help="comma-separated contenders (default: all)")
+    ap.add_argument("--only", help="comma-separated contenders (default: all); the model's "
+                    "reference always runs")
     ap.add_argument("--models", default="1,2", help="comma-separated models")
+    ap.add_argument("--budget", type=float, default=150.0,
+                    help="seconds per contender; slower peers get fewer runs (noted)")
+    ap.add_argument("--no-extras", action="store_true",
+                    help="skip the FMU per-step ratio and the sweep scaling")
     args = ap.parse_args(argv)
     only = args.only.split(",") if args.only else None
     if only:
-        unknown = set(only) - set(CONTENDERS)
+        unknown = set(only) - set(CONTENDERS) - {"sweep", "fmu-step"}
         if unknown:
             ap.error(f"unknown contender(s) {sorted(unknown)}; known: {', '.join(CONTENDERS)}")
-    models = [int(m) for m in args.models.split(",")]
-    rows = measure(args.repeat, only, models)
+    try:
+        models = [int(m) for m in args.models.split(",")]
+    except ValueError:
+        ap.error(f"--models {args.models!r}: expected comma-separated 1 and/or 2")
+    if set(models) - {1, 2}:
+        ap.error(f"--models {args.models!r}: the models are 1 and 2")
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    load0 = os.getloadavg()
+    rows = measure(args.repeat, only, models, args.budget, log)
+    figures = derived(rows)
+    if not args.no_extras and (not only or "fmu-step" in only):
+        figures += fmu_step_ratio(args.repeat)
+    if not args.no_extras and (not only or "sweep" in only) and 2 in models:
+        figures += sweep_scaling()
+    load1 = os.getloadavg()
     text = table(rows)
+    ftext = figures_table(figures)
     ct = compile_time_30_states()
     print(text)
+    print()
+    print(ftext)
     print(f"\ncompile + code generation of a 30-state diagram: {ct:.3f} s")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
@@ -156,11 +508,22 @@ def main(argv=None) -> int:
         cmd = "python benchmarks/run.py " + " ".join(argv if argv is not None else sys.argv[1:])
         Path(args.markdown).write_text(
             "# Performance\n\n"
-            f"Made by `{cmd.strip()}` on {platform.node()} ({platform.processor() or 'cpu'}), "
-            f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.\n"
-            "Model 1: forced RS cell pair, eqs. (1)-(2), 30 s at dt = 1 ms, RK4. "
-            "Seconds are medians; `batch` is seconds per simulation of a batch of "
-            f"{BATCH_N}.\n\n{text}\n\n"
+            f"Made by `{cmd.strip()}` on {platform.node()} ({os.cpu_count()} cores, "
+            f"{platform.processor() or platform.machine()}), Python "
+            f"{platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}. Load average "
+            f"{load0[0]:.1f} at the start and {load1[0]:.1f} at the end: the machine was shared, "
+            "so wall times are inflated; ratios are taken within the run and CPU times are "
+            "given beside them.\n\n"
+            "Model 1: forced RS cell pair, eqs. (1)-(2), 30 s at dt = 1 ms, RK4; reference: the "
+            "hand-written scalar loop (`benchmarks/rs_pair_reference.py`). Model 2: "
+            "`pepper_left_arm()` (three joints, servos, camera hold, 5 Hz low-pass, 1 s "
+            "windows), the frequency interaction, 30 s at dt = 1 ms, output "
+            f"`{M2_OUT}`; reference: the project's Python path (a generated scalar loop of "
+            "the same equations; a hand-written loop of 37 states and 5 sampled blocks was not "
+            "written). `batch` is seconds per simulation of a batch "
+            f"({BATCH_N[1]} for model 1, {BATCH_N[2]} for model 2). Peers come from "
+            "`benchmarks/requirements.txt`.\n\n"
+            f"{text}\n\n## Figures against the targets\n\n{ftext}\n\n"
             f"Compile + code generation of a 30-state diagram: {ct:.3f} s.\n"
         )
     return 0

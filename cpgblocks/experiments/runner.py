@@ -19,8 +19,8 @@ the E and F cells), ``plv`` (CPG input against the joint's measured position, eq
 5 s), ``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
 ``time_to_lock_s`` (from the half's start). Per joint: ``time_to_lock_s`` (from t = 0, against
 the input frequency of each instant; a still input, f = 0, has nothing to lock to and counts
-as locked), ``plv_last_10s``, ``amplitude_ratio`` (second half / first half). NaN is written
-as null.
+as locked), ``plv_last_10s``, ``amplitude_ratio`` (second half / first half; NaN if the
+first half is still, below 1 mrad). NaN is written as null.
 
 SR's input channel is F_H; SP's is F_V; EY's is CPG2's output, which follows F_V.
 """
@@ -60,6 +60,8 @@ PLV_TAIL_S = 10.0
 #: Trailing window (s) of the sliding PLV in the figures.
 PLV_WINDOW_S = 2.0
 LOCK_TOL = 0.02
+#: A commanded amplitude below this (rad) counts as still (no amplitude ratio).
+STILL_RAD = 1e-3
 ROBOTS = ("servo", "pybullet", "naoqi")
 CHANNEL = {"LShoulderRoll": "F_H", "LShoulderPitch": "F_V", "LElbowYaw": "F_V"}
 
@@ -311,7 +313,7 @@ def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tu
             "halves": hs,
             "time_to_lock_s": lock_all,
             "plv_last_10s": plv_over(T - PLV_TAIL_S, T),
-            "amplitude_ratio": a2 / a1 if a1 > 0 else float("nan"),
+            "amplitude_ratio": a2 / a1 if a1 > STILL_RAD else float("nan"),
             "input_channel": CHANNEL[joint] if joint != "LElbowYaw" else "CPG2 output",
         }
         pre = f"{joint}."

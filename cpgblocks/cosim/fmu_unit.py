@@ -57,13 +57,15 @@ class FmuUnit(SampledBlock):
 
     ``start_values`` (FMU variable names) are set in every instance before initialisation;
     ``name`` labels the unit in messages (default: the model name). The FMU must support
-    co-simulation (FMI 2.0 or 3.0) and expose real-valued inputs and outputs; an FMI 3
-    ``fixedInternalStepSize`` must divide ``period``.
+    co-simulation (FMI 2.0 or 3.0) and expose real-valued inputs and outputs. An FMI 3
+    ``fixedInternalStepSize`` must divide ``period`` unless ``strict_step=False``: the standard
+    leaves open what an FMU does with other steps (this project's FMUs shorten their last
+    internal step; others may refuse or drift), so the default refuses them up front.
     """
 
     def __init__(self, path: str | Path, period: float | None = None,
                  start_values: Mapping[str, Any] | None = None, *, name: str | None = None,
-                 logging_on: bool = False):
+                 strict_step: bool = True, logging_on: bool = False):
         import fmpy
 
         self.path = Path(path)
@@ -91,6 +93,7 @@ class FmuUnit(SampledBlock):
                                "FMU declares no DefaultExperiment stepSize; pass period=…")
         super().__init__(period)
         self.logging_on = logging_on
+        self.strict_step = strict_step
         self.variables = {v.name: v for v in md.modelVariables}
         self.start_values = dict(start_values or {})
         for vname in self.start_values:
@@ -141,7 +144,7 @@ class FmuUnit(SampledBlock):
     def allowed_steps(self) -> str:
         """A phrase saying which communication steps this FMU takes."""
         fixed = self.fixed_internal_step()
-        if fixed:
+        if fixed and self.strict_step:
             return f"positive integer multiples of its fixedInternalStepSize {fixed:g} s"
         if not getattr(self.md.coSimulation, "canHandleVariableCommunicationStepSize", True):
             de = self.md.defaultExperiment
@@ -165,7 +168,7 @@ class FmuUnit(SampledBlock):
             raise FmuError(f"FMU unit {self.name}: communication step {step!r} s is not a "
                            f"positive number; allowed: {self.allowed_steps()}")
         fixed = self.fixed_internal_step()
-        if fixed:
+        if fixed and self.strict_step:
             ratio = step / fixed
             if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
                 raise FmuError(

@@ -74,6 +74,15 @@ def test_fixed_internal_step_that_does_not_divide_the_step_is_refused(oscillator
     assert "multiples" in msg
     # FMI 2 declares no fixed step: the runtime shortens its last internal step
     assert FmuUnit(oscillator_fmu(2), period=0.0015).period == 0.0015
+    # opting out: this project's FMI 3 FMUs take the step the same way
+    loose = Diagram("loose")
+    loose.add("osc", FmuUnit(oscillator_fmu(3), period=0.0015, strict_step=False))
+    loose.expose_input("F", "osc.F")
+    loose.expose_output("y", "osc.y")
+    res3 = cosimulate(loose, 0.3, 0.0015, inputs={"F": 0.0})
+    res2 = cosimulate(_osc_diagram(oscillator_fmu(2), period=0.0015), 0.3, 0.0015,
+                      inputs={"F": 0.0})
+    assert np.max(np.abs(res3["y"] - res2["y"])) < 1e-12
 
 
 def test_a_failing_doStep_names_the_fmu_the_time_and_the_step(oscillator_fmu):

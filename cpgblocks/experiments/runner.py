@@ -153,8 +153,9 @@ def run_experiment(name: str, out_dir: str | Path | None = None, *, dt: float = 
     if name == "all":
         ctl, arm = (None, None)
         if compiled is None:
+            fps = (options or ScenarioOptions()).camera_fps
             ctl, arm = build_controller(robot, naoqi_url, naoqi_user, naoqi_token,
-                                        **(controller_options or {}))
+                                        **_with_camera(controller_options, 1.0 / fps, dt))
             compiled = ctl.compile(dt)
         names = list(EXPERIMENTS)
         bar = None
@@ -185,8 +186,9 @@ def run_experiment(name: str, out_dir: str | Path | None = None, *, dt: float = 
     samples, source = input_samples(name, opts, video, exp_dir)
     arm = None
     if compiled is None:
+        frame = float(np.median(np.diff(samples["time"]))) if len(samples["time"]) > 1 else 0.1
         ctl, arm = build_controller(robot, naoqi_url, naoqi_user, naoqi_token,
-                                    **(controller_options or {}))
+                                    **_with_camera(controller_options, frame, dt))
         compiled = ctl.compile(dt)
     inputs = {ch: zero_order_hold(samples["time"], samples[ch]) for ch in ("F_H", "F_V")}
     t0 = _time.perf_counter()
@@ -208,6 +210,19 @@ def run_experiment(name: str, out_dir: str | Path | None = None, *, dt: float = 
     return metrics
 
 
+def _with_camera(controller_options: dict | None, frame: float, dt: float) -> dict:
+    """Controller options with the camera hold at the frame period, if it fits the step.
+
+    A frame period that is not a whole number of steps (30 fps at dt = 10 ms) gets no hold in
+    the diagram: the input callable already holds each frame (:func:`zero_order_hold`).
+    """
+    co = dict(controller_options or {})
+    if "camera_period" not in co:
+        n = round(frame / dt)
+        co["camera_period"] = n * dt if n >= 1 and abs(n * dt - frame) < 1e-6 else None
+    return co
+
+
 def _close(arm) -> None:
     if arm is not None and hasattr(arm, "close"):
         with contextlib.suppress(TypeError):  # a close(state) signature: states are freed
@@ -225,6 +240,7 @@ def parameters(compiled, dt, method, robot, opts, controller_options) -> dict:
         "robot": robot,
         "rest_posture_rad": {j: REST_POSTURE[j] for j in JOINTS},
         "scenario": asdict(opts),
+        "sample_periods_s": {s.path: float(s.block.period) for s in compiled.system.sampled},
         "diagram": values,
     }
 

@@ -27,13 +27,18 @@ from cpgblocks.fmi.spec import FMUS_DIR
 OUT = FMUS_DIR / "build" / "bench"
 
 
-def _median_time(fn, repeat: int) -> float:
+def _median_time(fn, repeat: int, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return statistics.median(times)
+
+
+def _cpu(fn, repeat: int) -> float:
+    """Process CPU time: meaningful on a loaded machine, where wall time is not."""
+    return _median_time(fn, repeat, time.process_time)
 
 
 def simulate_30s(path, repeat: int) -> dict:
@@ -52,13 +57,15 @@ def simulate_30s(path, repeat: int) -> dict:
                           output_interval=0.01, output=outputs, validate=False)
 
     t = _median_time(run, repeat)
+    t_cpu = _cpu(run, repeat)
     t_cold = _median_time(cold, max(1, repeat // 2))
     shutil.rmtree(unzip, ignore_errors=True)
-    return {"seconds": t, "seconds_with_extract_and_parse": t_cold, "outputs": len(outputs)}
+    return {"seconds": t, "cpu_seconds": t_cpu, "seconds_with_extract_and_parse": t_cold,
+            "outputs": len(outputs)}
 
 
 def step_cost(path, h: float, n: int, repeat: int) -> float:
-    """Seconds per doStep(h) + getFloat64(all outputs), median over ``repeat`` runs."""
+    """CPU seconds per doStep(h) + getFloat64(all outputs), median over ``repeat`` runs."""
     from fmpy.fmi3 import FMU3Slave
 
     unzip = fmpy.extract(str(path))
@@ -79,7 +86,7 @@ def step_cost(path, h: float, n: int, repeat: int) -> float:
             fmu.getFloat64(outs)
         state["t"] = t
 
-    per = _median_time(run, repeat) / n
+    per = _cpu(run, repeat) / n
     fmu.terminate()
     fmu.freeInstance()
     shutil.rmtree(unzip, ignore_errors=True)
@@ -95,8 +102,9 @@ def main(argv=None) -> int:
     arm = export_named("PepperLeftArm", 3, OUT)
     trivial = export_named("Gain", 3, OUT)
     sim = simulate_30s(arm, args.repeat)
-    rows = [("PepperLeftArm FMI 3 CS: 30 s, h=1 ms, comm 10 ms (extracted, parsed)",
+    rows = [("PepperLeftArm FMI 3 CS: 30 s, h=1 ms, comm 10 ms (extracted, parsed): wall",
              f"{sim['seconds']:.3f} s", "< 0.25 s"),
+            ("  same, process CPU time", f"{sim['cpu_seconds']:.3f} s", "< 0.25 s"),
             ("  same, including extraction and modelDescription parsing",
              f"{sim['seconds_with_extract_and_parse']:.3f} s", "")]
     result = {"simulate_30s": sim}
@@ -104,9 +112,10 @@ def main(argv=None) -> int:
         c_arm = step_cost(arm, h, 2000, args.repeat)
         c_triv = step_cost(trivial, h, 2000, args.repeat)
         ratio = c_arm / c_triv
-        rows.append((f"doStep {label} + read outputs: PepperLeftArm", f"{c_arm * 1e6:.1f} us",
+        rows.append((f"doStep {label} + read outputs: PepperLeftArm (CPU)",
+                     f"{c_arm * 1e6:.1f} us",
                      ""))
-        rows.append((f"doStep {label} + read outputs: trivial Gain FMU",
+        rows.append((f"doStep {label} + read outputs: trivial Gain FMU (CPU)",
                      f"{c_triv * 1e6:.1f} us", ""))
         rows.append((f"  ratio at {label}", f"{ratio:.2f}x", "<= 1.2x"))
         result[f"step_{h:g}"] = {"arm_s": c_arm, "trivial_s": c_triv, "ratio": ratio}

@@ -29,6 +29,9 @@ def register(subparsers) -> None:
     c.add_argument("--tol", type=float, default=1e-9, help="allowed max abs error")
     c.set_defaults(func=_check)
     ls = sub.add_parser("list", help="list the exportable blocks and composites")
+    ls.add_argument("--markdown", action="store_true",
+                    help="print each FMU's inputs, outputs and parameters as Markdown")
+    ls.add_argument("names", nargs="*", metavar="NAME", help="only these (default: all)")
     ls.set_defaults(func=_list)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -91,8 +94,16 @@ def _check(args) -> int:
 
 
 def _list(args) -> int:
-    from cpgblocks.fmi.catalog import catalog
+    from cpgblocks.fmi.catalog import catalog, entry
 
+    if args.markdown:
+        from cpgblocks.fmi.describe import interface_markdown
+        from cpgblocks.fmi.export import diagram_spec
+
+        for name in _names(args):
+            print(interface_markdown(diagram_spec(entry(name).make(), name)))
+        return 0
     for name, e in catalog().items():
-        print(f"{name:22s} {e.kind:9s} {e.description}")
+        if not args.names or name in args.names:
+            print(f"{name:22s} {e.kind:9s} {e.description}")
     return 0

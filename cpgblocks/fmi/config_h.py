@@ -64,6 +64,7 @@ def config_h(spec: FmuSpec) -> str:
         f"#define NJ_ROWS {len(rows)}",
         f"#define NJ_COLS {len(cols)}",
         f"#define N_SAMPLERS {len(spec.sample_periods)}",
+        f"#define NC {spec.n_consts}",
         "",
         "/* Value references. */",
     ]

@@ -77,6 +77,7 @@ class FmuSpec:
     sources: list[Path] = field(default_factory=list)
     default_step: float = 1e-3
     version: str = "0.1.0"
+    n_consts: int = 0  # size of the parameter-only subexpression cache (ModelData.c)
 
     def __post_init__(self):
         if not self.name.isidentifier():

@@ -149,7 +149,15 @@ void inst_reset(Instance *inst) { set_defaults(inst); }
 
 /* ---- variables ---- */
 
+static void prepare(Instance *inst) {
+    if (!inst->m.prepared) {
+        model_prepare(&inst->m);
+        inst->m.prepared = 1;
+    }
+}
+
 static void evaluate(Instance *inst) {
+    prepare(inst);
     if (inst->dirty) {
         model_evaluate(&inst->m);
         inst->dirty = 0;
@@ -240,7 +248,10 @@ Status inst_set(Instance *inst, const char *fn, const unsigned int vr[], size_t 
             return ST_ERROR;
         }
     }
-    for (size_t i = 0; i < nvr; i++) inst->m.v[vr[i]] = values[i];
+    for (size_t i = 0; i < nvr; i++) {
+        inst->m.v[vr[i]] = values[i];
+        if (model_variables[vr[i]].causality == CAUSALITY_PARAMETER) inst->m.prepared = 0;
+    }
     if (nvr > 0) inst->dirty = 1;
     return ST_OK;
 }
@@ -254,6 +265,9 @@ Status inst_no_such_type(Instance *inst, const char *fn, const unsigned int vr[]
 
 /* ---- sampled parts ---- */
 
+/* Sample indices stay exact in a double below 2^53. */
+#define MAX_SAMPLE_INDEX 9007199254740992.0
+
 static double next_hit(const ModelData *m, int i) {
     return m->t0 + (double)m->sample_k[i] * model_sample_periods[i];
 }
@@ -266,11 +280,15 @@ static void do_samples(Instance *inst) {
     ModelData *m = &inst->m;
     for (int i = 0; i < N_SAMPLERS; i++) {
         if (m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]) >= next_hit(m, i)) {
+            /* the first hit after now: k = floor((t - t0) / period) + 1 */
+            const double k = floor((m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]) - m->t0) /
+                                   model_sample_periods[i]) + 1.0;
             evaluate(inst);
             model_sample(m, i);
             inst->dirty = 1;
-            while (next_hit(m, i) <= m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]))
-                m->sample_k[i]++;
+            m->sample_k[i] = k > (double)m->sample_k[i] && k < MAX_SAMPLE_INDEX
+                                 ? (unsigned long)k
+                                 : m->sample_k[i] + 1;
         }
     }
 }
@@ -370,6 +388,7 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
                   m->v[VR_TIME]);
         return ST_ERROR;
     }
+    prepare(inst);
     t_end = t + h;
     /* Internal grid t + n*step, shortened to land on sample hits and on t_end. */
     while (t_end - m->v[VR_TIME] > hit_tolerance(t_end)) {
@@ -588,6 +607,22 @@ Status inst_free_state(Instance *inst, const char *fn, void **state) {
     return ST_ERROR;
 }
 
+/* A deserialized ModelData must be what a live instance could hold. */
+static int plausible(const ModelData *src) {
+    ModelData m;
+    memcpy(&m, src, sizeof m); /* the buffer need not be aligned */
+    if (!isfinite(m.t0)) return 0;
+    for (int i = 0; i < NV; i++) {
+        const ModelVariable *var = &model_variables[i];
+        if (!isfinite(m.v[i])) return 0;
+        if (var->causality == CAUSALITY_PARAMETER && (m.v[i] < var->min || m.v[i] > var->max))
+            return 0;
+    }
+    for (int i = 0; i < N_SAMPLERS; i++)
+        if ((double)m.sample_k[i] >= MAX_SAMPLE_INDEX || !isfinite(next_hit(&m, i))) return 0;
+    return 1;
+}
+
 size_t inst_serialized_size(void) { return sizeof(StateHeader) + sizeof(ModelData); }
 
 static void make_header(StateHeader *h) {
@@ -630,9 +665,15 @@ Status inst_deserialize(Instance *inst, const char *fn, const unsigned char buf[
         LOG_ERROR(inst, "%s: the bytes are not a serialized state of this FMU", fn);
         return ST_ERROR;
     }
+    if (!plausible((const ModelData *)(const void *)(buf + sizeof h))) {
+        LOG_ERROR(inst, "%s: the serialized state is corrupt (non-finite or inconsistent values)",
+                  fn);
+        return ST_ERROR;
+    }
     node = new_state(inst, fn, state);
     if (!node) return ST_ERROR;
     memcpy(&node->m, buf + sizeof h, sizeof node->m);
+    node->m.prepared = 0; /* recomputed from the parameters, never trusted from bytes */
     node->dirty = 1;
     return ST_OK;
 }

@@ -22,6 +22,7 @@
 #define NS_ALLOC (N_SAMPLERS > 0 ? N_SAMPLERS : 1)
 #define NJR_ALLOC (NJ_ROWS > 0 ? NJ_ROWS : 1)
 #define NJC_ALLOC (NJ_COLS > 0 ? NJ_COLS : 1)
+#define NC_ALLOC (NC > 0 ? NC : 1)
 
 typedef enum {
     CAUSALITY_INDEPENDENT,
@@ -55,6 +56,8 @@ typedef struct {
     DiscreteState d;                 /* the discrete state of the sampled parts (config.h) */
     double t0;                       /* start time: sample hits are at t0 + k * period */
     unsigned long sample_k[NS_ALLOC]; /* index of the next hit of each sampler */
+    double c[NC_ALLOC];              /* parameter-only subexpressions, see model_prepare */
+    int prepared;                    /* c is up to date with the parameters */
 } ModelData;
 
 /* Provided by config.h through MODEL_VARIABLES, STATE_VRS, DERIVATIVE_VRS, JAC_ROW_VRS,
@@ -70,6 +73,9 @@ extern const double model_sample_periods[NS_ALLOC];
 
 /* Initialise the discrete state from the parameters (called when initialisation ends). */
 void model_init_discrete(ModelData *m);
+
+/* Compute the parameter-only subexpressions m->c (called after parameters change). */
+void model_prepare(ModelData *m);
 
 /* Compute the derivatives only (called at every integrator stage); outputs may be stale. */
 void model_derivatives(ModelData *m);

@@ -177,3 +177,23 @@ def test_double_free_and_use_after_free_do_not_crash(fmu, version):
                           str(version)], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["ok", "3", "None"]  # fmiError, and no instance for a bad token
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_corrupt_serialized_state_is_rejected(fmu, version):
+    o = open_fmu(fmu("Oscillator", version), version)
+    initialise(o)
+    o.fmu.doStep(0.0, 0.01)
+    if version == 3:
+        state = o.fmu.getFMUState()
+        data = bytearray(o.fmu.serializeFMUState(state))
+    else:
+        state = o.fmu.getFMUstate()
+        data = bytearray(o.fmu.serializeFMUstate(state))
+    data[96:160] = b"\xff" * 64  # NaNs in the body (after the 96-byte header)
+    deserialize = o.fmu.deserializeFMUState if version == 3 else o.fmu.deSerializeFMUstate
+    _expect_error(lambda: deserialize(bytes(data)), o, "corrupt")
+    data2 = bytearray(data)
+    data2[:8] = b"garbage!"
+    _expect_error(lambda: deserialize(bytes(data2)), o, "not a serialized state")
+    o.fmu.freeInstance()

@@ -10,6 +10,8 @@ void model_init_discrete(ModelData *m) {
     m->v[VR_y_held] = m->d.held;
 }
 
+void model_prepare(ModelData *m) { (void)m; }
+
 void model_derivatives(ModelData *m) {
     double *v = m->v;
     v[VR_der_x_] = v[VR_v];

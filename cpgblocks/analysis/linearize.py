@@ -354,8 +354,15 @@ def linearize(
                 f"exact and finite-difference Jacobians differ by {chk.max_rel:.3g} (relative) "
                 f"at this operating point, more than tol = {tol}; per matrix: {chk.max_abs}"
             )
-    B = M["B"][:, cols] if cols else np.zeros((len(x), 0))
-    D = M["D"][:, cols] if cols else np.zeros((len(num.output_names), 0))
+    if not cols:
+        # python-control 0.10.2 rejects a state space with no inputs (B of shape (n, 0)).
+        raise DiagramError(
+            f"diagram {num.compiled.diagram.name}: no linearisation inputs (it has no external "
+            "inputs); pass inputs=[…] (a held value) or use NumericSystem.A() for the "
+            "autonomous Jacobian"
+        )
+    B = M["B"][:, cols]
+    D = M["D"][:, cols]
     return control.ss(M["A"], B, M["C"], D, states=list(num.state_names),
                       inputs=list(inputs), outputs=list(num.output_names),
                       name=num.compiled.diagram.name)

@@ -165,3 +165,29 @@ def test_equilibria_rejects_negative_starts():
 def test_autonomous_shooting_needs_an_oscillation():
     with pytest.raises(SimulationError, match="no oscillation"):
         limit_cycle(NumericSystem(rs_cell()), x_guess={"cell.V": 0.0, "cell.y": 0.0})
+
+
+class Kink(SymbolicBlock):
+    states = (State("x", 0.0),)
+    inputs = (Port("u"),)
+    outputs = (Port("x"),)
+
+    def equations(self, s):
+        return Equations(der={"x": sp.Max(s.x.x, 0) - 2 * s.x.x + s.u.u}, out={"x": s.x.x})
+
+
+def test_linearize_refuses_a_kink_straddled_by_the_difference_step():
+    d = Diagram("kink")
+    d.add("b", Kink())
+    d.expose_input("u", "b.u")
+    d.expose_output("x", "b.x")
+    num = NumericSystem(d)
+    assert linearize(num, [0.5]).A[0, 0] == pytest.approx(-1.0)
+    with pytest.raises(SimulationError, match="finite-difference"):
+        linearize(num, [1e-7])
+    assert linearize(num, [1e-7], check=False).A[0, 0] == pytest.approx(-1.0)
+
+
+def test_linearize_without_inputs_is_a_clear_error():
+    with pytest.raises(DiagramError, match="no linearisation inputs"):
+        linearize(_single(VanDerPol(), "vdp"), [2.0, 0.0])

@@ -16,7 +16,8 @@ its last 5 s. Per half: ``f_input_hz`` (the scenario's frequency of the joint's 
 for a video file not made from a scenario, the measured one), ``f_input_measured_hz`` (FFT of
 the CPG input), ``f0_hz`` (f0(σs) averaged over the 5 s), ``f0_rel_error``, ``sigma_s`` (mean of
 the E and F cells), ``plv`` (CPG input against the joint's measured position, eq. 11 over the
-5 s), ``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
+5 s), ``phase_lag_rad`` (mean phase of the input minus that of the position: > 0 when the
+joint lags), ``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
 ``time_to_lock_s`` (from the half's start). Per joint: ``time_to_lock_s`` (from t = 0, against
 the input frequency of each instant; a still input, f = 0, has nothing to lock to and counts
 as locked), ``plv_last_10s``, ``amplitude_ratio`` (second half / first half; NaN if the
@@ -292,6 +293,12 @@ def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tu
                 return float("nan")
             return M.plv(ph_in[k], ph_pos[k], phases=True)
 
+        def lag_over(a, b, ph_in=ph_in, ph_pos=ph_pos, inp=inp):
+            k = (t >= a - 1e-9) & (t <= b + 1e-9)
+            if ph_in is None or ph_pos is None or np.ptp(inp[k]) < 1e-6:
+                return float("nan")
+            return float(np.angle(np.mean(np.exp(1j * (ph_in[k] - ph_pos[k])))))
+
         f_in_t = np.zeros_like(t)
         hs = []
         for h, (a, b) in enumerate(halves):
@@ -313,6 +320,7 @@ def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tu
                 "f0_rel_error": (f0_mean / f_nom - 1.0) if f_nom > 0 else float("nan"),
                 "sigma_s": float(np.mean(sig[k])),
                 "plv": plv_over(b - MEASURE_S, b),
+                "phase_lag_rad": lag_over(b - MEASURE_S, b),
                 "amplitude_rad": M.amplitude(cmd[k]),
                 "amplitude_measured_rad": M.amplitude(pos[k]),
                 "input_amplitude": M.amplitude(inp[k]),

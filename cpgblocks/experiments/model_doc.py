@@ -120,6 +120,16 @@ diverge at dt = 10 ms. `servo_factory="robot"` uses `servo_for` as is (dt ≤ 2 
 positions and offsets agree within 3.7e-5 rad, the camera-side CPG inputs within 3.2e-5; σs
 within 1.5e-3 absolute (4e-5 relative) and CPG3's re-normalised input within 1.05e-4.
 
+**Metrics** (`cpgblocks.experiments.metrics`). Phase: angle of the analytic signal (Hilbert
+transform of the mean-removed signal, mirror-padded by a quarter of its length). PLV, eq. (11):
+|mean e^{j(φ_in − φ_pos)}| between the CPG input and the joint's measured position (offset from
+rest), over the last 5 s of each half (`plv`), over the last 10 s (`plv_last_10s`), and over a
+trailing 2 s window in the figures. Learned frequency: f0(σs) = √((1+σs−σf)/(τm τs))/2π with σs
+the mean of the E and F cells, averaged over the 5 s. Time to lock: first time after which f0,
+averaged over one input period, stays within 2 % of the input frequency. Amplitude: (max −
+min)/2 of the commanded offset over the 5 s. Checked on known cases: a constant lag gives
+PLV 0.995 over 20 s (> 0.999 two periods from the ends), independent phases < 0.03.
+
 ## Defaults of one joint CPG (`joint_cpg.DEFAULTS`)
 
 {defaults}

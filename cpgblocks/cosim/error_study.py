@@ -39,6 +39,22 @@ SINGLE = "single-fmu"
 JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
 
 
+#: The table of docs/cosim.md: ``cpgblocks cosim error-table --t-end 10`` (10 s, 1 ms internal
+#: step, :func:`study_inputs`): (H, ordering, max, RMS) in s and rad.
+RECORDED = (
+    (0.02, "gauss-seidel", 1.315e-02, 4.132e-03), (0.02, "jacobi", 1.394e-01, 4.593e-02),
+    (0.02, SINGLE, 2.060e-02, 6.756e-03),
+    (0.01, "gauss-seidel", 6.985e-03, 2.097e-03), (0.01, "jacobi", 7.220e-02, 2.354e-02),
+    (0.01, SINGLE, 1.023e-02, 3.388e-03),
+    (0.005, "gauss-seidel", 3.581e-03, 1.052e-03), (0.005, "jacobi", 3.679e-02, 1.180e-02),
+    (0.005, SINGLE, 5.115e-03, 1.705e-03),
+    (0.002, "gauss-seidel", 1.441e-03, 4.221e-04), (0.002, "jacobi", 1.484e-02, 4.619e-03),
+    (0.002, SINGLE, 2.046e-03, 6.861e-04),
+    (0.001, "gauss-seidel", 7.229e-04, 2.113e-04), (0.001, "jacobi", 7.442e-03, 2.277e-03),
+    (0.001, SINGLE, 1.023e-03, 3.432e-04),
+)
+
+
 def study_inputs() -> dict:
     """The hand motion fed to both runs: 0.5 Hz horizontal, 0.3 Hz vertical (normalised)."""
     return {"F_H": lambda t: np.sin(2 * np.pi * 0.5 * t),
@@ -144,8 +160,15 @@ def _single_unit_system(diagram: Diagram, path: Path, h: float) -> Diagram:
     return d
 
 
-def table_rows(rows: list[ErrorRow]) -> list[list[str]]:
-    """Rows of strings for a report: step (ms), then max and RMS error per ordering."""
+def recorded_rows() -> list[ErrorRow]:
+    """The recorded table (:data:`RECORDED`) as rows, without running anything."""
+    return [ErrorRow(h, o, mx, rms, {}) for h, o, mx, rms in RECORDED]
+
+
+def table_rows(rows: list[ErrorRow] | None = None) -> list[list[str]]:
+    """Rows of strings for a report, header first: step (ms), then max and RMS error per
+    ordering. Without ``rows``, the recorded table."""
+    rows = recorded_rows() if rows is None else rows
     orderings = list(dict.fromkeys(r.ordering for r in rows))
     by = {(r.step, r.ordering): r for r in rows}
     out = [["H (ms)"] + [f"{o} {k} (rad)" for o in orderings for k in ("max", "RMS")]]
@@ -158,8 +181,8 @@ def table_rows(rows: list[ErrorRow]) -> list[list[str]]:
     return out
 
 
-def markdown(rows: list[ErrorRow]) -> str:
-    """The table in Markdown."""
+def markdown(rows: list[ErrorRow] | None = None) -> str:
+    """The table in Markdown (without ``rows``, the recorded one)."""
     t = table_rows(rows)
     lines = ["| " + " | ".join(t[0]) + " |", "|" + "---|" * len(t[0])]
     lines += ["| " + " | ".join(r) + " |" for r in t[1:]]

@@ -39,3 +39,18 @@ def test_table_rows_for_the_report(rows):
     assert t[0][0] == "H (ms)" and len(t) == 4
     assert [r[0] for r in t[1:]] == ["20", "10", "5"]
     assert markdown(rows).count("\n") == 5
+
+
+def test_recorded_table_is_the_one_in_the_docs_and_shrinks_with_the_step():
+    from pathlib import Path
+
+    from cpgblocks.cosim.error_study import recorded_rows
+
+    doc = (Path(__file__).parents[2] / "docs" / "cosim.md").read_text()
+    assert markdown() in doc
+    rec = recorded_rows()
+    assert len(rec) == 15
+    for ordering in ("gauss-seidel", "jacobi", "single-fmu"):
+        errs = [r.max_error for r in rec if r.ordering == ordering]
+        assert all(a > b for a, b in zip(errs, errs[1:], strict=False))
+    assert table_rows()[1][:3] == ["20", "1.315e-02", "4.132e-03"]

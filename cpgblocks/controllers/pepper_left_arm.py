@@ -26,8 +26,8 @@
   ±``CPG3_INPUT_SPAN`` rad onto ±1), ``False`` feeds CPG2's offset unchanged (eq. 10 then
   weights CPG3 by the range of that offset).
 * The joint servo: ``servo_factory(joint)`` gives a block ``cmd`` → ``pos`` (rad). The default,
-  :func:`identified_servo_for`, follows the robot's identified model
-  (:func:`cpgblocks.robot.servo.servo_for`, reduced to first order where the fit says so);
+  :func:`identified_servo_for`, is the robot's identified model
+  (:func:`cpgblocks.robot.servo.servo_for`, first order, τ ≈ 50 ms);
   :func:`cpgblocks.blocks.servo_simple.simple_servo_for` is the dependency-free fallback.
   Pass ``arm=`` a sampled unit with ports ``cmd_<joint>``/``pos_<joint>`` (PyBullet, NAOqi;
   :func:`cpgblocks.robot.backend.make_backend`) to close the loop through it instead.
@@ -38,6 +38,7 @@ Exposed inputs ``F_H``, ``F_V``; outputs ``cmd_<joint>``, ``pos_<joint>``, ``off
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 
 from cpgblocks.blocks.conditioning import InputNormalizer, LowPass, SampleHold, WindowRange
@@ -54,6 +55,8 @@ except ImportError:  # pragma: no cover - the robot package is part of the proje
     REST_POSTURE = {"LShoulderRoll": 0.6, "LShoulderPitch": 1.0, "LElbowYaw": -0.7,
                     "LElbowRoll": -0.6}
 
+log = logging.getLogger(__name__)
+
 #: Joints driven by CPG1, CPG2, CPG3 (Fig. 2) and the input channel of each.
 JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
 SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
@@ -64,25 +67,26 @@ CPG3_SPAN_MIN = 0.05
 
 
 def identified_servo_for(joint: str) -> Block:
-    """The robot's identified servo model of ``joint``, in a form that suits a 10 ms step.
+    """The robot's identified servo model of ``joint``: :func:`cpgblocks.robot.servo.servo_for`.
 
-    The identification (``models/pepper_servo_fit.json``, :mod:`cpgblocks.robot.identify`)
-    picks a model order per joint. Where it picked order 1 (the velocity loop at its 1 ms bound),
-    this returns the first-order, rate-limited :class:`~cpgblocks.blocks.servo_simple.SimpleServo`
-    with the identified τ: the 1 ms mode of :class:`~cpgblocks.robot.servo.PepperJointServo`
-    would make RK4 diverge at dt = 10 ms (|λ·dt| = 10 > 2.79), and it changes the joint position
-    by less than 1 ms of lag. Otherwise (order 2, or no fit) it is
-    :func:`cpgblocks.robot.servo.servo_for`.
+    The identification (``models/pepper_servo_fit.json``) keeps the first-order model for every
+    joint, which is stable with RK4 at the 10 ms step. Should it ever select the second-order
+    model with a velocity loop too fast for that step (τ_v < 4 ms: |λ·dt| > 2.5), the first-order
+    :class:`~cpgblocks.blocks.servo_simple.SimpleServo` with the identified τ is used instead
+    (the fast mode changes the position by less than τ_v of lag) and a warning is logged.
+    Without the robot package the fallback is :func:`simple_servo_for`.
     """
     try:
-        from cpgblocks.robot.servo import load_fit, servo_for
+        from cpgblocks.robot.servo import servo_for
     except ImportError:  # pragma: no cover - the robot package is part of the project
         return simple_servo_for(joint)
-    fit = load_fit() or {}
-    model = fit.get("joints", {}).get(joint, {}).get("model")
-    if model is not None and int(model.get("order", 2)) == 1:
-        return simple_servo_for(joint, tau=float(model["tau"]))
-    return servo_for(joint)
+    servo = servo_for(joint)
+    params = {p.name: p.default for p in servo.params}
+    if len(getattr(servo, "states", ())) > 1 and params.get("tau_v", 1.0) < 4e-3:
+        log.warning("servo of %s: tau_v = %.3g s is too fast for a 10 ms RK4 step; using the "
+                    "first-order servo with tau = %.3g s", joint, params["tau_v"], params["tau"])
+        return simple_servo_for(joint, tau=float(params["tau"]))
+    return servo
 
 
 def default_servo_factory() -> Callable[[str], Block]:
@@ -106,12 +110,12 @@ def pepper_left_arm(
 
     ``servo_factory``: callable ``joint -> block`` (ports ``cmd``, ``pos``), ``"simple"``
     (:func:`simple_servo_for`, τ = 50 ms) or ``"robot"``
-    (:func:`cpgblocks.robot.servo.servo_for` as is: its 1 ms velocity loop needs dt ≤ 2 ms);
-    default :func:`identified_servo_for`. ``camera_period``: the hold of the inputs (None: no
-    hold). ``lowpass``: the 5 Hz filter. ``period``: sample period of the 1 s
-    windows of eq. (10) (20 ms, ALMotion's cycle: 50 samples per window). ``cpg_options`` go
-    to every :func:`joint_cpg` (e.g. ``output_sign``), ``joint_values[joint]`` to one of them
-    (e.g. ``{"sigma_s0": 12}``). ``cpg3_window``: the window of CPG3's re-normalisation.
+    (:func:`cpgblocks.robot.servo.servo_for` as is); default :func:`identified_servo_for`.
+    ``camera_period``: the hold of the inputs (None: no hold). ``lowpass``: the 5 Hz filter.
+    ``period``: sample period of the 1 s windows of eq. (10) (20 ms, ALMotion's cycle: 50
+    samples per window). ``cpg_options`` go to every :func:`joint_cpg` (e.g.
+    ``output_sign``), ``joint_values[joint]`` to one of them (e.g. ``{"sigma_s0": 12}``).
+    ``renormalize_cpg3`` and ``cpg3_window``: CPG3's input (module docstring).
     """
     if servo_factory == "simple":
         servo_factory = simple_servo_for

@@ -110,10 +110,12 @@ fixed gain 2/rad 0.74 Hz (−17 %), window re-normalisation 0.91 Hz (+1.4 %).
 **Rest posture** (rad, the centre of the offsets; from `cpgblocks.robot.joints`): {rest}.
 Commands are `clip(rest + offset, URDF limits)`.
 
-**Joint servo.** Default: the robot's identified model (`models/pepper_servo_fit.json`). Its fit
-picked order 1 (velocity loop at the 1 ms bound), which is used as the first-order rate-limited
-`SimpleServo` with the identified τ ≈ 50 ms: the 1 ms mode of `PepperJointServo` makes RK4
-diverge at dt = 10 ms. `servo_factory="robot"` uses `servo_for` as is (dt ≤ 2 ms).
+**Joint servo.** Default: the robot's identified model, `cpgblocks.robot.servo.servo_for`
+(first order, τ ≈ 50 ms, smooth rate limit at the URDF velocity; stable with RK4 at 10 ms).
+Should the identification select the second-order model with τ_v < 4 ms, the controller falls
+back to the first-order `SimpleServo` with the identified τ (a 1 ms mode makes RK4 diverge at
+dt = 10 ms). `servo_factory="simple"` gives the dependency-free `SimpleServo` (τ = 50 ms, hard
+rate limit); `"robot"` gives `servo_for` unconditionally.
 
 **Numerics.** RK4, dt = 10 ms (the authors' step). The 1 s windows of eq. (10) sample at 20 ms
 (50 samples, ALMotion's cycle). Against dt = 1 ms over the frequency interaction: joint commands,

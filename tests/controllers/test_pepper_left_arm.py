@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from cpgblocks.blocks.basic import Constant
-from cpgblocks.blocks.servo_simple import SimpleServo
 from cpgblocks.controllers.joint_cpg import DEFAULTS, JointCPG, joint_cpg
 from cpgblocks.controllers.pepper_left_arm import (
     JOINTS,
@@ -102,16 +101,18 @@ def test_sn_of_each_cpg_reads_its_joint_position():
 
 
 def test_default_servo_follows_the_identified_model():
-    s = identified_servo_for("LShoulderRoll")
-    from cpgblocks.robot.servo import load_fit
+    from cpgblocks.robot.servo import PepperJointServo, servo_for
 
-    fit = load_fit()
-    if fit and fit["joints"]["LShoulderRoll"]["model"]["order"] == 1:
-        assert isinstance(s, SimpleServo)
-        assert s.param("tau").default == pytest.approx(
-            fit["joints"]["LShoulderRoll"]["model"]["tau"])
-    pepper_left_arm().compile()
-    pepper_left_arm("robot").compile()
+    s = identified_servo_for("LShoulderRoll")
+    assert isinstance(s, PepperJointServo)
+    assert s.param("tau").default == servo_for("LShoulderRoll").param("tau").default
+    d = pepper_left_arm()
+    assert isinstance(d.blocks["servo1"], PepperJointServo)
+    inp = {"F_H": lambda t: np.sin(2 * np.pi * 0.5 * np.asarray(t)), "F_V": 0.0}
+    r = d.compile().simulate(10.0, 0.01, inputs=inp)
+    simple = pepper_left_arm("simple").compile().simulate(10.0, 0.01, inputs=inp)
+    # identified τ = 52.8 ms against the fallback's 50 ms, smooth against hard rate limit
+    assert np.max(np.abs(r["pos_LShoulderRoll"] - simple["pos_LShoulderRoll"])) < 0.01
     with pytest.raises(ParameterError, match="servo_factory"):
         pepper_left_arm(42)
 

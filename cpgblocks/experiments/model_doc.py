@@ -79,7 +79,7 @@ follow `MODEL_NOTES.md` (its points are cited as "note N").
    **degrees** (α_s is per degree): SN = 0.5 at 0°, 0.85 at 0.5 rad. `SensoryNeuron`.
 9. **5 Hz low-pass at 10 fps.** The camera sample is held (`SampleHold`, 0.1 s), then filtered
    at the controller rate by a **2nd-order Butterworth**, fc = 5 Hz (`LowPass`).
-10. **μ = 5·10⁻⁶.** As printed. Measured: A_f moves 1 → 0.97 in a 30 s interaction. (8) has no
+10. **μ = 5·10⁻⁶.** As printed. A_f goes from 1 to 0.96–0.99 in a 30 s interaction. (8) has no
     equilibrium at the operating point (V/A_f ≈ 1 ≫ F/ν ≈ 0.035), so in long runs A_f keeps
     falling and reaches its floor after ≈ 290 s (clean infinity input); the output amplitude
     then drops from 0.27 to 0.11 rad. For the stability analysis to confirm.
@@ -93,7 +93,7 @@ the handshake code, where F was a force. Here F is normalised to [−1, 1]:
 * With A_f = 0.05, V/A_f ≫ 1 and (8) drives A_f to its floor within 9 s (ε0 = 0.02) or 1 s
   (ε0 = 1); measured with the JointCPG alone, the floor guard then engages on 72 % / 98 % of
   the steps of a 30 s run, and the cell runs without its A_f·tanh term.
-  A_f = 1 keeps the cell in its designed regime for the whole interaction (A_f 1 → 0.97).
+  A_f = 1 keeps the cell in its designed regime for the whole interaction (A_f 1 → 0.96–0.99).
 * ε grows at λ = 0.02/s at most, so from 0.02 it reaches only ≈ 0.6 by 30 s. The speed of (7)
   is proportional to εF: with ε0 = 0.02 the fast half of the frequency interaction ends at
   f0 = 0.65 Hz instead of 0.9 Hz (−28 %; measured with the JointCPG alone and A_f0 = 1).

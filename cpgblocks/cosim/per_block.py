@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import logging
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -46,7 +47,8 @@ def leaf_key(leaf: Leaf) -> str:
 
 
 def fmu_name(leaf: Leaf) -> str:
-    return f"{leaf.block.type_name}_{hashlib.sha1(leaf_key(leaf).encode()).hexdigest()[:8]}"
+    base = re.sub(r"\W", "_", leaf.block.type_name).strip("_") or "Block"
+    return f"{base}_{hashlib.sha1(leaf_key(leaf).encode()).hexdigest()[:8]}"
 
 
 def leaf_diagram(leaf: Leaf, name: str) -> Diagram:

@@ -111,6 +111,7 @@ def cosimulate(
     order: str | Sequence[str] = "topological",
     inputs: Mapping[str, Any] | None = None,
     initial: str = "outputs",
+    params: Mapping[str, Any] | None = None,
     batch: int | None = None,
 ) -> SimResult:
     """Co-simulate the units of ``diagram`` from 0 to ``t_end`` with communication step ``step``.
@@ -118,7 +119,8 @@ def cosimulate(
     ``inputs`` maps each exposed input to a constant, a callable of time or ``(times, values)``
     (sampled at the communication points). Returns a :class:`SimResult` on the communication
     grid with every unit output (``"unit.port"``), the exposed outputs as aliases and the
-    external inputs; ``batch`` runs that many copies (one FMU instance each).
+    external inputs. ``params`` overrides parameters (``"unit.param"``; a 1-D array gives one
+    value per batch member); ``batch`` runs that many copies (one FMU instance each).
     """
     if ordering not in ORDERINGS:
         raise SimulationError(f"ordering {ordering!r} is not one of {', '.join(ORDERINGS)}")
@@ -165,16 +167,29 @@ def cosimulate(
     ext = {name: _input_function(name, inputs.get(name)) for name in flat.ext_inputs}
 
     # Parameters and initial states.
-    params: dict[str, dict[str, np.ndarray]] = {}
+    overrides: dict[str, dict[str, Any]] = {p: {} for p in paths}
+    for ref, value in (params or {}).items():
+        upath, _, pname = str(ref).rpartition(".")
+        if upath not in overrides:
+            raise SimulationError(f"parameter {ref!r}: no unit {upath!r} (units: "
+                                  f"{', '.join(paths)})")
+        flat.leaves[upath].block.param(pname)  # raises naming the known parameters
+        overrides[upath][pname] = value
+    values: dict[str, dict[str, np.ndarray]] = {}
     states: dict[str, Any] = {}
     Y: dict[str, dict[str, np.ndarray]] = {}
     try:
         for p in paths:
             leaf = flat.leaves[p]
-            params[p] = {q.name: q.check(p, leaf.values.get(q.name, q.default))
+            given = {**leaf.values, **overrides[p]}
+            values[p] = {q.name: q.check(p, given.get(q.name, q.default))
                          for q in leaf.block.params}
-            states[p] = leaf.block.initial_state(params[p], nb)
-            Y[p] = _outputs(leaf.block, leaf.block.output(states[p], params[p]), nb, p)
+            for q, v in values[p].items():
+                if v.ndim == 1 and v.shape[0] != nb:
+                    raise SimulationError(f"parameter {p}.{q} has {v.shape[0]} values for a "
+                                          f"batch of {nb}")
+            states[p] = leaf.block.initial_state(values[p], nb)
+            Y[p] = _outputs(leaf.block, leaf.block.output(states[p], values[p]), nb, p)
 
         def ext_value(name: str, t: float) -> np.ndarray:
             size = flat.ext_inputs[name].size
@@ -215,8 +230,8 @@ def cosimulate(
                     continue
                 blk = flat.leaves[p].block
                 u = gather(p, view, ev)
-                states[p] = blk.update(states[p], u, t, params[p])
-                Y[p] = _outputs(blk, blk.output(states[p], params[p]), nb, p)
+                states[p] = blk.update(states[p], u, t, values[p])
+                Y[p] = _outputs(blk, blk.output(states[p], values[p]), nb, p)
             rows.append([Y[p][q] for p, q in out_ports])
         ext_rows.append({name: ext_value(name, n_steps * step) for name in flat.ext_inputs})
     finally:

@@ -171,3 +171,19 @@ def test_model_exchange_only_fmus_are_refused(oscillator_fmu, tmp_path):
             zout.writestr(item, data)
     with pytest.raises(FmuError, match="Oscillator: me_only.fmu has no co-simulation interface"):
         FmuUnit(dst, period=0.01)
+
+
+def test_run_parameters_override_the_diagram_and_are_checked(oscillator_fmu):
+    from cpgblocks.core.errors import ParameterError
+
+    path = oscillator_fmu(2)
+    a = cosimulate(_osc_diagram(path), 1.0, 0.01, inputs={"F": 0.0}, params={"osc.k": 9.0})
+    b = cosimulate(_osc_diagram(path, k=9.0), 1.0, 0.01, inputs={"F": 0.0})
+    np.testing.assert_array_equal(a["y"], b["y"])
+    with pytest.raises(ParameterError, match=r"osc.k = -1.0 is outside its allowed range"):
+        cosimulate(_osc_diagram(path), 1.0, 0.01, inputs={"F": 0.0}, params={"osc.k": -1.0})
+    with pytest.raises(ParameterError, match="no parameter 'kk'"):
+        cosimulate(_osc_diagram(path), 1.0, 0.01, inputs={"F": 0.0}, params={"osc.kk": 1.0})
+    with pytest.raises(SimulationError, match="3 values for a batch of 2"):
+        cosimulate(_osc_diagram(path), 1.0, 0.01, inputs={"F": 0.0}, batch=2,
+                   params={"osc.k": np.array([1.0, 2.0, 3.0])})

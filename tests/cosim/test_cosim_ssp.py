@@ -58,6 +58,10 @@ def test_ssp_layout_and_schema(ssp):
     assert resources == {f"resources/{f.name}" for f in set(fmus.values())}
     assert [c.name for c in ssd.system.connectors] == ["pos", "offset"]
     assert ssp_step(path) == H
+    from fmpy.validation import validate_fmu
+
+    for f in sorted(set(fmus.values())):
+        assert validate_fmu(str(f)) == [], f.name
 
 
 def test_fmpy_simulates_the_ssp_to_the_projects_result(ssp):

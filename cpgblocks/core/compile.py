@@ -87,8 +87,8 @@ class FusedSystem:
         """Derivatives and signals with every assignment substituted (for Jacobians)."""
         sub: dict[sp.Symbol, sp.Expr] = {}
         for sym, expr in self.assignments:
-            sub[sym] = expr.xreplace(sub)
-        return [d.xreplace(sub) for d in self.derivatives], sub
+            sub[sym] = _real(expr.xreplace(sub))
+        return [_real(d.xreplace(sub)) for d in self.derivatives], sub
 
     def jacobians(self, wrt_inputs: list[sp.Symbol] | None = None,
                   outputs: list[sp.Symbol] | None = None) -> dict[str, sp.Matrix]:
@@ -106,6 +106,14 @@ class FusedSystem:
             return m.jacobian(sp.Matrix(v))
 
         return {"A": jac(fm, x), "B": jac(fm, u), "C": jac(gm, x), "D": jac(gm, u)}
+
+
+def _real(expr: sp.Expr) -> sp.Expr:
+    """Drop ``conjugate``: every symbol is real, but re-evaluating ``Abs`` of an expression sympy
+    cannot prove real (a division, say) rewrites it as ``sqrt(z·conjugate(z))``."""
+    if expr.has(sp.conjugate):
+        return expr.replace(sp.conjugate, lambda a: a)
+    return expr
 
 
 def _find_cycle(graph: dict[str, set[str]]) -> list[str] | None:

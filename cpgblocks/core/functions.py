@@ -9,11 +9,27 @@ and differentiates with Heaviside steps (for the exact Jacobians).
 from __future__ import annotations
 
 import sympy as sp
+from sympy.core.logic import fuzzy_and
 
 
 class _Binary(sp.Function):
     nargs = 2
     _py = _np = _c = _tex = ""
+
+    # Real arguments give a real result: keeps Abs(...) of it free of conjugate(...).
+    def _eval_is_extended_real(self):
+        return fuzzy_and(a.is_extended_real for a in self.args)
+
+    def _eval_is_real(self):
+        return fuzzy_and(a.is_real for a in self.args)
+
+    def _eval_is_finite(self):
+        return fuzzy_and(a.is_finite for a in self.args)
+
+    def _eval_conjugate(self):
+        if self.is_extended_real:
+            return self
+        return None
 
     def _pythoncode(self, printer):
         a, b = (printer._print(x) for x in self.args)

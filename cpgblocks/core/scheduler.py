@@ -322,6 +322,9 @@ def _store_held(s, outputs: dict, H, held_index, flavour):
 
 
 def _check_finite(X, sysm, t, REC, rec_names, G, compiled, flavour):
+    total = sum(X) if flavour == "scalar" else np.sum(X)
+    if math.isfinite(total):  # fast path: one sum per segment (an overflow falls through)
+        return
     for i, x in enumerate(X):
         if not np.all(np.isfinite(x)):
             partial = _result(REC, rec_names, G, compiled, flavour, None, None, None)

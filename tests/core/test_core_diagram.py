@@ -285,3 +285,37 @@ def test_sampled_chain_through_feedthrough_sees_fresh_values():
     # at each hit h2 holds 2 × the value h1 took at that same hit
     np.testing.assert_allclose(r["h2.y"], 2 * r["h1.y"], atol=1e-12)
     assert r["h2.y"][-1] == pytest.approx(1.0)
+
+
+def test_abs_of_a_clipped_signal_generates_code():
+    """|u| of a signal sympy cannot prove real (here a clipped ratio) must not turn into
+    conjugate(...) when the fused system is expanded (docs/notes/kernel_requests.md #2)."""
+    import sympy as sp
+
+    from cpgblocks.core.declaration import Equations, State, SymbolicBlock
+
+    class Clip(SymbolicBlock):
+        inputs = (Port("a"), Port("b"))
+        outputs = (Port("y"),)
+
+        def equations(self, s):
+            return Equations(der={}, out={"y": sp.Min(1, sp.Max(-1, s.u.a / (s.u.b - 1)))})
+
+    class AbsLag(SymbolicBlock):
+        states = (State("x", 0.0),)
+        inputs = (Port("u"),)
+        outputs = (Port("x"),)
+
+        def equations(self, s):
+            return Equations(der={"x": sp.Abs(s.u.u) - s.x.x}, out={"x": s.x.x})
+
+    d = Diagram("absd")
+    d.add("c", Clip())
+    d.add("l", AbsLag())
+    d.connect("c.y", "l.u")
+    d.expose_input("a", "c.a")
+    d.expose_input("b", "c.b")
+    c = d.compile()
+    for backend in ("python", "native"):
+        r = c.simulate(1.0, 0.01, inputs={"a": -0.5, "b": 3.0}, backend=backend)
+        assert r["l.x"][-1] == pytest.approx(0.25 * (1 - np.exp(-1.0)), abs=1e-8)

@@ -268,6 +268,8 @@ def measure(repeat: int, only: list[str] | None, models: list[int], budget: floa
     refs: dict[int, np.ndarray] = {}
     order = sorted(CONTENDERS, key=lambda n: n not in REFERENCE.values())  # references first
     for model in models:
+        if only and not any(n in only and model in CONTENDERS[n] for n in CONTENDERS):
+            continue
         for name in order:
             factory = CONTENDERS[name].get(model)
             if factory is None or (only and name not in only and name != REFERENCE[model]):

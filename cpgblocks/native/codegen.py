@@ -48,6 +48,13 @@ class CPrinter(_FmuPrinter):
         names = getattr(self, "names", None) or {}
         return names.get(expr, expr.name)
 
+    def _print_Pow(self, expr, *args, **kwargs):
+        # y**(±1/4) (the servo's smooth saturation): two sqrt instructions instead of pow()
+        if expr.exp in (sp.Rational(1, 4), sp.Rational(-1, 4)):
+            root = f"sqrt(sqrt({self._print(expr.base)}))"
+            return root if expr.exp > 0 else f"(1.0/{root})"
+        return super()._print_Pow(expr, *args, **kwargs)
+
     def _print_tanh(self, expr):
         return f"cpg_tanh({self._print(expr.args[0])})"
 
@@ -67,6 +74,11 @@ class _TwinContext:
             if p.name == f"{info.path}.{pname}":
                 return f"p[{j}]"
         raise SimulationError(f"native: no parameter {info.path}.{pname} for a sampled block")
+
+
+def _fast_window(lines: list[str]) -> list[str]:
+    """The FMU twin's window output without a modulo per sample (same max/min, see C)."""
+    return [ln.replace("window_range_output(", "cpg_window_output(") for ln in lines]
 
 
 def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
@@ -128,6 +140,7 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         ctx = _TwinContext(where, system)
         for i, info in enumerate(system.sampled):
             f, ini, upd = SAMPLED_TWINS[type(info.block).__name__](ctx, i, info)
+            ini, upd = _fast_window(ini), _fast_window(upd)
             fields += f
             init += ini
             update.append(f"    case {i}:")
@@ -218,6 +231,24 @@ static inline double cpg_fmax(double a, double b) { return b > a ? b : a; }
 static inline double cpg_fmin(double a, double b) { return b < a ? b : a; }
 #define fmax cpg_fmax
 #define fmin cpg_fmin
+
+/* window_range_output (fmus/sampled) without the ring-buffer index arithmetic: the samples
+ * seen so far are buf[0..count-1] (the buffer fills from 0, then all n entries are live), and
+ * max/min do not depend on their order. */
+static inline void cpg_window_output(const double *buf, int n, int count, int head,
+                                     double *range, double *max, double *min) {
+    (void)n; (void)head;
+    if (count <= 0) { *range = *max = *min = 0.0; return; }
+    double hi = buf[0], lo = buf[0];
+    for (int k = 1; k < count; k++) {
+        const double x = buf[k];
+        if (x > hi) hi = x;
+        if (x < lo) lo = x;
+    }
+    *max = hi;
+    *min = lo;
+    *range = hi - lo;
+}
 /* tanh from one exp (glibc's tanh goes through expm1 and costs ~4 exp): absolute error below
  * 3e-16; expm1 near 0 keeps the relative error small there too. */
 static inline double cpg_tanh(double x) {

@@ -4,8 +4,9 @@ A *unit* is any :class:`~cpgblocks.core.declaration.SampledBlock`: an
 :class:`~cpgblocks.cosim.fmu_unit.FmuUnit` (an FMU), or a hand-written sampled block such as
 :class:`~cpgblocks.blocks.conditioning.SampleHold` or a robot backend. The units are connected
 with an ordinary :class:`~cpgblocks.core.diagram.Diagram` (``add``/``connect``/``expose_*``);
-symbolic blocks must first become units (export them, e.g. :func:`cpgblocks.cosim.per_block.
-fmu_system`).
+symbolic blocks must first become units: FMUs (:func:`cpgblocks.cosim.per_block.fmu_system`)
+or Python :class:`~cpgblocks.cosim.block_unit.BlockUnit` s
+(:func:`cpgblocks.cosim.per_block.python_system`).
 
 The master exchanges data at the communication points ``t_k = k·step``. A unit of period
 ``m·step`` is updated (an FMU: ``doStep(t_k, m·step)``) at every ``m``-th point.
@@ -138,8 +139,9 @@ def cosimulate(
     if symbolic:
         raise DiagramError(
             f"diagram {diagram.name}: {', '.join(symbolic[:5])}{' …' if len(symbolic) > 5 else ''}"
-            " are not co-simulation units (sampled blocks or FMUs); export them as FMUs "
-            "(cpgblocks.cosim.per_block.fmu_system) or simulate the diagram with the scheduler")
+            " are not co-simulation units (sampled blocks, FMUs, BlockUnits); make them units "
+            "(cpgblocks.cosim.per_block.fmu_system or python_system) or simulate the diagram "
+            "with the scheduler")
     missing = [f"{p}.{port.name}" for p, leaf in flat.leaves.items()
                for port in leaf.block.inputs if (p, port.name) not in flat.drivers]
     if missing:

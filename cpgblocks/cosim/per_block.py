@@ -105,15 +105,37 @@ def fmu_system(diagram: Diagram, step: float, *, fmi_version: int = 2,
     with ``.`` replaced by ``__`` (``"cpg1.E"`` → ``"cpg1__E"``)."""
     from cpgblocks.cosim.fmu_unit import FmuUnit
 
-    flat = diagram.flatten()
     fmus = fmus or leaf_fmus(diagram, fmi_version, out_dir, internal_step=internal_step)
+    return _unit_system(diagram, "fmus", lambda path, leaf, name: FmuUnit(
+        fmus[path], period=step, name=name))
+
+
+def python_system(diagram: Diagram, step: float, *, internal_step: float = 1e-3) -> Diagram:
+    """``diagram`` flattened into one Python unit per leaf, no FMU: a
+    :class:`~cpgblocks.cosim.block_unit.BlockUnit` per symbolic leaf (RK4 at ``internal_step``
+    between communication points, as the FMUs), the sampled leaves as they are."""
+    from cpgblocks.core.declaration import SampledBlock
+    from cpgblocks.cosim.block_unit import BlockUnit
+
+    def make(path: str, leaf: Leaf, name: str):
+        if isinstance(leaf.block, SampledBlock):
+            return leaf.block
+        return BlockUnit(leaf_diagram(leaf, name), step, internal_step=internal_step, name=name)
+
+    return _unit_system(diagram, "python", make)
+
+
+def _unit_system(diagram: Diagram, suffix: str, make) -> Diagram:
+    flat = diagram.flatten()
     names = {p: unit_name(p) for p in flat.leaves}
     if len(set(names.values())) != len(names):
         raise DiagramError(f"diagram {diagram.name}: two leaves map to one unit name "
                            f"(leaf paths with '__')")
-    sysd = Diagram(f"{diagram.name}_fmus", f"{diagram.name} as one FMU per block")
-    for p in flat.leaves:
-        sysd.add(names[p], FmuUnit(fmus[p], period=step, name=names[p]))
+    sysd = Diagram(f"{diagram.name}_{suffix}", f"{diagram.name} as one unit per block")
+    for p, leaf in flat.leaves.items():
+        unit = make(p, leaf, names[p])
+        # a sampled leaf kept as it is brings its parameter values along
+        sysd.add(names[p], unit, **(leaf.values if unit is leaf.block else {}))
     ext_targets: dict[str, list[str]] = {n: [] for n in flat.ext_inputs}
     for (dst, port), drv in flat.drivers.items():
         if drv[0] == "ext":

@@ -125,11 +125,12 @@ def test_sampled_batch_and_decimation():
         assert_same(py, nat)
 
 
-def test_pepper_left_arm_matches_python():
+@pytest.mark.parametrize("servo", ["simple", None])
+def test_pepper_left_arm_matches_python(servo):
     from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
     from cpgblocks.experiments.scenarios import hand_trajectory
 
-    c = pepper_left_arm("simple").compile()
+    c = pepper_left_arm(servo).compile()
     t = np.arange(0, 3.0001, 0.001)
     fh, fv = hand_trajectory("frequency", t)
     py, nat = both(c, 3.0, 1e-3, inputs={"F_H": (t, fh), "F_V": (t, fv)})

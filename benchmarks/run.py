@@ -526,7 +526,9 @@ def main(argv=None) -> int:
             f"({BATCH_N[1]} for model 1, {BATCH_N[2]} for model 2). Peers come from "
             "`benchmarks/requirements.txt`.\n\n"
             f"{text}\n\n## Figures against the targets\n\n{ftext}\n\n"
-            f"Compile + code generation of a 30-state diagram: {ct:.3f} s.\n"
+            f"Compile + code generation of a 30-state diagram: {ct:.3f} s.\n\n"
+            + (Path(__file__).with_name("performance_notes.md").read_text()
+               if Path(__file__).with_name("performance_notes.md").exists() else "")
         )
     return 0
 

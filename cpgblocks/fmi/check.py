@@ -52,12 +52,14 @@ def _project_column(res, name: str) -> np.ndarray:
 
 
 def simulate_fmu(path: Path | str, mode: str, t_end: float, h: float,
-                 inputs: dict[str, float] | None = None):
-    """fmpy run: ``mode`` is ``"cs"`` (communication step h) or ``"me"`` (Euler step h)."""
+                 inputs: dict[str, float] | None = None, signals: np.ndarray | None = None):
+    """fmpy run: ``mode`` is ``"cs"`` (communication step h) or ``"me"`` (Euler step h).
+
+    ``signals`` is an fmpy input table (structured array with a ``time`` field)."""
     import fmpy
 
     kw = dict(stop_time=t_end, output_interval=h, start_values=dict(inputs or {}),
-              output=fmu_outputs(path), validate=False)
+              output=fmu_outputs(path), validate=False, input=signals)
     if mode == "cs":
         return fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", **kw)
     if mode == "me":
@@ -66,13 +68,46 @@ def simulate_fmu(path: Path | str, mode: str, t_end: float, h: float,
     raise FmuError(f"mode {mode!r} is not 'cs' or 'me'")
 
 
+def sine_input(k: int, t):
+    """The k-th time-varying test input: 0.4 + 0.3 sin(2π·0.7·t + k)."""
+    return INPUT_VALUE + 0.3 * np.sin(2 * np.pi * 0.7 * np.asarray(t) + k)
+
+
 def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: float = 1.0,
-              h: float = 1e-3, input_value: float = INPUT_VALUE) -> float:
-    """Max absolute difference over every output and recorded instant."""
-    inputs = {n: input_value for n in compiled.flat.ext_inputs}
-    fmu_inputs = {s.name: input_value for s in compiled.system.inputs}
-    fres = simulate_fmu(path, mode, t_end, h, fmu_inputs)
-    pres = compiled.simulate(t_end, h, inputs=inputs, method="rk4" if mode == "cs" else "euler")
+              h: float = 1e-3, input_value: float = INPUT_VALUE,
+              params: dict[str, float] | None = None, varying: bool = False) -> float:
+    """Max absolute difference over every output and recorded instant.
+
+    ``params`` override parameters (``"block.param"``) in both runs. ``varying`` (model
+    exchange only) drives input element k with :func:`sine_input` instead of a constant: fmpy
+    sets it at each Euler step from a table on the step grid, the project's Euler reads it at the
+    same instants.
+    """
+    if varying and mode != "me":
+        raise FmuError("time-varying inputs agree exactly in model exchange only")
+    names = [s.name for s in compiled.system.inputs]
+    signals = None
+    if varying and names:
+        grid = np.arange(int(round(t_end / h)) + 2) * h
+        signals = np.zeros(len(grid), dtype=[("time", float)] + [(n, float) for n in names])
+        signals["time"] = grid
+        for k, n in enumerate(names):
+            signals[n] = sine_input(k, grid)
+        inputs = {}
+        for port_name, port in compiled.flat.ext_inputs.items():
+            base = [k for k, s in enumerate(compiled.system.inputs) if s.port == port_name]
+            if port.size == 1:
+                inputs[port_name] = lambda t, k=base[0]: sine_input(k, t)
+            else:
+                inputs[port_name] = lambda t, ks=base: np.stack([sine_input(k, t) for k in ks],
+                                                                -1)
+        fmu_inputs = {}
+    else:
+        inputs = {n: input_value for n in compiled.flat.ext_inputs}
+        fmu_inputs = {n: input_value for n in names}
+    fres = simulate_fmu(path, mode, t_end, h, {**fmu_inputs, **(params or {})}, signals)
+    pres = compiled.simulate(t_end, h, inputs=inputs, params=params,
+                             method="rk4" if mode == "cs" else "euler")
     n = min(len(fres), len(pres.time))
     if n < 2 or not np.allclose(fres["time"][:n], pres.time[:n], atol=1e-9):
         raise FmuError(f"FMU {path}: time grids differ ({len(fres)} vs {len(pres.time)} rows)")

@@ -37,6 +37,12 @@ def test_agrees_with_the_project_simulation(fmu, compiled, name, version, mode):
 
 
 @pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("name", [n for n in NAMES if catalog()[n].make().inputs])
+def test_agrees_with_time_varying_inputs_in_model_exchange(fmu, compiled, name, version):
+    assert agreement(fmu(name, version), compiled(name), "me", t_end=1.0, varying=True) <= 1e-9
+
+
+@pytest.mark.parametrize("version", [2, 3])
 def test_archive_contents(fmu, version):
     path = fmu("JointCPG", version)
     with zipfile.ZipFile(path) as zf:
@@ -74,3 +80,48 @@ def test_variables_carry_units_ranges_and_structure(fmu, compiled, version):
     dder = {u.variable.name: {d.name for d in u.dependencies} for u in md.derivatives}
     assert dder["der(RSCell.V)"] == {"RSCell.y", "y_other", "eps", "F"}
     assert not math.isnan(float(tau.start))
+
+
+@pytest.mark.parametrize("mode", ["cs", "me"])
+@pytest.mark.parametrize("version", [2, 3])
+def test_agrees_with_changed_parameters(fmu, compiled, version, mode):
+    c = compiled("JointCPG")
+    names = [p.name for p in c.system.params]
+    changed = {n: float(p.value) * 1.3 for n, p in zip(names, c.system.params, strict=True)
+               if n.endswith(("tau_m", "tau_s")) and float(p.value) > 0}
+    assert len(changed) >= 2
+    err = agreement(fmu("JointCPG", version), c, mode, t_end=1.0, params=changed)
+    assert err <= 1e-9
+    # and the change matters
+    inputs = {n: 0.4 for n in c.flat.ext_inputs}
+    r0 = c.simulate(1.0, 1e-3, inputs=inputs)
+    r1 = c.simulate(1.0, 1e-3, inputs=inputs, params=changed)
+    assert max(abs(r0["sigma_s"] - r1["sigma_s"])) > 1e-6
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_generated_fmu_instances_are_independent(fmu, version):
+    import numpy as np
+    from fmi_capture import initialise, open_fmu
+
+    path = fmu("JointCPG", version)
+    a, b = open_fmu(path, version, name="a"), open_fmu(path, version, name="b")
+    tau = next(n for n in a.vr if n.endswith("E.tau_m"))
+    b.set([tau], [0.6])
+    for o in (a, b):
+        initialise(o)
+        o.set(["F"], [0.4])
+    for k in range(300):
+        a.fmu.doStep(k * 0.01, 0.01)
+        b.fmu.doStep(k * 0.01, 0.01)
+    ya, yb = a.get(["sigma_s"]), b.get(["sigma_s"])
+    solo = open_fmu(path, version, name="solo")
+    initialise(solo)
+    solo.set(["F"], [0.4])
+    for k in range(300):
+        solo.fmu.doStep(k * 0.01, 0.01)
+    assert solo.get(["sigma_s"]) == ya  # a is unaffected by b
+    assert not np.isclose(ya[0], yb[0])
+    for o in (a, b, solo):
+        o.fmu.terminate()
+        o.fmu.freeInstance()

@@ -24,6 +24,7 @@ from cpgblocks.core.declaration import (
     SymbolicBlock,
 )
 from cpgblocks.core.errors import ParameterError
+from cpgblocks.core.functions import fmax2, fmin2
 
 NORMALIZER_MODES = ("fixed", "window")
 
@@ -75,9 +76,9 @@ class InputNormalizer(SymbolicBlock):
             guards = {"clip": sp.Or(z < -1, z > 1)}
         else:
             span = u.max - u.min
-            z = (2 * u.u - u.max - u.min) / sp.Max(span, p.span_min)
+            z = (2 * u.u - u.max - u.min) / fmax2(span, p.span_min)
             guards = {"span_floor": span < p.span_min}
-        return Equations(der={}, out={"y": sp.Min(sp.Max(z, -1), 1)}, guards=guards)
+        return Equations(der={}, out={"y": fmin2(fmax2(z, -1), 1)}, guards=guards)
 
 
 class LowPass(SymbolicBlock):
@@ -124,7 +125,7 @@ class Saturation(SymbolicBlock):
 
     def equations(self, s):
         p, u = s.p, s.u
-        return Equations(der={}, out={"y": sp.Min(sp.Max(u.u, p.lower), p.upper)},
+        return Equations(der={}, out={"y": fmin2(fmax2(u.u, p.lower), p.upper)},
                          guards={"clip": sp.Or(u.u < p.lower, u.u > p.upper)})
 
 

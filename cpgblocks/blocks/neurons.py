@@ -6,6 +6,7 @@ import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
 from cpgblocks.core.errors import ParameterError
+from cpgblocks.core.functions import fmax2
 
 #: Mutual-inhibition forms of eq. (1): the sigmoid reads the other cell ("authors", as in the
 #: authors' published code) or the cell itself ("printed", as the PDF prints it).
@@ -56,7 +57,7 @@ class RSCell(SymbolicBlock):
 
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
-        A = sp.Max(u.A_f, p.A_min)
+        A = fmax2(u.A_f, p.A_min)
         y_sig = u.y_other if self.inhibition == "authors" else x.y
         dV = x.y - p.W * x.y / (1 + sp.exp(-4 * y_sig)) + u.eps * u.F
         z = p.sigma_f * x.V / A

@@ -6,6 +6,7 @@ import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, SymbolicBlock
 from cpgblocks.core.errors import ParameterError
+from cpgblocks.core.functions import fmax2, fmin2
 
 #: Output signs: ``"authors"`` = MN_E − MN_F (the authors' code; the output is then in phase
 #: with the input, as the paper's Figs. 4–7 show), ``"printed"`` = MN_F − MN_E (eq. 6 as printed,
@@ -66,5 +67,5 @@ class JointCommand(SymbolicBlock):
     def equations(self, s):
         p, u = s.p, s.u
         c = p.rest + u.offset
-        return Equations(der={}, out={"cmd": sp.Min(sp.Max(c, p.lower), p.upper)},
+        return Equations(der={}, out={"cmd": fmin2(fmax2(c, p.lower), p.upper)},
                          guards={"limit_clip": sp.Or(c < p.lower, c > p.upper)})

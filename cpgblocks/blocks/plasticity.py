@@ -13,6 +13,7 @@ import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
 from cpgblocks.core.errors import ParameterError
+from cpgblocks.core.functions import fmax2
 
 #: Forms of the gate of eq. (9): ``"authors"`` uses tanh(|ξF|) (the authors' code),
 #: ``"printed"`` uses tanh²(ξF) (the PDF). MODEL_NOTES.md point 5.
@@ -57,8 +58,8 @@ class FrequencyLearning(SymbolicBlock):
         p, x, u = s.p, s.x, s.u
         r = sp.sqrt(u.V**2 + u.y**2)
         q = 1 + x.sigma_s - p.sigma_f
-        d = (p.sign * 2 * u.eps * u.F * sp.sqrt(p.tau_m * p.tau_s * sp.Max(q, p.q_min))
-             * u.y / sp.Max(r, p.r_min))
+        d = (p.sign * 2 * u.eps * u.F * sp.sqrt(p.tau_m * p.tau_s * fmax2(q, p.q_min))
+             * u.y / fmax2(r, p.r_min))
         return Equations(
             der={"sigma_s": d},
             out={"sigma_s": x.sigma_s},
@@ -97,10 +98,10 @@ class AmplitudeLearning(SymbolicBlock):
 
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
-        A = sp.Max(x.A_f, p.A_min)
+        A = fmax2(x.A_f, p.A_min)
         raw = -p.mu * ((p.nu * p.sigma_f * u.V / A) ** 2 - u.F**2)
         limit = -(x.A_f - p.A_min) / p.tau_floor
-        return Equations(der={"A_f": sp.Max(raw, limit)}, out={"A_f": x.A_f},
+        return Equations(der={"A_f": fmax2(raw, limit)}, out={"A_f": x.A_f},
                          guards={"A_f_floor": raw < limit})
 
 
@@ -134,5 +135,5 @@ class InputWeightLearning(SymbolicBlock):
         p, x, u = s.p, s.x, s.u
         z = p.xi * u.F
         # |z| as max(z, −z): sympy's Abs of a Min/Max expression can turn into a conjugate.
-        g = sp.tanh(sp.Max(z, -z)) if self.gate == "authors" else sp.tanh(z) ** 2
+        g = sp.tanh(fmax2(z, -z)) if self.gate == "authors" else sp.tanh(z) ** 2
         return Equations(der={"eps": p.lam * g * (1 - (x.eps * u.F) ** 2)}, out={"eps": x.eps})

@@ -12,6 +12,7 @@ import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
 from cpgblocks.core.errors import ParameterError
+from cpgblocks.core.functions import fmax2, fmin2
 
 #: URDF limits of qibullet's pepper.urdf (MODEL_NOTES.md): (lower, upper, max velocity), rad.
 URDF_LIMITS = {
@@ -48,10 +49,10 @@ class SimpleServo(SymbolicBlock):
 
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
-        c = sp.Min(sp.Max(u.cmd, p.lower), p.upper)
+        c = fmin2(fmax2(u.cmd, p.lower), p.upper)
         v = (c - x.q) / p.tau
         return Equations(
-            der={"q": sp.Min(sp.Max(v, -p.vmax), p.vmax)},
+            der={"q": fmin2(fmax2(v, -p.vmax), p.vmax)},
             out={"pos": x.q},
             guards={"rate_limit": sp.Or(v > p.vmax, v < -p.vmax)},
         )

@@ -47,6 +47,7 @@ from cpgblocks.core.declaration import (
     SymbolicBlock,
 )
 from cpgblocks.core.errors import ParameterError
+from cpgblocks.core.functions import fmax2, fmin2
 from cpgblocks.robot.joints import JointSpec, joint_spec, models_dir
 
 #: ALMotion's command cycle (s).
@@ -111,7 +112,7 @@ class PepperJointServo(SymbolicBlock):
 
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
-        c = sp.Max(p.lower, sp.Min(p.upper, u.cmd))
+        c = fmax2(p.lower, fmin2(p.upper, u.cmd))
         vlim = p.fraction_max_speed * p.vmax
         r = (c - x.q) / (p.tau * vlim)
         vref = vlim * r / (1 + r**4) ** sp.Rational(1, 4)

@@ -42,7 +42,7 @@ JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
 #: The table of docs/cosim.md: ``cpgblocks cosim error-table --t-end 10`` (10 s, 1 ms internal
 #: step, :func:`study_inputs`): (H, ordering, max, RMS) in s and rad.
 RECORDED = (
-    (0.02, "gauss-seidel", 1.315e-02, 4.132e-03), (0.02, "jacobi", 1.394e-01, 4.593e-02),
+    (0.02, "gauss-seidel", 1.314e-02, 4.132e-03), (0.02, "jacobi", 1.394e-01, 4.593e-02),
     (0.02, SINGLE, 2.060e-02, 6.756e-03),
     (0.01, "gauss-seidel", 6.985e-03, 2.097e-03), (0.01, "jacobi", 7.220e-02, 2.354e-02),
     (0.01, SINGLE, 1.023e-02, 3.388e-03),

@@ -38,6 +38,19 @@ class _Printer(C99CodePrinter):
             raise FmuError(f"symbol {expr} has no value in C")
         return name
 
+    def _print(self, expr, **kwargs):
+        # max/min as Python's (b > a ? b : a), inlined: faster than libm's fmax and the same
+        # values as the project's generated Python (max(a, b)) even for NaN
+        name = type(expr).__name__
+        if name in ("fmax2", "fmin2", "Max", "Min"):
+            fn = "cpg_max" if name in ("fmax2", "Max") else "cpg_min"
+            args = [self._print(a) for a in expr.args]
+            out = args[0]
+            for a in args[1:]:
+                out = f"{fn}({out}, {a})"
+            return out
+        return super()._print(expr, **kwargs)
+
     def _print_Pi(self, expr):
         return repr(math.pi)
 
@@ -402,6 +415,9 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
         "",
         '#include "model.h"',
         '#include "sampled.h"',
+        "",
+        "static inline double cpg_max(double a, double b) { return b > a ? b : a; }",
+        "static inline double cpg_min(double a, double b) { return b < a ? b : a; }",
         "",
     ]
     src = head + ["void model_prepare(ModelData *m) {", "    const double *v = m->v;",

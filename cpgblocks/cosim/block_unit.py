@@ -81,8 +81,14 @@ class BlockUnit(SampledBlock):
         args = (t, xs, es, ps)
         self._f = sp.lambdify(args, derivs or [sp.Integer(0)], modules="numpy", cse=True)
         self._g = sp.lambdify(args, out_exprs or [sp.Integer(0)], modules="numpy", cse=True)
+        # batch of one: plain floats through math, several times faster than numpy scalars
+        self._f1 = sp.lambdify(args, derivs or [sp.Integer(0)], modules="math", cse=True)
         self._nx = len(xs)
         self._ny = len(out_exprs)
+
+    @property
+    def type_name(self) -> str:
+        return f"BlockUnit[{self.name}]"
 
     # -- integration -----------------------------------------------------------------------------
     def _p(self, params: Mapping[str, Any], nb: int) -> list[np.ndarray]:
@@ -118,6 +124,13 @@ class BlockUnit(SampledBlock):
              for name, k in self._input_elems()]
         p = self._p(params, nb)
         t_end = t + self.period
+        if nb == 1 and self._nx:
+            x = self._advance_scalar(x, [float(v[0]) for v in e], [float(v[0]) for v in p],
+                                     t, t_end)
+            if not np.all(np.isfinite(x)):
+                raise SimulationError(f"BlockUnit {self.name}: a state became non-finite by "
+                                      f"t = {t_end:.6g} s; reduce internal_step")
+            return {"t": t_end, "x": x, "y": self._out(t_end, x, e, p, nb)}
         h0 = self.internal_step
         n = 0
         tc = t
@@ -137,6 +150,29 @@ class BlockUnit(SampledBlock):
             raise SimulationError(f"BlockUnit {self.name}: a state became non-finite by "
                                   f"t = {t_end:.6g} s; reduce internal_step")
         return {"t": t_end, "x": x, "y": self._out(t_end, x, e, p, nb)}
+
+    def _advance_scalar(self, x: np.ndarray, e: list[float], p: list[float], t: float,
+                        t_end: float) -> np.ndarray:
+        """The same RK4 grid as :meth:`update`, on Python floats (batch of one)."""
+        f = self._f1
+        xs = [float(v) for v in x[:, 0]]
+        h0 = self.internal_step
+        tol = 1e-12 * max(1.0, abs(t_end))
+        n, tc = 0, t
+        while t_end - tc > tol:
+            t_next = min(t + (n + 1) * h0, t_end)
+            if t_end - t_next < tol:
+                t_next = t_end
+            h = t_next - tc
+            k1 = f(tc, xs, e, p)
+            k2 = f(tc + h / 2, [a + h / 2 * b for a, b in zip(xs, k1, strict=True)], e, p)
+            k3 = f(tc + h / 2, [a + h / 2 * b for a, b in zip(xs, k2, strict=True)], e, p)
+            k4 = f(tc + h, [a + h * b for a, b in zip(xs, k3, strict=True)], e, p)
+            xs = [a + h / 6 * (b + 2 * c + 2 * d + g)
+                  for a, b, c, d, g in zip(xs, k1, k2, k3, k4, strict=True)]
+            tc = t_next
+            n += 1
+        return np.array(xs, dtype=float)[:, None]
 
     def output(self, state: dict, params: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         out, k = {}, 0

@@ -140,6 +140,10 @@ class FmuUnit(SampledBlock):
         self.check_step(self.period)
         self._unzipdir: str | None = None
 
+    @property
+    def type_name(self) -> str:
+        return f"FmuUnit[{self.name}]"
+
     # -- checks ---------------------------------------------------------------------------------
     def allowed_steps(self) -> str:
         """A phrase saying which communication steps this FMU takes."""

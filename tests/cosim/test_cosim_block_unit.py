@@ -60,3 +60,13 @@ def test_sampled_blocks_inside_are_refused():
     d.connect("h.y", "servo.cmd")
     with pytest.raises(DiagramError, match="BlockUnit held: sampled block"):
         BlockUnit(d, 0.01)
+
+
+def test_batch_path_equals_the_scalar_path():
+    d = _mixed()
+    one = cosimulate(python_system(d, 0.01), 1.0, 0.01, inputs={"ao": 1.0})
+    two = cosimulate(python_system(d, 0.01), 1.0, 0.01, inputs={"ao": 1.0}, batch=2,
+                     params={"src.src__amplitude": np.array([0.5, 0.9])})
+    assert two["V"].shape == (101, 2)
+    assert np.max(np.abs(two["V"][:, 0] - one["V"])) < 1e-12
+    assert np.max(np.abs(two["V"][:, 1] - one["V"])) > 1e-3

@@ -64,13 +64,14 @@ def simulate_30s(path, repeat: int) -> dict:
             "outputs": len(outputs)}
 
 
-def step_cost(path, h: float, n: int, repeat: int) -> float:
+def step_cost(path, h: float, n: int, repeat: int, n_outputs: int | None = None) -> float:
     """CPU seconds per doStep(h) + getFloat64(all outputs), median over ``repeat`` runs."""
     from fmpy.fmi3 import FMU3Slave
 
     unzip = fmpy.extract(str(path))
     md = fmpy.read_model_description(unzip)
     outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    outs = outs[:n_outputs] if n_outputs else outs
     fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzip,
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
     fmu.instantiate()
@@ -118,7 +119,11 @@ def main(argv=None) -> int:
         rows.append((f"doStep {label} + read outputs: trivial Gain FMU (CPU)",
                      f"{c_triv * 1e6:.1f} us", ""))
         rows.append((f"  ratio at {label}", f"{ratio:.2f}x", "<= 1.2x"))
-        result[f"step_{h:g}"] = {"arm_s": c_arm, "trivial_s": c_triv, "ratio": ratio}
+        c_one = step_cost(arm, h, 2000, args.repeat, n_outputs=1)
+        rows.append(("  PepperLeftArm reading 1 output (as the trivial FMU): ratio",
+                     f"{c_one / c_triv:.2f}x", ""))
+        result[f"step_{h:g}"] = {"arm_s": c_arm, "trivial_s": c_triv, "ratio": ratio,
+                                 "arm_one_output_s": c_one, "ratio_one_output": c_one / c_triv}
     width = max(len(r[0]) for r in rows)
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:>10}  {target}")

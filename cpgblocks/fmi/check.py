@@ -2,9 +2,9 @@
 
 Agreement is measured for the same step and method: co-simulation (the FMU's RK4 at internal
 step h, communication step h) against :meth:`CompiledDiagram.simulate` with ``method="rk4"``,
-and model exchange (fmpy's fixed-step Euler at step h) against ``method="euler"``. Inputs are
-constants, because co-simulation holds an input over a communication step while the project's
-RK4 reads it at every stage.
+and model exchange (fmpy's fixed-step Euler at step h) against ``method="euler"``. Co-simulation
+uses constant inputs, because it holds an input over a communication step while the project's
+RK4 reads it at every stage; model exchange is also run with sine inputs.
 """
 
 from __future__ import annotations
@@ -138,6 +138,8 @@ def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: 
                 simulate_fmu(path, mode, t_end, h)
                 continue
             err = agreement(path, compiled, mode, t_end, h)
+            if mode == "me" and compiled.system.inputs:
+                err = max(err, agreement(path, compiled, mode, t_end, h, varying=True))
         except Exception as exc:  # fmpy raises plain Exceptions on FMU errors
             res.problems.append(f"{mode}: {exc}")
             continue

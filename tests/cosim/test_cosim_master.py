@@ -109,3 +109,13 @@ def test_errors_name_the_unit_and_what_is_allowed(chain_fmus):
     d.add("cam", SampleHold(0.02))
     with pytest.raises(DiagramError, match="unconnected input"):
         cosimulate(d, 0.1, 0.02)
+
+
+def test_fmi3_and_fmi2_per_block_systems_agree(loop, cosim_out):
+    diagram, fmus2 = loop
+    fmus3 = leaf_fmus(diagram, 3, cosim_out)
+    assert all(f.parent.name == "fmi3" for f in fmus3.values())
+    a = cosimulate(fmu_system(diagram, 0.01, fmus=fmus2), 1.0, 0.01)
+    b = cosimulate(fmu_system(diagram, 0.01, fmus=fmus3), 1.0, 0.01)
+    assert np.max(np.abs(a["pos"] - b["pos"])) < 1e-12
+    assert np.ptp(a["pos"]) > 0.01

@@ -34,7 +34,7 @@ from cpgblocks.core.errors import FmuError
 
 log = logging.getLogger(__name__)
 
-_REAL = ("Real", "Float64", "Float32")
+_REAL = ("Real", "Float64")
 
 
 def port_name(variable_name: str) -> str:

@@ -178,7 +178,7 @@ def fmi3(spec: FmuSpec) -> str:
         "variableNamingConvention": "structured",
     })
     caps = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
-            "providesDirectionalDerivatives": "true"}
+            "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "true"}
     ET.SubElement(root, "ModelExchange", {"modelIdentifier": spec.name,
                                            "needsCompletedIntegratorStep": "false", **caps})
     ET.SubElement(root, "CoSimulation", {

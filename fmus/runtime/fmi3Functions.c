@@ -311,15 +311,16 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
                                     size_t nUnknowns, const fmi3ValueReference knowns[],
                                     size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
                                     fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns;
-    (void)nUnknowns;
-    (void)knowns;
-    (void)nKnowns;
-    (void)seed;
-    (void)nSeed;
-    (void)sensitivity;
-    (void)nSensitivity;
-    UNSUPPORTED("fmi3GetAdjointDerivative");
+    BEGIN("fmi3GetAdjointDerivative", MODES_AFTER_INSTANTIATED);
+    if (nSeed != nUnknowns || nSensitivity != nKnowns) {
+        inst_log(inst, ST_ERROR, "logStatusError",
+                 "fmi3GetAdjointDerivative: nSeed = %zu (nUnknowns = %zu), nSensitivity = %zu "
+                 "(nKnowns = %zu) must match",
+                 nSeed, nUnknowns, nSensitivity, nKnowns);
+        return fmi3Error;
+    }
+    return (fmi3Status)inst_partials(inst, "fmi3GetAdjointDerivative", unknowns, nUnknowns,
+                                     knowns, nKnowns, seed, sensitivity, 1);
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance,

@@ -494,11 +494,13 @@ static int find_index(const unsigned int vrs[], int n, unsigned int vr) {
     return -1;
 }
 
-Status inst_directional(Instance *inst, const char *fn, const unsigned int unknowns[],
-                        size_t nu, const unsigned int knowns[], size_t nk, const double seed[],
-                        double sensitivity[]) {
+Status inst_partials(Instance *inst, const char *fn, const unsigned int unknowns[], size_t nu,
+                     const unsigned int knowns[], size_t nk, const double seed[],
+                     double sensitivity[], int adjoint) {
+    const size_t nseed = adjoint ? nu : nk;
     if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
-    if ((nu > 0 && (!unknowns || !sensitivity)) || (nk > 0 && (!knowns || !seed))) {
+    if ((nu > 0 && !unknowns) || (nk > 0 && !knowns) || (nseed > 0 && !seed) ||
+        ((adjoint ? nk : nu) > 0 && !sensitivity)) {
         LOG_ERROR(inst, "%s: NULL array", fn);
         return ST_ERROR;
     }
@@ -509,9 +511,10 @@ Status inst_directional(Instance *inst, const char *fn, const unsigned int unkno
                       model_variables[knowns[j]].name, knowns[j]);
             return ST_ERROR;
         }
+    }
+    for (size_t j = 0; j < nseed; j++) {
         if (!isfinite(seed[j])) {
-            LOG_ERROR(inst, "%s: seed for \"%s\" = %g is not finite", fn,
-                      model_variables[knowns[j]].name, seed[j]);
+            LOG_ERROR(inst, "%s: seed[%zu] = %g is not finite", fn, j, seed[j]);
             return ST_ERROR;
         }
     }
@@ -525,6 +528,17 @@ Status inst_directional(Instance *inst, const char *fn, const unsigned int unkno
     }
     evaluate(inst);
     model_jacobian(&inst->m, inst->jac);
+    if (adjoint) { /* sensitivity = J[unknowns, knowns]^T * seed */
+        for (size_t j = 0; j < nk; j++) {
+            const int c = find_index(model_jac_col_vrs, NJ_COLS, knowns[j]);
+            double s = 0.0;
+            for (size_t i = 0; i < nu; i++)
+                s += inst->jac[find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]) * NJ_COLS + c] *
+                     seed[i];
+            sensitivity[j] = s;
+        }
+        return ST_OK;
+    }
     for (size_t i = 0; i < nu; i++) {
         const int r = find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]);
         double s = 0.0;
@@ -535,6 +549,14 @@ Status inst_directional(Instance *inst, const char *fn, const unsigned int unkno
     }
     return ST_OK;
 }
+
+Status inst_directional(Instance *inst, const char *fn, const unsigned int unknowns[],
+                        size_t nu, const unsigned int knowns[], size_t nk, const double seed[],
+                        double sensitivity[]) {
+    return inst_partials(inst, fn, unknowns, nu, knowns, nk, seed, sensitivity, 0);
+}
+
+
 
 /* ---- FMU state ---- */
 

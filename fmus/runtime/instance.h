@@ -100,6 +100,11 @@ Status inst_directional(Instance *inst, const char *fn, const unsigned int unkno
                         size_t nu, const unsigned int knowns[], size_t nk, const double seed[],
                         double sensitivity[]);
 
+/* Adjoint derivatives: sensitivity = J[unknowns, knowns]^T * seed (seed per unknown). */
+Status inst_partials(Instance *inst, const char *fn, const unsigned int unknowns[], size_t nu,
+                     const unsigned int knowns[], size_t nk, const double seed[],
+                     double sensitivity[], int adjoint);
+
 /* FMU state: a copy of ModelData, owned by the instance until freed. */
 Status inst_get_state(Instance *inst, const char *fn, void **state);
 Status inst_set_state(Instance *inst, const char *fn, void *state);

@@ -120,3 +120,21 @@ def test_matches_finite_differences(fmu, compiled, name):
     err = np.abs(J - fd) / np.maximum(1.0, np.abs(J))
     assert np.max(err) <= 1e-5, (np.unravel_index(np.argmax(err), err.shape), np.max(err))
     o.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("name", ["JointCPG", "PepperJointServo"])
+def test_adjoint_is_the_transpose(fmu, compiled, name):
+    sysm = compiled(name).system
+    o = open_fmu(fmu(name, 3), 3, "me")
+    o.states = [s.name for s in sysm.states]
+    o.inputs = [s.name for s in sysm.inputs]
+    _run_me(o, 3)
+    rows = [f"der({s})" for s in o.states] + [n for n, _ in _output_symbols(sysm)]
+    cols = o.states + o.inputs
+    J = _fmu_jacobian(o, rows, cols)
+    rng = np.random.default_rng(1)
+    w = rng.normal(size=len(rows))
+    adj = o.fmu.getAdjointDerivative([o.vr[r] for r in rows], [o.vr[c] for c in cols],
+                                     list(w), len(cols))
+    np.testing.assert_allclose(adj, J.T @ w, rtol=1e-12, atol=1e-12)
+    o.fmu.freeInstance()

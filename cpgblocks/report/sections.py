@@ -126,6 +126,16 @@ def fmus(out: Path, say) -> Section:
                          f"{path.stat().st_size / 1024:.0f} kB"])
     sec.table(["FMU", "FMI", "valid", "problems", "CS max |error|", "ME max |error|", "size"],
               rows, caption=f"FMUs in {fmu_dir.name}/fmi2 and {fmu_dir.name}/fmi3")
+    from cpgblocks.cosim.error_study import table_rows
+
+    t = table_rows()
+    sec.heading("Co-simulation error against the communication step")
+    sec.text("pepper_left_arm() as one FMI 2 FMU per block, stepped by the project's master, "
+             "against the monolithic compiled diagram (RK4, 1 ms), 10 s of sine hand input; "
+             "largest error on the joint positions. Recorded by "
+             "`cpgblocks cosim error-table --t-end 10` (docs/cosim.md); the test suite "
+             "re-measures a 2 s version and asserts first-order convergence.")
+    sec.table(t[0], t[1:])
     sec.ok = ok
     return sec
 

@@ -19,7 +19,7 @@ def register(subparsers) -> None:
                     "and margins, Arnold tongues, and plasticity drift of the paper's CPG. "
                     "Writes DIR/KIND.json and PNG plots.")
     p.add_argument("kind", choices=KINDS, help="which analysis to run")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--out", default="out", metavar="DIR", help="output directory")
     p.add_argument("--freqs", metavar="F0,F1,...",
                    help="tongue only: input frequencies in Hz (comma-separated)")
     p.add_argument("--amplitudes", metavar="A0,A1,...",

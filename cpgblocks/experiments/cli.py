@@ -26,7 +26,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("name", choices=NAMES, metavar="NAME",
                    help="frequency, amplitude, movement, infinity or all")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--out", default="out", metavar="DIR", help="output directory")
     p.add_argument("--dt", type=float, default=0.01, metavar="S",
                    help="integration step (s); sample periods must be multiples of it")
     p.add_argument("--video", nargs="?", const=True, default=None, metavar="FILE",

@@ -25,7 +25,8 @@ from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec
 
 log = logging.getLogger(__name__)
 
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra")
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
+          "-Wpedantic", "-Wshadow", "-Wmissing-prototypes")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 DEFAULT_CACHE = FMUS_DIR / "build" / "cache"
 

@@ -42,7 +42,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation,
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
-    void *logger = functions ? (void *)functions->logger : NULL;
+    Callback logger = functions ? (Callback)functions->logger : NULL;
     void *env = functions ? functions->componentEnvironment : NULL;
     (void)fmuResourceLocation;
     (void)visible;

@@ -59,7 +59,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
     (void)resourcePath;
     (void)visible;
     return inst_new(instanceName, instantiationToken, IFACE_ME, loggingOn != fmi3False, log_fmi3,
-                    (void *)logMessage, instanceEnvironment);
+                    (Callback)logMessage, instanceEnvironment);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(
@@ -76,7 +76,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate;
     return inst_new(instanceName, instantiationToken, IFACE_CS, loggingOn != fmi3False, log_fmi3,
-                    (void *)logMessage, instanceEnvironment);
+                    (Callback)logMessage, instanceEnvironment);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(

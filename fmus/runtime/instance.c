@@ -100,7 +100,7 @@ static void set_defaults(Instance *inst) {
 }
 
 Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
-                   LogFunction log, void *logger, void *env) {
+                   LogFunction log, Callback logger, void *env) {
     Instance probe; /* for logging before allocation succeeds */
     Instance *inst;
     memset(&probe, 0, sizeof probe);

@@ -28,6 +28,9 @@ typedef enum {
 
 typedef enum { IFACE_ME, IFACE_CS } Interface;
 
+/* The importer's logger, stored as a generic function pointer (each glue casts it back). */
+typedef void (*Callback)(void);
+
 struct Instance;
 /* Hands one formatted message to the importer's logger. */
 typedef void (*LogFunction)(const struct Instance *inst, Status status, const char *category,
@@ -48,7 +51,7 @@ typedef struct Instance {
     char *name;
     LogFunction log;
     void *env;      /* the importer's environment pointer */
-    void *logger;   /* the importer's logger callback */
+    Callback logger; /* the importer's logger callback */
     FmuStateNode *states; /* FMU states allocated by this instance */
     struct Instance *next_live; /* registry of live instances, see inst_alive */
     double jac[NJR_ALLOC * NJC_ALLOC];
@@ -56,7 +59,7 @@ typedef struct Instance {
 
 /* Life cycle. inst_new returns NULL (after logging through log) on a bad token or no memory. */
 Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
-                   LogFunction log, void *logger, void *env);
+                   LogFunction log, Callback logger, void *env);
 void inst_free(Instance *inst);
 /* Returns 1 if inst is a live instance made by inst_new (guards against double frees). */
 int inst_alive(const Instance *inst);

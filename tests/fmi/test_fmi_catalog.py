@@ -125,3 +125,33 @@ def test_generated_fmu_instances_are_independent(fmu, version):
     for o in (a, b, solo):
         o.fmu.terminate()
         o.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_rebuilds_from_its_sources(fmu, tmp_path, version):
+    """The documented one-line rebuild from sources/ gives a binary with the same results."""
+    import shutil
+    import subprocess
+
+    import numpy as np
+
+    from cpgblocks.fmi.check import simulate_fmu
+
+    path = fmu("JointCPG", version)
+    src = tmp_path / "unzipped"
+    with zipfile.ZipFile(path) as zf:
+        zf.extractall(src)
+    plat = "linux64" if version == 2 else "x86_64-linux"
+    so = src / "binaries" / plat / "JointCPG.so"
+    so.unlink()
+    c_files = sorted(str(p) for p in (src / "sources").glob("*.c"))
+    subprocess.run(["cc", "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-I",
+                    str(src / "sources"), "-o", str(so), *c_files, "-lm", "-lpthread"],
+                   check=True)
+    rebuilt = tmp_path / "JointCPG.fmu"
+    shutil.make_archive(str(rebuilt.with_suffix("")), "zip", src)
+    rebuilt.with_suffix(".zip").rename(rebuilt)
+    a = simulate_fmu(path, "cs", 0.5, 1e-3, {"F": 0.3})
+    b = simulate_fmu(rebuilt, "cs", 0.5, 1e-3, {"F": 0.3})
+    for name in a.dtype.names:
+        np.testing.assert_array_equal(a[name], b[name])

@@ -238,7 +238,8 @@ class _Builder:
                 stack.extend(assigned[sym].free_symbols)
         return [(s, e) for s, e in self.sys.assignments if s in need]
 
-    def body(self, assignments, write_signals: bool, with_outputs: bool) -> list[str]:
+    def body(self, assignments, write_signals: bool, with_outputs: bool,
+             with_derivatives: bool = True) -> list[str]:
         lines: list[str] = []
         local: dict[sp.Symbol, str] = {}
         for i, (sym, expr) in enumerate(assignments):
@@ -248,7 +249,7 @@ class _Builder:
             local[sym] = cname
             if write_signals and sym in self.signal_vars:
                 lines.append(f"    v[{self.signal_vars[sym]}] = {cname};")
-        for k, d in enumerate(self.sys.derivatives):
+        for k, d in enumerate(self.sys.derivatives if with_derivatives else []):
             self.emit(f"v[{self.der_vrs[k]}]", d, local, f"d{k}", lines)
         if with_outputs:
             for oname, sym in self.outputs:
@@ -404,6 +405,8 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
     roots = list(b.sys.derivatives)
     deriv_body = b.body(b.needed_assignments(roots), write_signals=False, with_outputs=False)
     eval_body = b.body(b.sys.assignments, write_signals=True, with_outputs=True)
+    out_body = b.body(b.needed_assignments([sym for _, sym in b.outputs]), write_signals=False,
+                      with_outputs=True, with_derivatives=False)
     jac_lines, deps = b.jacobian()
     prep = [f"    m->c[{i}] = {b.c_expr(e, {})};" for i, e in enumerate(b.consts)]
     head = [
@@ -426,6 +429,8 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
                   "    (void)v;", *init, "}", "",
                   "void model_derivatives(ModelData *m) {", "    double *v = m->v;",
                   "    (void)v;", *deriv_body, "}", "",
+                  "void model_outputs(ModelData *m) {", "    double *v = m->v;",
+                  "    (void)v;", *out_body, "}", "",
                   "void model_evaluate(ModelData *m) {", "    double *v = m->v;", "    (void)v;",
                   *eval_body, "}", "",
                   "void model_sample(ModelData *m, int i) {", "    double *v = m->v;",

@@ -96,7 +96,7 @@ static void set_defaults(Instance *inst) {
     memset(&inst->m, 0, sizeof inst->m);
     for (int i = 0; i < NV; i++) inst->m.v[i] = model_variables[i].start;
     inst->mode = MODE_INSTANTIATED;
-    inst->dirty = 1;
+    inst->dirty = DIRTY_ALL;
 }
 
 Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
@@ -158,10 +158,26 @@ static void prepare(Instance *inst) {
 
 static void evaluate(Instance *inst) {
     prepare(inst);
-    if (inst->dirty) {
+    if (inst->dirty & DIRTY_LOCALS) {
         model_evaluate(&inst->m);
         inst->dirty = 0;
     }
+}
+
+/* Only the outputs (cheaper than evaluate when nothing else is read). */
+static void evaluate_outputs(Instance *inst) {
+    prepare(inst);
+    if (inst->dirty & DIRTY_OUTPUTS) {
+        model_outputs(&inst->m);
+        inst->dirty &= ~DIRTY_OUTPUTS;
+    }
+}
+
+/* Variables whose value in v is always current, or current after evaluate_outputs. */
+static int cheap(unsigned int vr) {
+    const ModelVariable *var = &model_variables[vr];
+    return var->causality != CAUSALITY_LOCAL || var->variability == VARIABILITY_DISCRETE ||
+           var->settable_start; /* states */
 }
 
 static int bad_vr(Instance *inst, const char *fn, unsigned int vr) {
@@ -178,9 +194,15 @@ Status inst_get(Instance *inst, const char *fn, const unsigned int vr[], size_t 
         LOG_ERROR(inst, "%s: NULL array", fn);
         return ST_ERROR;
     }
-    for (size_t i = 0; i < nvr; i++)
+    int all_cheap = 1;
+    for (size_t i = 0; i < nvr; i++) {
         if (bad_vr(inst, fn, vr[i])) return ST_ERROR;
-    evaluate(inst);
+        all_cheap &= cheap(vr[i]);
+    }
+    if (all_cheap)
+        evaluate_outputs(inst);
+    else
+        evaluate(inst);
     for (size_t i = 0; i < nvr; i++) values[i] = inst->m.v[vr[i]];
     return ST_OK;
 }
@@ -252,7 +274,7 @@ Status inst_set(Instance *inst, const char *fn, const unsigned int vr[], size_t 
         inst->m.v[vr[i]] = values[i];
         if (model_variables[vr[i]].causality == CAUSALITY_PARAMETER) inst->m.prepared = 0;
     }
-    if (nvr > 0) inst->dirty = 1;
+    if (nvr > 0) inst->dirty = DIRTY_ALL;
     return ST_OK;
 }
 
@@ -285,7 +307,7 @@ static void do_samples(Instance *inst) {
                                    model_sample_periods[i]) + 1.0;
             evaluate(inst);
             model_sample(m, i);
-            inst->dirty = 1;
+            inst->dirty = DIRTY_ALL;
             m->sample_k[i] = k > (double)m->sample_k[i] && k < MAX_SAMPLE_INDEX
                                  ? (unsigned long)k
                                  : m->sample_k[i] + 1;
@@ -311,7 +333,7 @@ Status inst_enter_init(Instance *inst, const char *fn, double start_time) {
     inst->m.v[VR_TIME] = start_time;
     inst->m.t0 = start_time;
     inst->mode = MODE_INIT;
-    inst->dirty = 1;
+    inst->dirty = DIRTY_ALL;
     return ST_OK;
 }
 
@@ -325,7 +347,7 @@ Status inst_exit_init(Instance *inst, const char *fn) {
     }
     model_init_discrete(&inst->m);
     for (int i = 0; i < N_SAMPLERS; i++) inst->m.sample_k[i] = 0;
-    inst->dirty = 1;
+    inst->dirty = DIRTY_ALL;
     do_samples(inst);
     inst->mode = inst->iface == IFACE_CS ? MODE_STEP : MODE_EVENT;
     return ST_OK;
@@ -399,7 +421,7 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
         if (t_next >= t + (double)(n + 1) * step - hit_tolerance(t_next)) n++;
         rk4(m, t_next - m->v[VR_TIME]);
         m->v[VR_TIME] = t_next;
-        inst->dirty = 1;
+        inst->dirty = DIRTY_ALL;
         if (!states_finite(inst, fn)) return ST_ERROR;
         do_samples(inst);
     }
@@ -426,7 +448,7 @@ Status inst_set_time(Instance *inst, const char *fn, double t) {
         return ST_ERROR;
     }
     inst->m.v[VR_TIME] = t;
-    inst->dirty = 1;
+    inst->dirty = DIRTY_ALL;
     return ST_OK;
 }
 
@@ -449,7 +471,7 @@ Status inst_set_states(Instance *inst, const char *fn, const double x[], size_t 
         }
     }
     for (size_t i = 0; i < nx; i++) inst->m.v[model_state_vrs[i]] = x[i];
-    inst->dirty = 1;
+    inst->dirty = DIRTY_ALL;
     return ST_OK;
 }
 
@@ -696,6 +718,6 @@ Status inst_deserialize(Instance *inst, const char *fn, const unsigned char buf[
     if (!node) return ST_ERROR;
     memcpy(&node->m, buf + sizeof h, sizeof node->m);
     node->m.prepared = 0; /* recomputed from the parameters, never trusted from bytes */
-    node->dirty = 1;
+    node->dirty = DIRTY_ALL;
     return ST_OK;
 }

@@ -28,6 +28,11 @@ typedef enum {
 
 typedef enum { IFACE_ME, IFACE_CS } Interface;
 
+/* Bits of Instance.dirty: locals (signals, derivatives) and outputs need recomputing. */
+#define DIRTY_LOCALS 1
+#define DIRTY_OUTPUTS 2
+#define DIRTY_ALL (DIRTY_LOCALS | DIRTY_OUTPUTS)
+
 /* The importer's logger, stored as a generic function pointer (each glue casts it back). */
 typedef void (*Callback)(void);
 
@@ -46,7 +51,7 @@ typedef struct Instance {
     ModelData m;
     Mode mode;
     Interface iface;
-    int dirty;      /* model_evaluate needed before reading outputs */
+    int dirty;      /* DIRTY_* bits: what must be recomputed before it is read */
     int logging_on; /* debug logging of events; errors are always logged */
     char *name;
     LogFunction log;

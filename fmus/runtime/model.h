@@ -80,6 +80,9 @@ void model_prepare(ModelData *m);
 /* Compute the derivatives only (called at every integrator stage); outputs may be stale. */
 void model_derivatives(ModelData *m);
 
+/* Compute the outputs only (what a co-simulation master reads after each step). */
+void model_outputs(ModelData *m);
+
 /* Compute outputs, derivatives and locals from time, parameters, inputs, states and the
  * values held by the sampled parts. */
 void model_evaluate(ModelData *m);

@@ -18,6 +18,11 @@ void model_derivatives(ModelData *m) {
     v[VR_der_v_] = -v[VR_k] * v[VR_x] - v[VR_d] * v[VR_v] + v[VR_F];
 }
 
+void model_outputs(ModelData *m) {
+    m->v[VR_y] = m->v[VR_x];
+    m->v[VR_y_held] = m->d.held;
+}
+
 void model_evaluate(ModelData *m) {
     double *v = m->v;
     v[VR_der_x_] = v[VR_v];

@@ -60,6 +60,32 @@ def _sources(spec: FmuSpec, fmi_version: int) -> dict[str, bytes]:
     return files
 
 
+def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[str], so: Path,
+             strict: bool) -> None:
+    """Compile every C file in parallel (one process each), then link ``so``."""
+    flags = [f for f in CFLAGS if f != "-shared"]
+    procs = [(c, subprocess.Popen([cc, *flags, "-I", str(src), "-c", "-o",
+                                   str(so.with_name(c + ".o")), str(src / c)],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+             for c in c_files]
+    errors, warnings = [], []
+    for _c, proc in procs:
+        _, err = proc.communicate()
+        (errors if proc.returncode else warnings).append(err.strip())
+    if any(errors):
+        raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compilation failed:\n"
+                       + "\n".join(e for e in errors if e))
+    if strict and any(warnings):
+        raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compiler warnings:\n"
+                       + "\n".join(w for w in warnings if w))
+    res = subprocess.run([cc, "-shared", "-o", str(so),
+                          *(str(so.with_name(c + ".o")) for c in c_files),
+                          *(f"-l{lib}" for lib in LIBRARIES)], capture_output=True, text=True)
+    if res.returncode != 0:
+        raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): linking failed:\n"
+                       f"{res.stderr.strip()}")
+
+
 def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gcc",
               cache_dir: Path | str | None = DEFAULT_CACHE, strict: bool = True) -> Path:
     """Build ``spec`` as an FMI ``fmi_version`` FMU at ``out``; returns ``out``.
@@ -94,15 +120,7 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
         for name, data in files.items():
             (src / name).write_bytes(data)
         so = Path(tmp) / f"{spec.name}.so"
-        cmd = [cc, *CFLAGS, "-I", str(src), "-o", str(so),
-               *(str(src / c) for c in c_files), *(f"-l{lib}" for lib in LIBRARIES)]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
-            raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compilation failed:\n"
-                           f"{res.stderr.strip()}")
-        if strict and res.stderr.strip():
-            raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compiler warnings:\n"
-                           f"{res.stderr.strip()}")
+        _compile(spec, fmi_version, cc, src, c_files, so, strict)
         packed = Path(tmp) / "out.fmu"
         with zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", md)

@@ -105,5 +105,6 @@ def _list(args) -> int:
         return 0
     for name, e in catalog().items():
         if not args.names or name in args.names:
-            print(f"{name:22s} {e.kind:9s} {e.description}")
+            desc = e.make().description if e.kind == "composite" else e.description
+            print(f"{name:22s} {e.kind:9s} {desc}")
     return 0

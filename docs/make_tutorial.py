@@ -13,11 +13,11 @@ cells = [
         "input split of MODEL_NOTES.md) forced by `F`, whose output `V_F − V_E` drives a "
         "first-order joint lag."),
     nbf.v4.new_code_cell(
-        "import numpy as np\n"
-        "import matplotlib\n"
-        "matplotlib.use('Agg')\n"
-        "import matplotlib.pyplot as plt\n"
         "from pathlib import Path\n"
+        "\n"
+        "import matplotlib.pyplot as plt\n"
+        "import numpy as np\n"
+        "\n"
         "from cpgblocks import Diagram\n"
         "from cpgblocks.blocks.basic import Lag, Sum\n"
         "from cpgblocks.controllers.reference import forced_rs_pair\n"
@@ -35,28 +35,37 @@ cells = [
         "compiled.state_names"),
     nbf.v4.new_markdown_cell("## Simulate (RK4, 1 ms) and look at every signal by name"),
     nbf.v4.new_code_cell(
-        "F = lambda t: np.sin(2 * np.pi * 0.45 * t)\n"
+        "def F(t):\n"
+        "    return np.sin(2 * np.pi * 0.45 * t)\n"
+        "\n"
+        "\n"
         "res = compiled.simulate(20.0, 1e-3, inputs={'F': F})\n"
         "fig, ax = plt.subplots(figsize=(8, 3))\n"
         "ax.plot(res.time, res['F'], label='F')\n"
         "ax.plot(res.time, res['pos'], label='joint position')\n"
-        "ax.legend(); ax.set_xlabel('time (s)')\n"
+        "ax.legend()\n"
+        "ax.set_xlabel('time (s)')\n"
         "print(res.names[:6], res.guards_engaged)\n"
         "assert np.all(np.isfinite(res['pos']))"),
     nbf.v4.new_markdown_cell("## Export an FMU (FMI 2.0, co-simulation and model exchange)"),
     nbf.v4.new_code_cell(
-        "from cpgblocks.fmi.export import export_diagram\n"
-        "out = Path('tutorial_out'); out.mkdir(exist_ok=True)\n"
-        "fmu = export_diagram(d, 2, out / 'Tutorial.fmu', name='Tutorial', step=1e-3)\n"
         "from fmpy.validation import validate_fmu\n"
+        "\n"
+        "from cpgblocks.fmi.export import export_diagram\n"
+        "\n"
+        "out = Path('tutorial_out')\n"
+        "out.mkdir(exist_ok=True)\n"
+        "fmu = export_diagram(d, 2, out / 'Tutorial.fmu', name='Tutorial', step=1e-3)\n"
         "problems = validate_fmu(str(fmu))\n"
         "print(fmu, 'problems:', problems)\n"
         "assert not problems"),
     nbf.v4.new_markdown_cell(
         "## Import it back: the FMU as a unit of a new diagram, stepped every 10 ms"),
     nbf.v4.new_code_cell(
-        "from cpgblocks.cosim.fmu_unit import FmuUnit\n"
         "from cpgblocks.blocks.basic import SineSource\n"
+        "from cpgblocks.blocks.conditioning import SampleHold\n"
+        "from cpgblocks.cosim.fmu_unit import FmuUnit\n"
+        "\n"
         "host = Diagram('host')\n"
         "host.add('src', SineSource(), frequency=0.45)\n"
         "host.add('fmu', FmuUnit(fmu, period=0.01))\n"
@@ -65,7 +74,6 @@ cells = [
         "# The same diagram with the input held over each 10 ms communication step, RK4 at the\n"
         "# FMU's internal 1 ms step: the FMU must agree to rounding. A unit's output after its\n"
         "# step at t is its value at t + 10 ms, held over [t, t + 10 ms).\n"
-        "from cpgblocks.blocks.conditioning import SampleHold\n"
         "twin = Diagram('twin')\n"
         "twin.add('src', SineSource(), frequency=0.45)\n"
         "twin.add('hold', SampleHold(period=0.01))\n"
@@ -81,7 +89,9 @@ cells = [
         "The exact symbolic Jacobians of the fused diagram give a `control.StateSpace`."),
     nbf.v4.new_code_cell(
         "import control\n"
+        "\n"
         "from cpgblocks.analysis.linearize import linearize\n"
+        "\n"
         "x0 = {name: 0.0 for name in compiled.state_names}\n"
         "ss = linearize(compiled, x0, {'F': 0.0}, inputs=['F'], outputs=['pos'])\n"
         "print(ss.poles())\n"

@@ -25,8 +25,8 @@ log = logging.getLogger(__name__)
 
 #: Tried in order; the portable set is the fallback when the first is refused.
 FLAG_SETS = (
-    ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno"),
-    ("-O2", "-ffp-contract=off"),
+    ("-O3", "-march=native", "-ffp-contract=off", "-fno-math-errno", "-Wl,--no-undefined"),
+    ("-O2", "-ffp-contract=off", "-Wl,--no-undefined"),
     ("-O2",),
 )
 COMMON = ("-std=c99", "-fPIC", "-shared", "-fvisibility=hidden")
@@ -111,7 +111,10 @@ def build_library(c_text: str, key: str, cc: str) -> Path:
 
 
 def load(path: Path) -> ctypes.CDLL:
-    lib = ctypes.CDLL(str(path))
+    try:
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:
+        raise SimulationError(f"native: cannot load {path}: {exc}") from None
     P = ctypes.c_void_p
     L = ctypes.c_long
     I = ctypes.c_int  # noqa: E741

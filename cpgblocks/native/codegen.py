@@ -48,6 +48,17 @@ class CPrinter(_FmuPrinter):
         names = getattr(self, "names", None) or {}
         return names.get(expr, expr.name)
 
+    def _print(self, expr, **kwargs):
+        # max/min with Python's semantics (b > a ? b : a), whatever the FMU printer calls them
+        name = type(expr).__name__
+        if name in ("fmax2", "fmin2", "Max", "Min"):
+            fn = "cpg_max" if name in ("fmax2", "Max") else "cpg_min"
+            out = self._print(expr.args[0])
+            for a in expr.args[1:]:
+                out = f"{fn}({out}, {self._print(a)})"
+            return out
+        return super()._print(expr, **kwargs)
+
     def _print_Pow(self, expr, *args, **kwargs):
         # y**(±1/4) (the servo's smooth saturation): two sqrt instructions instead of pow()
         if expr.exp in (sp.Rational(1, 4), sp.Rational(-1, 4)):
@@ -226,11 +237,11 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
 
 
 _TANH = r"""
-/* max/min as Python's max/min (no libm call; NaN handling is irrelevant here). */
-static inline double cpg_fmax(double a, double b) { return b > a ? b : a; }
-static inline double cpg_fmin(double a, double b) { return b < a ? b : a; }
-#define fmax cpg_fmax
-#define fmin cpg_fmin
+/* max/min as Python's max(a, b)/min(a, b): no libm call, same values as the Python path. */
+static inline double cpg_max(double a, double b) { return b > a ? b : a; }
+static inline double cpg_min(double a, double b) { return b < a ? b : a; }
+#define fmax cpg_max
+#define fmin cpg_min
 
 /* window_range_output (fmus/sampled) without the ring-buffer index arithmetic: the samples
  * seen so far are buf[0..count-1] (the buffer fills from 0, then all n entries are live), and

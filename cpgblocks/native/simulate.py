@@ -48,7 +48,13 @@ def _fingerprint(system: FusedSystem, twins: bool) -> str:
     """Everything the generated C depends on, as text (hashed with the generator source)."""
     from pathlib import Path
 
+    import cpgblocks.core.codegen_py as pycg
+    import cpgblocks.core.functions as fns
+    import cpgblocks.fmi.codegen_c as ccg
+
+    # the generators (this package's, the C printer's and the invariant hoisting) go in too
     parts = [Path(__file__).with_name("codegen.py").read_text(), f"twins={twins}"]
+    parts += [Path(m.__file__).read_text() for m in (pycg, fns, ccg)]
     parts += [f"{a}={e}" for a, e in system.assignments]
     parts += [str(d) for d in system.derivatives]
     parts += [f"{n}:{g}" for n, g in system.guards]
@@ -77,7 +83,20 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto") -> NativeMode
     twins = sampled == "c" or (sampled == "auto" and not missing)
     cache = compiled.__dict__.setdefault("_native_cache", {})
     if twins in cache:
+        if isinstance(cache[twins], Exception):  # a failed build is not retried per call
+            raise cache[twins]
         return cache[twins]
+    try:
+        model = _build_model(compiled, twins)
+    except SimulationError as exc:
+        if "no C compiler" not in str(exc):  # a compiler may appear later; a bad build won't
+            cache[twins] = exc
+        raise
+    cache[twins] = model
+    return model
+
+
+def _build_model(compiled: CompiledDiagram, twins: bool) -> NativeModel:
     cc = _build.find_compiler()
     if cc is None:
         raise SimulationError("native: no C compiler found (looked for $CC, cc, gcc, clang)")
@@ -99,7 +118,6 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto") -> NativeMode
               len(s.guards), len(s.sampled)]
     if list(sizes)[:7] != expect:  # pragma: no cover - a stale or foreign library
         raise SimulationError(f"native: library {path} does not match the diagram")
-    cache[twins] = model
     return model
 
 
@@ -330,7 +348,7 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
             bar.close()
     guards = {name: int(c) for (name, _), c in zip(sysm.guards, G, strict=False)}
     meta = {"dt": dt, "method": method, "batch": B, "backend": "native",
-            "sampled": "c" if model.twins else "python"}
+            "sampled": ("c" if model.twins else "python") if sysm.sampled else None}
     if nbad:
         first = int(bad[bad > 0].min())  # steps done + 1 by the first member to fail
         rows = (first - 1) // record_every + 1 if first > 1 else 0

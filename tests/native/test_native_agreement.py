@@ -191,3 +191,33 @@ def _has_paper_inhibition() -> bool:
     except Exception:
         return False
     return True
+
+
+def test_diagram_without_states_or_inputs():
+    d = Diagram("nostate")
+    d.add("c", Constant(), value=2.0)
+    d.add("g", Gain(), k=3.0)
+    d.connect("c.y", "g.u")
+    d.expose_output("y", "g.y")
+    py, nat = both(d.compile(), 0.01, 1e-3)
+    assert_same(py, nat)
+    np.testing.assert_array_equal(nat["y"], np.full(11, 6.0))
+    assert nat.meta["sampled"] is None
+
+
+def test_failed_build_falls_back_once(rs_pair, monkeypatch, caplog):
+    import cpgblocks.native.simulate as ns
+
+    calls = []
+
+    def broken(compiled, twins):
+        calls.append(1)
+        raise SimulationError("native: the C compiler rejected the generated code")
+
+    monkeypatch.setattr(ns, "_build_model", broken)
+    c = forced_rs_pair().compile()
+    with caplog.at_level(logging.WARNING):
+        for _ in range(3):
+            res = c.simulate(0.05, 1e-3, inputs={"F": 0.0})
+    assert "backend" not in res.meta and len(calls) == 1
+    assert caplog.text.count("rejected the generated code") == 1

@@ -24,9 +24,10 @@ from cpgblocks.core.codegen_py import METHODS
 from cpgblocks.core.compile import CompiledDiagram, FusedSystem
 from cpgblocks.core.errors import CpgBlocksError, ParameterError, SimulationError
 from cpgblocks.core.results import SimResult
-from cpgblocks.core.scheduler import _batch_size, _input_grid, _resolve_params, _unknown
 from cpgblocks.native import build as _build
-from cpgblocks.native.codegen import METHOD_CODE, generate_c, unsupported_sampled
+
+#: C integer code of each method in ``cpg_run`` (the order of ``METHODS``, as in codegen).
+METHOD_CODE = {m: i for i, m in enumerate(METHODS)}
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +77,10 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto") -> NativeMode
     """
     if sampled not in SAMPLED_MODES:
         raise SimulationError(f"sampled = {sampled!r} is not one of {', '.join(SAMPLED_MODES)}")
+    try:  # the generator leans on internals of the kernel and the FMU printer
+        from cpgblocks.native.codegen import unsupported_sampled
+    except ImportError as exc:
+        raise SimulationError(f"native: code generator unavailable ({exc})") from exc
     missing = unsupported_sampled(compiled.system)
     if sampled == "c" and missing:
         raise SimulationError(f"native: sampled block(s) {', '.join(missing)} have no C twin; "
@@ -106,6 +111,8 @@ def _build_model(compiled: CompiledDiagram, twins: bool) -> NativeModel:
     key = _build.library_key(fp, cc)
     path = _build.cached_library(key)
     if path is None:
+        from cpgblocks.native.codegen import generate_c
+
         src = generate_c(compiled.system, twins=twins)
         path = _build.build_library(src.text, key, cc)
     lib = _build.load(path)
@@ -150,6 +157,16 @@ def simulate_native(
         raise SimulationError(f"method {method!r} is not one of {', '.join(METHODS)}")
     try:
         model = native_model(compiled, sampled)
+        import cpgblocks.core.scheduler as sch
+
+        for helper in ("_batch_size", "_input_grid", "_resolve_params", "_unknown"):
+            if not hasattr(sch, helper):  # used by _run
+                raise ImportError(f"cpgblocks.core.scheduler has no {helper}")
+    except ImportError as exc:  # kernel internals renamed: the Python path still works
+        if backend == "native":
+            raise SimulationError(f"native: {exc}") from exc
+        log.warning("native path unavailable (%s); using the Python/numpy path", exc)
+        return None
     except SimulationError as exc:
         if backend == "native":
             raise
@@ -170,6 +187,8 @@ def simulate_native(
 
 def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, record_every,
          progress) -> SimResult:
+    from cpgblocks.core.scheduler import _batch_size, _input_grid, _resolve_params, _unknown
+
     sysm = compiled.system
     compiled.check_step(dt)
     if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and t_end >= dt):

@@ -513,9 +513,10 @@ def main(argv=None) -> int:
             f"Made by `{cmd.strip()}` on {platform.node()} ({os.cpu_count()} cores, "
             f"{platform.processor() or platform.machine()}), Python "
             f"{platform.python_version()}, {time.strftime('%Y-%m-%d %H:%M')}. Load average "
-            f"{load0[0]:.1f} at the start and {load1[0]:.1f} at the end: the machine was shared, "
-            "so wall times are inflated; ratios are taken within the run and CPU times are "
-            "given beside them.\n\n"
+            f"{load0[0]:.1f} at the start and {load1[0]:.1f} at the end"
+            + (": the machine was shared, so wall times are inflated" if max(load0[0], load1[0])
+               > 1.9 else "") + "; ratios are taken within the run and CPU times are given "
+            "beside them.\n\n"
             "Model 1: forced RS cell pair, eqs. (1)-(2), 30 s at dt = 1 ms, RK4; reference: the "
             "hand-written scalar loop (`benchmarks/rs_pair_reference.py`). Model 2: "
             "`pepper_left_arm()` (three joints, servos, camera hold, 5 Hz low-pass, 1 s "

@@ -173,6 +173,7 @@ def simulate(
     flavour = "scalar" if B is None else "numpy"
 
     P = _resolve_params(compiled, params)
+    P_by_name = {p.name: v for p, v in zip(sysm.params, P, strict=True)}
     starts = {s.name: s.start for s in sysm.states}
     for name, v in (x0 or {}).items():
         if name not in starts:
@@ -233,9 +234,10 @@ def simulate(
     nb = 1 if B is None else B
     sampled = []
     for s in sysm.sampled:
-        state = s.block.initial_state(s.params, nb)
-        sampled.append([s, int(round(s.block.period / dt)), state])
-        _store_held(s, s.block.output(state, s.params), H, held_index, flavour)
+        sp_ = {p.name: P_by_name[f"{s.path}.{p.name}"] for p in s.block.params}
+        state = s.block.initial_state(sp_, nb)
+        sampled.append([s, int(round(s.block.period / dt)), state, sp_])
+        _store_held(s, s.block.output(state, sp_), H, held_index, flavour)
 
     x_index = {s.symbol: i for i, s in enumerate(sysm.states)}
     sig_index = {s.symbol: i for i, s in enumerate(sysm.signals)}
@@ -259,7 +261,7 @@ def simulate(
         ev = None
         changed: set = set()
         for idx, entry in enumerate(sampled):
-            s, m, state = entry
+            s, m, state, _ = entry
             if k % m:
                 continue
             if ev is None or depends[idx] & changed:
@@ -280,8 +282,8 @@ def simulate(
                         v = X[x_index[sym]]
                     cols.append(np.broadcast_to(np.asarray(v, float), (nb,)))
                 u[port] = np.stack(cols, axis=-1)
-            entry[2] = s.block.update(state, u, t, s.params)
-            _store_held(s, s.block.output(entry[2], s.params), H, held_index, flavour)
+            entry[2] = s.block.update(state, u, t, entry[3])
+            _store_held(s, s.block.output(entry[2], entry[3]), H, held_index, flavour)
             changed |= {sym for syms in s.outputs.values() for sym in syms}
 
     REC: list = []
@@ -297,7 +299,7 @@ def simulate(
     try:
         while k < n_steps:
             update_hits(k)
-            nxt = min([n_steps, k + chunk] + [((k // m) + 1) * m for _, m, _ in sampled])
+            nxt = min([n_steps, k + chunk] + [((k // m) + 1) * m for _, m, _, _ in sampled])
             X = advance(X, P, E, H, k, nxt, dt, REC, G, record_every)
             if bar is not None:
                 bar.update(nxt - k)

@@ -285,10 +285,12 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
         lib.cpg_init(nb, Parr.ctypes.data, H.ctypes.data, MEM.ctypes.data)
     else:
         held_index = {s.symbol: i for i, s in enumerate(sysm.held)}
-        for s in sysm.sampled:
-            state = s.block.initial_state(s.params, nb)
-            py_sampled.append([s, int(round(s.block.period / dt)), state])
-            _store(s, s.block.output(state, s.params), H, held_index)
+        p_by_name = {p.name: v for p, v in zip(sysm.params, P, strict=True)}
+        for s in sysm.sampled:  # parameters with this run's overrides
+            sp_ = {p.name: p_by_name[f"{s.path}.{p.name}"] for p in s.block.params}
+            state = s.block.initial_state(sp_, nb)
+            py_sampled.append([s, int(round(s.block.period / dt)), state, sp_])
+            _store(s, s.block.output(state, sp_), H, held_index)
         SIG = np.zeros((nb, max(nsig, 1)))
         x_index = {s.symbol: i for i, s in enumerate(sysm.states)}
         sig_index = {s.symbol: i for i, s in enumerate(sysm.signals)}
@@ -305,7 +307,7 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
                            ptr["R"], T, nrec, ptr["ri"], record_every, ptr["G"], ptr["bad"])
 
     def py_hits(k):
-        for s, m, state in py_sampled:
+        for s, m, state, sp_ in py_sampled:
             if k % m:
                 continue
             # Always evaluating is exact: evaluation is pure (the scheduler skips unchanged).
@@ -327,10 +329,10 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
                         v = X[:, x_index[sym]]
                     cols.append(np.broadcast_to(np.asarray(v, float), (nb,)).copy())
                 u[port] = np.stack(cols, axis=-1)
-            new = s.block.update(state, u, k * dt, s.params)
+            new = s.block.update(state, u, k * dt, sp_)
             entry = next(e for e in py_sampled if e[0] is s)
             entry[2] = new
-            _store(s, s.block.output(new, s.params), H, held_index)
+            _store(s, s.block.output(new, sp_), H, held_index)
 
     show = progress if progress is not None else (n_steps * nb >= 2_000_000
                                                   and sys.stderr.isatty())
@@ -354,7 +356,7 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
             k = 0
             while k < n_steps and not nbad:
                 py_hits(k)
-                nxt = min([n_steps, k + chunk] + [((k // m) + 1) * m for _, m, _ in py_sampled])
+                nxt = min([n_steps, k + chunk] + [((k // m) + 1) * m for _, m, _, _ in py_sampled])
                 nbad = run(k, nxt, -1)
                 if bar is not None:
                     bar.update(nxt - k)

@@ -319,3 +319,26 @@ def test_abs_of_a_clipped_signal_generates_code():
     for backend in ("python", "native"):
         r = c.simulate(1.0, 0.01, inputs={"a": -0.5, "b": 3.0}, backend=backend)
         assert r["l.x"][-1] == pytest.approx(0.25 * (1 - np.exp(-1.0)), abs=1e-8)
+
+
+class OffsetHold(Hold):
+    """Holds u + offset: a sampled block whose update reads a parameter."""
+
+    params = (Param("offset", 0.0, "1", (-10.0, 10.0), "added to each sample"),)
+
+    def update(self, state, u, t, params):
+        return u["u"][:, 0] + np.asarray(params["offset"], float)
+
+
+def test_sampled_block_parameter_override_applies():
+    d = Diagram("ov")
+    d.add("h", OffsetHold(period=0.1), offset=1.0)
+    d.add("g", Gain())
+    d.connect("h.y", "g.u")
+    d.expose_input("u", "h.u")
+    c = d.compile()
+    for backend in ("python", "auto"):
+        r = c.simulate(0.2, 0.05, inputs={"u": 1.0}, backend=backend)
+        assert r["g.y"][-1] == pytest.approx(2.0)
+        r = c.simulate(0.2, 0.05, inputs={"u": 1.0}, params={"h.offset": 3.0}, backend=backend)
+        assert r["g.y"][-1] == pytest.approx(4.0), backend

@@ -61,6 +61,40 @@ def _unknown(kind: str, name: str, known) -> str:
     return f"unknown {kind} {name!r}{hint}"
 
 
+def _resolve_starts(compiled: CompiledDiagram, x0: Mapping | None) -> dict[str, Any]:
+    """Start values by state name: the declared ones, overridden by ``x0`` (checked)."""
+    starts: dict[str, Any] = {s.name: s.start for s in compiled.system.states}
+    for name, v in (x0 or {}).items():
+        if name not in starts:
+            raise ParameterError(_unknown("state", name, starts))
+        a = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"start value of {name} = {v!r} is not finite")
+        starts[name] = a
+    return starts
+
+
+def _record_names(sysm, record: list[str] | None) -> list[str]:
+    """The recorded column names in result order: states (unless an output of the same name
+    carries them), signals, external inputs, held values; ``record`` selects among them."""
+    signal_names = {s.name for s in sysm.signals}
+    all_names = (
+        [s.name for s in sysm.states if s.name not in signal_names]
+        + [s.name for s in sysm.signals]
+        + [s.name for s in sysm.inputs] + [s.name for s in sysm.held]
+    )
+    if record is None:
+        return all_names
+    wanted = set()
+    for r in record:
+        r = sysm.aliases.get(r, r)
+        hits = [n for n in all_names if n == r or n.startswith(r + "[")]
+        if not hits:
+            raise SimulationError(_unknown("signal to record", r, all_names))
+        wanted.update(hits)
+    return [n for n in all_names if n in wanted]
+
+
 def _input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batch):
     """Sample an external input on the half-step grid: shape (2N+1,) or (2N+1, B) per element."""
     if value is None:
@@ -174,14 +208,7 @@ def simulate(
 
     P = _resolve_params(compiled, params)
     P_by_name = {p.name: v for p, v in zip(sysm.params, P, strict=True)}
-    starts = {s.name: s.start for s in sysm.states}
-    for name, v in (x0 or {}).items():
-        if name not in starts:
-            raise ParameterError(_unknown("state", name, starts))
-        a = np.asarray(v, dtype=float)
-        if not np.all(np.isfinite(a)):
-            raise ParameterError(f"start value of {name} = {v!r} is not finite")
-        starts[name] = a
+    starts = _resolve_starts(compiled, x0)
     X = [starts[s.name] for s in sysm.states]
 
     if flavour == "scalar":
@@ -204,22 +231,7 @@ def simulate(
         E.extend(_input_grid(name, port.size, inputs.get(name), t_half, B))
 
     # What to record.
-    signal_names = {s.name for s in sysm.signals}
-    all_names = (
-        [s.name for s in sysm.states if s.name not in signal_names]
-        + [s.name for s in sysm.signals]
-        + [s.name for s in sysm.inputs] + [s.name for s in sysm.held]
-    )
-    rec_names = all_names
-    if record is not None:
-        wanted = []
-        for r in record:
-            r = sysm.aliases.get(r, r)
-            hits = [n for n in all_names if n == r or n.startswith(r + "[")]
-            if not hits:
-                raise SimulationError(_unknown("signal to record", r, all_names))
-            wanted.extend(hits)
-        rec_names = [n for n in all_names if n in set(wanted)]
+    rec_names = _record_names(sysm, record)
     sym_of = {s.name: s.symbol.name for s in sysm.states + sysm.signals + sysm.inputs + sysm.held}
     rec_syms = tuple(sym_of[n] for n in rec_names)
 

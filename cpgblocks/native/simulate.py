@@ -22,7 +22,7 @@ import numpy as np
 
 from cpgblocks.core.codegen_py import METHODS
 from cpgblocks.core.compile import CompiledDiagram, FusedSystem
-from cpgblocks.core.errors import CpgBlocksError, ParameterError, SimulationError
+from cpgblocks.core.errors import CpgBlocksError, SimulationError
 from cpgblocks.core.results import SimResult
 from cpgblocks.native import build as _build
 
@@ -187,7 +187,14 @@ def simulate_native(
 
 def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, record_every,
          progress) -> SimResult:
-    from cpgblocks.core.scheduler import _batch_size, _input_grid, _resolve_params, _unknown
+    from cpgblocks.core.scheduler import (
+        _batch_size,
+        _input_grid,
+        _record_names,
+        _resolve_params,
+        _resolve_starts,
+        _unknown,
+    )
 
     sysm = compiled.system
     compiled.check_step(dt)
@@ -204,14 +211,7 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
     Parr = np.empty((nb, max(npar, 1)))
     for j, p in enumerate(P):
         Parr[:, j] = np.broadcast_to(np.asarray(p, float), (nb,))
-    starts = {s.name: s.start for s in sysm.states}
-    for name, v in (x0 or {}).items():
-        if name not in starts:
-            raise ParameterError(_unknown("state", name, starts))
-        a = np.asarray(v, dtype=float)
-        if not np.all(np.isfinite(a)):
-            raise ParameterError(f"start value of {name} = {v!r} is not finite")
-        starts[name] = a
+    starts = _resolve_starts(compiled, x0)
     X = np.empty((nb, max(nx, 1)))
     for i, s in enumerate(sysm.states):
         X[:, i] = np.broadcast_to(np.asarray(starts[s.name], float), (nb,))
@@ -241,20 +241,7 @@ def _run(model, compiled, t_end, dt, inputs, params, x0, method, batch, record, 
     e_bs_a = np.array(e_bs or [0], dtype=np.int_)
 
     # What to record: the scheduler's names and order.
-    signal_names = {s.name for s in sysm.signals}
-    all_names = ([s.name for s in sysm.states if s.name not in signal_names]
-                 + [s.name for s in sysm.signals]
-                 + [s.name for s in sysm.inputs] + [s.name for s in sysm.held])
-    rec_names = all_names
-    if record is not None:
-        wanted = []
-        for r in record:
-            r = sysm.aliases.get(r, r)
-            hits = [n for n in all_names if n == r or n.startswith(r + "[")]
-            if not hits:
-                raise SimulationError(_unknown("signal to record", r, all_names))
-            wanted.extend(hits)
-        rec_names = [n for n in all_names if n in set(wanted)]
+    rec_names = _record_names(sysm, record)
     index: dict[str, int] = {}
     nsig, ne = len(sysm.signals), len(sysm.inputs)
     for j, s in enumerate(sysm.held):

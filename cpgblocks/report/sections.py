@@ -203,7 +203,9 @@ def analysis(out: Path, say) -> Section:
     if m:
         sec.table(["open loop through SN", "value"],
                   [["gain margin (dB)", _num(m.get("gain_margin_db"))],
-                   ["phase margin (°)", _num(m.get("phase_margin_deg"))],
+                   ["phase margin (°)", _num(m.get("phase_margin_deg"))
+                    if m.get("phase_margin_deg") is not None
+                    else "none: |L| < 1 at every frequency (no gain crossover)"],
                    ["DC loop gain", _num(m.get("dc_gain"))]],
                   caption="control.margin of the loop closed through the sensory neuron")
 

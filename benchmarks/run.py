@@ -125,34 +125,24 @@ def m1_fmu():
     return r
 
 
-def m1_pathsim():
-    r = peers.make_pathsim()
-    r.note = "pathsim RK4, fixed step dt"
-    return r
+def _peer(make, note: str):
+    """A contender factory: the peer's runner from :mod:`peers`, labelled with ``note``."""
+
+    def factory():
+        r = make()
+        r.note = note
+        return r
+
+    return factory
 
 
-def m1_bdsim():
-    r = peers.make_bdsim()
-    r.note = "bdsim, solve_ivp RK45, max_step = dt"
-    return r
-
-
-def m1_python_control():
-    r = peers.make_python_control()
-    r.note = "nlsys + input_output_response, RK45, max_step = dt"
-    return r
-
-
-def m1_pythonfmu():
-    r = peers.make_pythonfmu()
-    r.note = "pythonfmu FMI 2 CS through fmpy, RK4 in Python, h = 1 ms (input held)"
-    return r
-
-
-def m1_solve_ivp():
-    r = peers.make_solve_ivp()
-    r.note = "scipy solve_ivp RK45, max_step = dt"
-    return r
+m1_pathsim = _peer(peers.make_pathsim, "pathsim RK4, fixed step dt")
+m1_bdsim = _peer(peers.make_bdsim, "bdsim, solve_ivp RK45, max_step = dt")
+m1_python_control = _peer(peers.make_python_control,
+                          "nlsys + input_output_response, RK45, max_step = dt")
+m1_pythonfmu = _peer(peers.make_pythonfmu,
+                     "pythonfmu FMI 2 CS through fmpy, RK4 in Python, h = 1 ms (input held)")
+m1_solve_ivp = _peer(peers.make_solve_ivp, "scipy solve_ivp RK45, max_step = dt")
 
 
 # -- model 2 -----------------------------------------------------------------------------------

@@ -53,15 +53,10 @@ def fmu_name(leaf: Leaf) -> str:
 
 def leaf_diagram(leaf: Leaf, name: str) -> Diagram:
     """A diagram holding the leaf as ``name`` with its values and starts, every port exposed."""
-    blk = leaf.block
-    d = Diagram(name, f"{blk.type_name} (leaf {leaf.path})")
-    d.add(name, blk, start=dict(leaf.starts), **leaf.values)
-    for p in blk.inputs:
-        d.expose_input(p.name, f"{name}.{p.name}", size=p.size, unit=p.unit,
-                       description=p.description)
-    for p in blk.outputs:
-        d.expose_output(p.name, f"{name}.{p.name}")
-    return d
+    from cpgblocks.fmi.catalog import wrap_block
+
+    return wrap_block(name, leaf.block, f"{leaf.block.type_name} (leaf {leaf.path})",
+                      start=dict(leaf.starts), **leaf.values)
 
 
 def leaf_fmus(diagram: Diagram, fmi_version: int = 2, out_dir: Path | str | None = None, *,

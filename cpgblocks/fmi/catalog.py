@@ -42,10 +42,12 @@ class Entry:
     description: str = ""
 
 
-def wrap_block(name: str, block: Block, description: str = "") -> Diagram:
-    """A diagram holding ``block`` as ``name`` with every port exposed under its own name."""
+def wrap_block(name: str, block: Block, description: str = "", *,
+               start: dict | None = None, **values) -> Diagram:
+    """A diagram holding ``block`` as ``name`` (with parameter ``values`` and state ``start``
+    values) and every port exposed under its own name."""
     d = Diagram(name, description or (inspect.getdoc(type(block)) or name).splitlines()[0])
-    d.add(name, block)
+    d.add(name, block, start=start, **values)
     for p in block.inputs:
         d.expose_input(p.name, f"{name}.{p.name}", size=p.size, unit=p.unit,
                        description=p.description)

@@ -6,9 +6,11 @@
    fmpy co-simulation at a 1 ms internal step and a 10 ms communication step, recording every
    output. Timed with the FMU already extracted and its model description read (what a tool
    does once per session); the time including extraction and parsing is shown too.
-2. One ``doStep`` plus reading every output, through fmpy, for ``PepperLeftArm`` against a
-   trivial FMU built the same way (``Gain``: no state, one output): the ratio shows how much of
-   the per-step cost is the model rather than the FMI call overhead.
+2. One ``doStep`` plus reading the outputs, through fmpy, for ``PepperLeftArm`` against trivial
+   FMUs built the same way (no state, y = k·u): ``Gain`` (one output), and a bank of gains with
+   as many outputs as ``PepperLeftArm`` (the same interface, so the same per-value cost in the
+   importer). The ratio shows how much of the per-step cost is the model rather than the FMI
+   call overhead.
 """
 
 from __future__ import annotations
@@ -94,6 +96,62 @@ def step_cost(path, h: float, n: int, repeat: int, n_outputs: int | None = None)
     return per
 
 
+def trivial_bank(n_outputs: int):
+    """A stateless diagram with ``n_outputs`` outputs, each y_i = k·u: the trivial FMU with the
+    same interface size as the model it is compared with."""
+    from cpgblocks.blocks.basic import Gain
+    from cpgblocks.core.diagram import Diagram
+
+    d = Diagram("TrivialBank", description=f"{n_outputs} gains of one input")
+    for i in range(n_outputs):
+        d.add(f"g{i}", Gain())
+        d.expose_output(f"y{i}", f"g{i}.y")
+    d.expose_input("u", *(f"g{i}.u" for i in range(n_outputs)))
+    return d
+
+
+def n_outputs(path) -> int:
+    md = fmpy.read_model_description(str(path))
+    return sum(v.causality == "output" for v in md.modelVariables)
+
+
+def step_ratios(arm, repeat: int, n: int = 2000) -> dict:
+    """Per-doStep CPU cost of ``arm`` against the trivial FMUs, at 1 and 10 internal steps."""
+    from cpgblocks.fmi.export import export_diagram
+
+    k = n_outputs(arm)
+    gain = export_named("Gain", 3, OUT)
+    bank = export_diagram(trivial_bank(k), 3, OUT / "fmi3" / "TrivialBank.fmu",
+                          name="TrivialBank")
+    result = {"outputs": k}
+    for h in (1e-3, 1e-2):
+        c_arm = step_cost(arm, h, n, repeat)
+        c_bank = step_cost(bank, h, n, repeat)
+        c_one = step_cost(arm, h, n, repeat, n_outputs=1)
+        c_gain = step_cost(gain, h, n, repeat)
+        result[f"step_{h:g}"] = {
+            "arm_s": c_arm, "trivial_same_outputs_s": c_bank, "ratio": c_arm / c_bank,
+            "arm_one_output_s": c_one, "trivial_one_output_s": c_gain,
+            "ratio_one_output": c_one / c_gain}
+    return result
+
+
+def step_rows(r: dict) -> list[tuple[str, str, str]]:
+    rows = []
+    k = r["outputs"]
+    for h, label in ((1e-3, "1 ms (1 internal step)"), (1e-2, "10 ms (10 internal steps)")):
+        c = r[f"step_{h:g}"]
+        target = "<= 1.2x" if h == 1e-3 else ""
+        rows += [
+            (f"doStep {label} + read {k} outputs: PepperLeftArm / trivial {k}-output FMU (CPU)",
+             f"{c['arm_s'] * 1e6:.1f} / {c['trivial_same_outputs_s'] * 1e6:.1f} us = "
+             f"{c['ratio']:.2f}x", target),
+            (f"doStep {label} + read 1 output: PepperLeftArm / trivial Gain FMU (CPU)",
+             f"{c['arm_one_output_s'] * 1e6:.1f} / {c['trivial_one_output_s'] * 1e6:.1f} us = "
+             f"{c['ratio_one_output']:.2f}x", target)]
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -101,35 +159,20 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     arm = export_named("PepperLeftArm", 3, OUT)
-    trivial = export_named("Gain", 3, OUT)
     sim = simulate_30s(arm, args.repeat)
     rows = [("PepperLeftArm FMI 3 CS: 30 s, h=1 ms, comm 10 ms (extracted, parsed): wall",
              f"{sim['seconds']:.3f} s", "< 0.25 s"),
             ("  same, process CPU time", f"{sim['cpu_seconds']:.3f} s", "< 0.25 s"),
             ("  same, including extraction and modelDescription parsing",
              f"{sim['seconds_with_extract_and_parse']:.3f} s", "")]
-    result = {"simulate_30s": sim}
-    for h, label in ((1e-3, "1 ms (1 internal step)"), (1e-2, "10 ms (10 internal steps)")):
-        c_arm = step_cost(arm, h, 2000, args.repeat)
-        c_triv = step_cost(trivial, h, 2000, args.repeat)
-        ratio = c_arm / c_triv
-        rows.append((f"doStep {label} + read outputs: PepperLeftArm (CPU)",
-                     f"{c_arm * 1e6:.1f} us",
-                     ""))
-        rows.append((f"doStep {label} + read outputs: trivial Gain FMU (CPU)",
-                     f"{c_triv * 1e6:.1f} us", ""))
-        rows.append((f"  ratio at {label}", f"{ratio:.2f}x", "<= 1.2x"))
-        c_one = step_cost(arm, h, 2000, args.repeat, n_outputs=1)
-        rows.append(("  PepperLeftArm reading 1 output (as the trivial FMU): ratio",
-                     f"{c_one / c_triv:.2f}x", ""))
-        result[f"step_{h:g}"] = {"arm_s": c_arm, "trivial_s": c_triv, "ratio": ratio,
-                                 "arm_one_output_s": c_one, "ratio_one_output": c_one / c_triv}
+    steps = step_ratios(arm, args.repeat)
+    rows += step_rows(steps)
     width = max(len(r[0]) for r in rows)
     for name, value, target in rows:
-        print(f"{name:<{width}}  {value:>10}  {target}")
+        print(f"{name:<{width}}  {value:>26}  {target}")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(result, fh, indent=2)
+            json.dump({"simulate_30s": sim, **steps}, fh, indent=2)
     return 0
 
 

@@ -10,11 +10,12 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
 import zipfile
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 
 from cpgblocks.core.errors import FmuError
@@ -25,8 +26,8 @@ from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec
 
 log = logging.getLogger(__name__)
 
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra",
-          "-Wpedantic", "-Wshadow", "-Wmissing-prototypes")
+CFLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden",
+          "-Wall", "-Wextra", "-Wpedantic", "-Wshadow", "-Wmissing-prototypes")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
 DEFAULT_CACHE = FMUS_DIR / "build" / "cache"
 
@@ -48,6 +49,31 @@ def _compiler_id(cc: str) -> str:
     return out.stdout.splitlines()[0] if out.stdout else cc
 
 
+_MVEC_PROBE = """#include <emmintrin.h>
+__m128d _ZGVbN2v_exp(__m128d x);
+__m128d probe(__m128d x);
+__m128d probe(__m128d x) { return _ZGVbN2v_exp(x); }
+"""
+
+
+@lru_cache(maxsize=4)
+def vector_exp_flags(cc: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(compile flags, libraries) for libmvec's vector exp in the shipped binary (x86-64 glibc),
+    or ((), ()) where it does not link. Sources rebuilt from ``buildDescription.xml`` use scalar
+    exp (no CPG_LIBMVEC), so they need nothing beyond libm."""
+    if platform.machine() not in ("x86_64", "AMD64"):
+        return (), ()
+    with tempfile.TemporaryDirectory(prefix="mvec-") as tmp:
+        src = Path(tmp) / "probe.c"
+        src.write_text(_MVEC_PROBE)
+        try:
+            res = subprocess.run([cc, "-shared", "-fPIC", "-o", str(Path(tmp) / "p.so"), str(src),
+                                  "-Wl,--no-undefined", "-lmvec"], capture_output=True, timeout=60)
+        except (OSError, subprocess.SubprocessError):
+            return (), ()
+    return (("-DCPG_LIBMVEC",), ("mvec",)) if res.returncode == 0 else ((), ())
+
+
 def _sources(spec: FmuSpec, fmi_version: int) -> dict[str, bytes]:
     """File name in ``sources/`` -> content."""
     files: dict[str, bytes] = {}
@@ -63,7 +89,8 @@ def _sources(spec: FmuSpec, fmi_version: int) -> dict[str, bytes]:
 def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[str], so: Path,
              strict: bool) -> None:
     """Compile every C file in parallel (one process each), then link ``so``."""
-    flags = [f for f in CFLAGS if f != "-shared"]
+    vec_flags, vec_libs = vector_exp_flags(cc)
+    flags = [f for f in CFLAGS if f != "-shared"] + list(vec_flags)
     procs = [(c, subprocess.Popen([cc, *flags, "-I", str(src), "-c", "-o",
                                    str(so.with_name(c + ".o")), str(src / c)],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
@@ -80,7 +107,8 @@ def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[
                        + "\n".join(w for w in warnings if w))
     res = subprocess.run([cc, "-shared", "-o", str(so),
                           *(str(so.with_name(c + ".o")) for c in c_files),
-                          *(f"-l{lib}" for lib in LIBRARIES)], capture_output=True, text=True)
+                          *(f"-l{lib}" for lib in LIBRARIES + vec_libs)],
+                         capture_output=True, text=True)
     if res.returncode != 0:
         raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): linking failed:\n"
                        f"{res.stderr.strip()}")
@@ -103,7 +131,8 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
         extra["sources/buildDescription.xml"] = build_description(spec.name, c_files).encode()
 
     h = hashlib.sha256()
-    for key in (md, repr(CFLAGS), _compiler_id(cc), repr(LIBRARIES), str(strict)):
+    for key in (md, repr(CFLAGS), _compiler_id(cc), repr(LIBRARIES), repr(vector_exp_flags(cc)),
+                str(strict)):
         h.update(key.encode())
     for name in sorted(files):
         h.update(name.encode() + b"\0" + files[name])

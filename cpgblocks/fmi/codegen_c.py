@@ -22,6 +22,7 @@ from sympy.printing.c import C99CodePrinter
 from cpgblocks.core.compile import CompiledDiagram, SampledInfo
 from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.config_h import c_double
+from cpgblocks.fmi.exp_batch import ExpBatch
 from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec, Variable
 
 
@@ -57,14 +58,68 @@ class _Printer(C99CodePrinter):
     def _print_Exp1(self, expr):
         return repr(math.e)
 
-    def _print_Pow(self, expr):
+    def _print_Pow(self, expr, *args, **kwargs):
         if expr.exp.is_Integer and 2 <= int(expr.exp) <= 4:
             base = self.parenthesize(expr.base, 100)
             return "(" + "*".join([base] * int(expr.exp)) + ")"
         if expr.exp.is_Integer and int(expr.exp) == -2:
             base = self.parenthesize(expr.base, 100)
             return f"(1.0/({base}*{base}))"
-        return super()._print_Pow(expr)
+        # y**(±1/4) (the servo's smooth saturation): two sqrt instructions instead of pow()
+        if expr.exp in (sp.Rational(1, 4), sp.Rational(-1, 4)):
+            root = f"sqrt(sqrt({self._print(expr.base)}))"
+            return root if expr.exp > 0 else f"(1.0/{root})"
+        return super()._print_Pow(expr, *args, **kwargs)
+
+    def _print_tanh(self, expr):
+        return f"cpg_tanh({self._print(expr.args[0])})"
+
+    def _print_TanhE(self, expr):
+        return f"cpg_tanh_e({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
+
+#: Inline helpers every generated C file starts with (FMUs' model.c, the native loop).
+C_HELPERS = r"""
+/* max/min as Python's max(a, b)/min(a, b): no libm call, same values as the Python path. */
+static inline double cpg_max(double a, double b) { return b > a ? b : a; }
+static inline double cpg_min(double a, double b) { return b < a ? b : a; }
+
+/* tanh(x) given e = exp(2|x|) (a wave of cpg_exp_n; glibc's tanh costs ~3 exp): absolute
+ * error below 4e-16, relative below 2e-14 (the odd series to x^9 near 0, truncation below
+ * 1e-20 relative). e = inf (|x| > 354) gives 1. */
+static inline double cpg_tanh_e(double x, double e) {
+    const double ax = fabs(x);
+    double r;
+    if (ax < 0.015625) {
+        const double a2 = ax * ax;
+        r = ax * (1.0 + a2 * (-1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0 +
+                                                                  a2 * (62.0 / 2835.0)))));
+    } else {
+        r = 1.0 - 2.0 / (e + 1.0);
+    }
+    return copysign(r, x);
+}
+
+static inline double cpg_tanh(double x) {
+    return cpg_tanh_e(x, exp(2.0 * fabs(x)));
+}
+
+/* y[i] = exp(x[i]): libmvec's two-lane exp (within 3 ulp of glibc's exp) when built with
+ * CPG_LIBMVEC (and -lmvec), else scalar exp. */
+#if defined(CPG_LIBMVEC) && defined(__x86_64__)
+#include <emmintrin.h>
+__m128d _ZGVbN2v_exp(__m128d x);
+static inline void cpg_exp_n(const double *x, double *y, int n) {
+    int i = 0;
+    for (; i + 1 < n; i += 2) _mm_storeu_pd(y + i, _ZGVbN2v_exp(_mm_loadu_pd(x + i)));
+    for (; i < n; i++) y[i] = exp(x[i]);
+}
+#else
+static inline void cpg_exp_n(const double *x, double *y, int n) {
+    for (int i = 0; i < n; i++) y[i] = exp(x[i]);
+}
+#endif
+""".strip("\n").splitlines()
 
 
 def derivative_unit(unit: str) -> str:
@@ -128,13 +183,15 @@ class _Builder:
                               p.spec.description, lo, hi), p.symbol)
         self.state_names = []
         self.der_vrs = []
+        # States, then their derivatives, each a contiguous block (RK4 runs on them in place).
         for st in s.states:
             self.add(Variable(st.name, "local", "continuous", st.start, st.unit, st.description),
                      st.symbol)
+            self.state_names.append(st.name)
+        for st in s.states:
             self.der_vrs.append(self.add(Variable(
                 f"der({st.name})", "local", "continuous", None, derivative_unit(st.unit),
                 f"derivative of {st.name}", derivative_of=st.name)))
-            self.state_names.append(st.name)
         self.input_names = []
         for e in s.inputs:
             self.add(Variable(e.name, "input", "continuous", 0.0, e.unit, e.description),
@@ -163,18 +220,26 @@ class _Builder:
         for sig in s.signals + s.held:
             by_port.setdefault(sig.port, []).append(sig)
         self.outputs: list[tuple[str, sp.Symbol]] = []
+        self.probes: list[tuple[int, sp.Symbol]] = []
         exposed = s.aliases or {}
-        if not exposed:
+        if not any("." not in n for n in exposed):
             raise FmuError(f"FMU {self.name}: the diagram exposes no outputs")
         for out_name, ref in exposed.items():
             elems = sorted(by_port.get(ref, []), key=lambda q: q.index)
             if not elems:
                 raise FmuError(f"FMU {self.name}: exposed output {out_name} -> {ref} not found")
+            # A subsystem's exposed output ("cpg1.offset") is not the FMU's interface: a local
+            # under that name, so tools can still record it.
+            nested = "." in out_name
             for sig in elems:
                 oname = out_name if len(elems) == 1 else f"{out_name}[{sig.index}]"
                 held = sig.symbol in {h.symbol for h in s.held}
-                vr = self.add(Variable(oname, "output", "discrete" if held else "continuous",
+                vr = self.add(Variable(oname, "local" if nested else "output",
+                                       "discrete" if held else "continuous",
                                        None, sig.unit, sig.description))
+                if nested:
+                    self.probes.append((vr, sig.symbol))
+                    continue
                 self.outputs.append((oname, sig.symbol))
                 self.output_vr[oname] = vr
 
@@ -217,9 +282,10 @@ class _Builder:
         return self.printer.doprint(expr)
 
     def emit(self, target: str, expr: sp.Expr, local: dict[sp.Symbol, str], tag: str,
-             lines: list[str]) -> None:
+             lines: list[str], hoisted: bool = False) -> None:
         """``target = expr;`` with the expression's own common subexpressions hoisted."""
-        reps, (red,) = sp.cse([self.hoist(sp.sympify(expr))],
+        expr = sp.sympify(expr) if hoisted else self.hoist(sp.sympify(expr))
+        reps, (red,) = sp.cse([expr],
                               symbols=sp.numbered_symbols(f"{tag}_"), optimizations=None)
         loc = dict(local)
         for sym, e in reps:
@@ -240,21 +306,46 @@ class _Builder:
 
     def body(self, assignments, write_signals: bool, with_outputs: bool,
              with_derivatives: bool = True) -> list[str]:
-        lines: list[str] = []
-        local: dict[sp.Symbol, str] = {}
+        """Statements of one model function; its exps batched in waves (:mod:`exp_batch`)."""
+        batch = ExpBatch()
+        items = []  # (level, C target, assigned symbol or None, expression, CSE tag)
         for i, (sym, expr) in enumerate(assignments):
-            cname = f"s{i}"
-            lines.append(f"    double {cname};")
-            self.emit(cname, expr, local, f"c{i}", lines)
-            local[sym] = cname
-            if write_signals and sym in self.signal_vars:
-                lines.append(f"    v[{self.signal_vars[sym]}] = {cname};")
+            e, lv = batch.extract(self.hoist(sp.sympify(expr)))
+            batch.assign(sym, lv)
+            items.append((lv, f"s{i}", sym, e, f"c{i}"))
         for k, d in enumerate(self.sys.derivatives if with_derivatives else []):
-            self.emit(f"v[{self.der_vrs[k]}]", d, local, f"d{k}", lines)
+            e, lv = batch.extract(self.hoist(sp.sympify(d)))
+            items.append((lv, f"v[{self.der_vrs[k]}]", None, e, f"d{k}"))
+        waves = batch.waves()
+        pos = {k: j for j, k in enumerate(k for wave in waves for k in wave)}
+        lines: list[str] = [f"    double s{i};" for i in range(len(assignments))]
+        if pos:
+            lines.append(f"    double ea[{len(pos)}], ex[{len(pos)}];")
+        local: dict[sp.Symbol, str] = {}
+        for level in range(len(waves) + 1):
+            if level:
+                wave = waves[level - 1]
+                for k in wave:
+                    self.emit(f"ea[{pos[k]}]", batch.args[k], local, f"e{k}", lines)
+                    local[batch.symbols[k]] = f"ex[{pos[k]}]"
+                lines.append(f"    cpg_exp_n(ea + {pos[wave[0]]}, ex + {pos[wave[0]]}, "
+                             f"{len(wave)});")
+            for lv, target, sym, e, tag in items:
+                if lv != level:
+                    continue
+                self.emit(target, e, local, tag, lines, hoisted=True)
+                if sym is not None:
+                    local[sym] = target
+                    if write_signals and sym in self.signal_vars:
+                        lines.append(f"    v[{self.signal_vars[sym]}] = {target};")
         if with_outputs:
             for oname, sym in self.outputs:
                 src = local.get(sym) or self.loc[sym].c
                 lines.append(f"    v[{self.output_vr[oname]}] = {src}; /* {oname} */")
+        if write_signals:
+            for vr, sym in self.probes:
+                src = local.get(sym) or self.loc[sym].c
+                lines.append(f"    v[{vr}] = {src}; /* {self.variables[vr - self.vr_base].name} */")
         return lines
 
     # -- Jacobian, forward mode ----------------------------------------------------------------
@@ -419,8 +510,7 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
         '#include "model.h"',
         '#include "sampled.h"',
         "",
-        "static inline double cpg_max(double a, double b) { return b > a ? b : a; }",
-        "static inline double cpg_min(double a, double b) { return b < a ? b : a; }",
+        *C_HELPERS,
         "",
     ]
     src = head + ["void model_prepare(ModelData *m) {", "    const double *v = m->v;",
@@ -452,4 +542,4 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
     )
 
 
-__all__ = ["fmu_spec", "derivative_unit", "SAMPLED_TWINS", "c_double"]
+__all__ = ["fmu_spec", "derivative_unit", "SAMPLED_TWINS", "C_HELPERS", "c_double"]

@@ -14,7 +14,7 @@ from cpgblocks.fmi.catalog import entry
 from cpgblocks.fmi.codegen_c import fmu_spec
 from cpgblocks.fmi.spec import FmuSpec
 
-_CODEGEN_FILES = ("codegen_c.py", "spec.py")
+_CODEGEN_FILES = ("codegen_c.py", "exp_batch.py", "config_h.py", "spec.py")
 
 DEFAULT_OUT = Path("build") / "fmus"
 

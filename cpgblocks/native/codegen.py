@@ -20,7 +20,7 @@ import sympy as sp
 from cpgblocks.core.codegen_py import _TABLEAUX, METHODS, _Invariants
 from cpgblocks.core.compile import FusedSystem, SampledInfo
 from cpgblocks.core.errors import SimulationError
-from cpgblocks.fmi.codegen_c import SAMPLED_TWINS
+from cpgblocks.fmi.codegen_c import C_HELPERS, SAMPLED_TWINS
 from cpgblocks.fmi.codegen_c import _Printer as _FmuPrinter
 
 #: C integer code of each method in ``cpg_run``.
@@ -48,27 +48,6 @@ class CPrinter(_FmuPrinter):
         names = getattr(self, "names", None) or {}
         return names.get(expr, expr.name)
 
-    def _print(self, expr, **kwargs):
-        # max/min with Python's semantics (b > a ? b : a), whatever the FMU printer calls them
-        name = type(expr).__name__
-        if name in ("fmax2", "fmin2", "Max", "Min"):
-            fn = "cpg_max" if name in ("fmax2", "Max") else "cpg_min"
-            out = self._print(expr.args[0])
-            for a in expr.args[1:]:
-                out = f"{fn}({out}, {self._print(a)})"
-            return out
-        return super()._print(expr, **kwargs)
-
-    def _print_Pow(self, expr, *args, **kwargs):
-        # y**(±1/4) (the servo's smooth saturation): two sqrt instructions instead of pow()
-        if expr.exp in (sp.Rational(1, 4), sp.Rational(-1, 4)):
-            root = f"sqrt(sqrt({self._print(expr.base)}))"
-            return root if expr.exp > 0 else f"(1.0/{root})"
-        return super()._print_Pow(expr, *args, **kwargs)
-
-    def _print_tanh(self, expr):
-        return f"cpg_tanh({self._print(expr.args[0])})"
-
 
 class _TwinContext:
     """What the FMUs' twin generators ask of their builder, in the native layout."""
@@ -85,11 +64,6 @@ class _TwinContext:
             if p.name == f"{info.path}.{pname}":
                 return f"p[{j}]"
         raise SimulationError(f"native: no parameter {info.path}.{pname} for a sampled block")
-
-
-def _fast_window(lines: list[str]) -> list[str]:
-    """The FMU twin's window output without a modulo per sample (same max/min, see C)."""
-    return [ln.replace("window_range_output(", "cpg_window_output(") for ln in lines]
 
 
 def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
@@ -151,7 +125,6 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         ctx = _TwinContext(where, system)
         for i, info in enumerate(system.sampled):
             f, ini, upd = SAMPLED_TWINS[type(info.block).__name__](ctx, i, info)
-            ini, upd = _fast_window(ini), _fast_window(upd)
             fields += f
             init += ini
             update.append(f"    case {i}:")
@@ -185,7 +158,7 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         "#define A1(n) ((n) > 0 ? (n) : 1)",
         "#define EXPORT __attribute__((visibility(\"default\")))",
         "",
-        *_TANH,
+        *_HELPERS,
         "typedef struct {",
         *("    " + f for f in (fields or ["double unused;"])),
         "} DiscreteState;",
@@ -236,45 +209,9 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
     return NativeSource("\n".join(L) + "\n", twins and ns > 0, ns)
 
 
-_TANH = r"""
-/* max/min as Python's max(a, b)/min(a, b): no libm call, same values as the Python path. */
-static inline double cpg_max(double a, double b) { return b > a ? b : a; }
-static inline double cpg_min(double a, double b) { return b < a ? b : a; }
+_HELPERS = C_HELPERS + r"""
 #define fmax cpg_max
 #define fmin cpg_min
-
-/* window_range_output (fmus/sampled) without the ring-buffer index arithmetic: the samples
- * seen so far are buf[0..count-1] (the buffer fills from 0, then all n entries are live), and
- * max/min do not depend on their order. */
-static inline void cpg_window_output(const double *buf, int n, int count, int head,
-                                     double *range, double *max, double *min) {
-    (void)n; (void)head;
-    if (count <= 0) { *range = *max = *min = 0.0; return; }
-    double hi = buf[0], lo = buf[0];
-    for (int k = 1; k < count; k++) {
-        const double x = buf[k];
-        if (x > hi) hi = x;
-        if (x < lo) lo = x;
-    }
-    *max = hi;
-    *min = lo;
-    *range = hi - lo;
-}
-/* tanh from one exp (glibc's tanh goes through expm1 and costs ~4 exp): absolute error below
- * 3e-16; expm1 near 0 keeps the relative error small there too. */
-static inline double cpg_tanh(double x) {
-    const double ax = fabs(x);
-    double r;
-    if (ax > 22.0) {
-        r = 1.0;
-    } else if (ax < 0.0078125) {
-        const double u = expm1(2.0 * ax);
-        r = u / (u + 2.0);
-    } else {
-        r = 1.0 - 2.0 / (exp(2.0 * ax) + 1.0);
-    }
-    return copysign(r, x);
-}
 """.splitlines()
 
 

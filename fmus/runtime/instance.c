@@ -355,37 +355,47 @@ Status inst_exit_init(Instance *inst, const char *fn) {
 
 /* ---- co-simulation ---- */
 
-static void load_states(ModelData *m, double t, const double x[]) {
-    m->v[VR_TIME] = t;
-    for (int i = 0; i < NX; i++) m->v[model_state_vrs[i]] = x[i];
-}
+/* State i and its derivative in v: with contiguous blocks (as the generator lays them out) the
+ * RK4 loops below are plain vector loops; any other layout goes through the tables. */
+#if STATES_CONTIGUOUS
+#define X_AT(m, i) ((m)->v[STATE_VR0 + (i)])
+#define DX_AT(m, i) ((m)->v[DERIVATIVE_VR0 + (i)])
+#else
+#define X_AT(m, i) ((m)->v[model_state_vrs[i]])
+#define DX_AT(m, i) ((m)->v[model_derivative_vrs[i]])
+#endif
 
-static void derivatives(ModelData *m, double t, const double x[], double dx[]) {
-    load_states(m, t, x);
-    model_derivatives(m);
-    for (int i = 0; i < NX; i++) dx[i] = m->v[model_derivative_vrs[i]];
-}
-
-/* One classical Runge-Kutta step of length h from the current time and states. */
+/* One classical Runge-Kutta step of length h from the current time and states, in place:
+ * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right. */
 static void rk4(ModelData *m, double h) {
-    double x0[NX_ALLOC], xs[NX_ALLOC], k1[NX_ALLOC], k2[NX_ALLOC], k3[NX_ALLOC], k4[NX_ALLOC];
+    double x0[NX_ALLOC], acc[NX_ALLOC];
     const double t = m->v[VR_TIME];
     int i;
-    for (i = 0; i < NX; i++) x0[i] = m->v[model_state_vrs[i]];
-    derivatives(m, t, x0, k1);
-    for (i = 0; i < NX; i++) xs[i] = x0[i] + 0.5 * h * k1[i];
-    derivatives(m, t + 0.5 * h, xs, k2);
-    for (i = 0; i < NX; i++) xs[i] = x0[i] + 0.5 * h * k2[i];
-    derivatives(m, t + 0.5 * h, xs, k3);
-    for (i = 0; i < NX; i++) xs[i] = x0[i] + h * k3[i];
-    derivatives(m, t + h, xs, k4);
-    for (i = 0; i < NX; i++) xs[i] = x0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    load_states(m, t + h, xs);
+    for (i = 0; i < NX; i++) x0[i] = X_AT(m, i);
+    model_derivatives(m);
+    for (i = 0; i < NX; i++) {
+        acc[i] = DX_AT(m, i);
+        X_AT(m, i) = x0[i] + 0.5 * h * DX_AT(m, i);
+    }
+    m->v[VR_TIME] = t + 0.5 * h;
+    model_derivatives(m);
+    for (i = 0; i < NX; i++) {
+        acc[i] += 2.0 * DX_AT(m, i);
+        X_AT(m, i) = x0[i] + 0.5 * h * DX_AT(m, i);
+    }
+    model_derivatives(m);
+    for (i = 0; i < NX; i++) {
+        acc[i] += 2.0 * DX_AT(m, i);
+        X_AT(m, i) = x0[i] + h * DX_AT(m, i);
+    }
+    m->v[VR_TIME] = t + h;
+    model_derivatives(m);
+    for (i = 0; i < NX; i++) X_AT(m, i) = x0[i] + h / 6.0 * (acc[i] + DX_AT(m, i));
 }
 
 static int states_finite(Instance *inst, const char *fn) {
     for (int i = 0; i < NX; i++) {
-        double x = inst->m.v[model_state_vrs[i]];
+        double x = X_AT(&inst->m, i);
         if (!isfinite(x)) {
             LOG_ERROR(inst, "%s: state \"%s\" became %g at t = %.17g", fn,
                       model_variables[model_state_vrs[i]].name, x, inst->m.v[VR_TIME]);

@@ -20,19 +20,29 @@ void window_range_update(double *buf, int n, int *count, int *head, double u) {
     if (*count < n) (*count)++;
 }
 
+static void span_max_min(const double *x, int n, double *hi, double *lo) {
+    for (int k = 0; k < n; k++) {
+        if (x[k] > *hi) *hi = x[k];
+        if (x[k] < *lo) *lo = x[k];
+    }
+}
+
 void window_range_output(const double *buf, int n, int count, int head, double *range,
                          double *max, double *min) {
     double hi, lo;
-    if (count <= 0) {
+    if (count <= 0 || n <= 0) {
         *range = *max = *min = 0.0;
         return;
     }
-    /* the last `count` samples, newest first: head-1, head-2, ... (mod n) */
-    hi = lo = buf[((head - 1) % n + n) % n];
-    for (int k = 1; k < count; k++) {
-        const double x = buf[((head - 1 - k) % n + n) % n];
-        if (x > hi) hi = x;
-        if (x < lo) lo = x;
+    if (count > n) count = n;
+    head = ((head % n) + n) % n;
+    /* the last `count` samples end at head - 1 (mod n): at most two contiguous spans */
+    hi = lo = buf[head > 0 ? head - 1 : n - 1];
+    if (count <= head) {
+        span_max_min(buf + head - count, count, &hi, &lo);
+    } else {
+        span_max_min(buf, head, &hi, &lo);
+        span_max_min(buf + n - (count - head), count - head, &hi, &lo);
     }
     *max = hi;
     *min = lo;

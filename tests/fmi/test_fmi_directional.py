@@ -17,8 +17,12 @@ NAMES = ["RSCell", "FrequencyLearning", "AmplitudeLearning", "PepperJointServo",
 
 
 def _output_symbols(system):
+    """The FMU's outputs: the top-level exposed outputs (a subsystem's, "cpg1.offset", are
+    locals)."""
     out = []
     for name, ref in system.aliases.items():
+        if "." in name:
+            continue
         elems = sorted([s for s in system.signals + system.held if s.port == ref],
                        key=lambda s: s.index)
         out += [(name if len(elems) == 1 else f"{name}[{s.index}]", s.symbol) for s in elems]

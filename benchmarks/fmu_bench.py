@@ -10,7 +10,8 @@
    FMUs built the same way (no state, y = k·u): ``Gain`` (one output), and a bank of gains with
    as many outputs as ``PepperLeftArm`` (the same interface, so the same per-value cost in the
    importer). The ratio shows how much of the per-step cost is the model rather than the FMI
-   call overhead.
+   call overhead. The same doStep called from C (``fmu_step_driver.c``) is the model's own
+   cost, without the importer.
 """
 
 from __future__ import annotations
@@ -152,6 +153,35 @@ def step_rows(r: dict) -> list[tuple[str, str, str]]:
     return rows
 
 
+def c_step_cost(path, h: float = 1e-3, n: int = 100_000, repeat: int = 5,
+                n_outputs: int = 0) -> float | None:
+    """CPU seconds per doStep(h) (+ reading ``n_outputs`` outputs) called from C
+    (``fmu_step_driver.c``): the model's own cost without the importer. None without gcc."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from cpgblocks.fmi.spec import FMUS_DIR
+
+    if shutil.which("gcc") is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="fmu-driver-") as tmp:
+        exe = Path(tmp) / "driver"
+        subprocess.run(["gcc", "-O2", "-I", str(FMUS_DIR / "include"), "-o", str(exe),
+                        str(Path(__file__).with_name("fmu_step_driver.c")), "-ldl"], check=True)
+        unzip = fmpy.extract(str(path), str(Path(tmp) / "fmu"))
+        md = fmpy.read_model_description(unzip)
+        so = Path(unzip) / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
+        vrs = [str(v.valueReference) for v in md.modelVariables
+               if v.causality == "output"][:n_outputs]
+        times = []
+        for _ in range(repeat):
+            out = subprocess.run([str(exe), str(so), md.guid, Path(unzip).as_uri(), repr(h),
+                                  str(n), *vrs], capture_output=True, text=True, check=True)
+            times.append(float(out.stdout) * 1e-6)
+    return statistics.median(times)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -167,6 +197,11 @@ def main(argv=None) -> int:
              f"{sim['seconds_with_extract_and_parse']:.3f} s", "")]
     steps = step_ratios(arm, args.repeat)
     rows += step_rows(steps)
+    from_c = c_step_cost(arm, repeat=args.repeat)
+    if from_c is not None:
+        steps["from_c_doStep_1ms_s"] = from_c
+        rows.append(("PepperLeftArm: one doStep(1 ms) called from C (the model's own cost, CPU)",
+                     f"{from_c * 1e6:.2f} us", ""))
     width = max(len(r[0]) for r in rows)
     for name, value, target in rows:
         print(f"{name:<{width}}  {value:>26}  {target}")

@@ -340,23 +340,32 @@ def derived(rows: list[dict]) -> list[tuple[str, str, str]]:
 
 
 def fmu_step_ratio(repeat: int) -> list[tuple[str, str, str]]:
-    """Per-doStep CPU cost of the project's FMUs against a trivial FMU (Gain), through fmpy."""
+    """Per-doStep CPU cost of the project's FMUs against trivial FMUs (no state, y = k·u)
+    through fmpy: one with the same number of outputs (the same per-value cost in fmpy), and
+    ``Gain`` with one output, each FMU then reading one output."""
     import tempfile
 
-    from fmu_bench import step_cost
+    from fmu_bench import n_outputs, step_cost, trivial_bank
 
     from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
     from cpgblocks.fmi.export import export_diagram, export_named
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-fmustep-"))
-    trivial = export_named("Gain", 3, tmp)
+    gain = export_named("Gain", 3, tmp)
+    c_gain = step_cost(gain, 1e-3, 3000, repeat)
     lines = []
-    c_triv = step_cost(trivial, 1e-3, 3000, repeat)
     for name, diag in (("ForcedRSPair", forced_rs_pair()), ("PepperLeftArm", pepper_left_arm())):
         path = export_diagram(diag, 3, tmp / f"{name}.fmu", name=name, step=1e-3)
-        c = step_cost(path, 1e-3, 3000, repeat)
-        lines.append((f"FMU {name}: doStep(1 ms) + outputs / trivial Gain FMU (CPU)",
-                      f"{c * 1e6:.1f} / {c_triv * 1e6:.1f} µs = {c / c_triv:.2f}×", "≤ 1.2×"))
+        k = n_outputs(path)
+        bank = export_diagram(trivial_bank(k), 3, tmp / f"Trivial{k}.fmu", name=f"Trivial{k}")
+        c_all, c_bank = step_cost(path, 1e-3, 3000, repeat), step_cost(bank, 1e-3, 3000, repeat)
+        c_one = step_cost(path, 1e-3, 3000, repeat, n_outputs=1)
+        lines.append((f"FMU {name}: doStep(1 ms) + {k} outputs / trivial {k}-output FMU (CPU)",
+                      f"{c_all * 1e6:.1f} / {c_bank * 1e6:.1f} µs = {c_all / c_bank:.2f}×",
+                      "≤ 1.2×"))
+        lines.append((f"FMU {name}: doStep(1 ms) + 1 output / trivial Gain FMU (CPU)",
+                      f"{c_one * 1e6:.1f} / {c_gain * 1e6:.1f} µs = {c_one / c_gain:.2f}×",
+                      "≤ 1.2×"))
     return lines
 
 

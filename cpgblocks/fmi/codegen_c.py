@@ -104,13 +104,19 @@ static inline double cpg_tanh(double x) {
     return cpg_tanh_e(x, exp(2.0 * fabs(x)));
 }
 
-/* y[i] = exp(x[i]): libmvec's two-lane exp (within 3 ulp of glibc's exp) when built with
- * CPG_LIBMVEC (and -lmvec), else scalar exp. */
+/* y[i] = exp(x[i]): libmvec's vector exp (two lanes, four with AVX2; within 4 ulp of glibc's
+ * exp) when built with CPG_LIBMVEC (and -lmvec), else scalar exp. */
 #if defined(CPG_LIBMVEC) && defined(__x86_64__)
-#include <emmintrin.h>
+#include <immintrin.h>
 __m128d _ZGVbN2v_exp(__m128d x);
+#ifdef __AVX2__
+__m256d _ZGVdN4v_exp(__m256d x);
+#endif
 static inline void cpg_exp_n(const double *x, double *y, int n) {
     int i = 0;
+#ifdef __AVX2__
+    for (; i + 3 < n; i += 4) _mm256_storeu_pd(y + i, _ZGVdN4v_exp(_mm256_loadu_pd(x + i)));
+#endif
     for (; i + 1 < n; i += 2) _mm_storeu_pd(y + i, _ZGVbN2v_exp(_mm_loadu_pd(x + i)));
     for (; i < n; i++) y[i] = exp(x[i]);
 }

@@ -19,6 +19,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from cpgblocks.core.errors import SimulationError
+from cpgblocks.fmi.build import vector_exp_flags
 from cpgblocks.fmi.spec import FMUS_DIR
 
 log = logging.getLogger(__name__)
@@ -69,7 +70,7 @@ def library_key(c_text: str, cc: str) -> str:
     h.update(c_text.encode())
     for p in SAMPLED_SOURCES:
         h.update(p.read_bytes())
-    h.update(repr((FLAG_SETS, COMMON)).encode())
+    h.update(repr((FLAG_SETS, COMMON, vector_exp_flags(cc))).encode())
     h.update(_compiler_identity(cc).encode())
     return h.hexdigest()[:24]
 
@@ -92,9 +93,12 @@ def build_library(c_text: str, key: str, cc: str) -> Path:
             shutil.copyfile(p, Path(tmp) / p.name)
         so = Path(tmp) / "lib.so"
         errors = []
-        for flags in FLAG_SETS:
+        vec_flags, vec_libs = vector_exp_flags(cc)
+        attempts = [(FLAG_SETS[0] + vec_flags, vec_libs)] if vec_flags else []
+        attempts += [(flags, ()) for flags in FLAG_SETS]
+        for flags, libs in attempts:
             cmd = [cc, *COMMON, *flags, "-I", tmp, "-o", str(so), str(src),
-                   str(Path(tmp) / "sampled.c"), "-lm"]
+                   str(Path(tmp) / "sampled.c"), "-lm", *(f"-l{lib}" for lib in libs)]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode == 0:
                 break

@@ -22,6 +22,7 @@ from cpgblocks.core.compile import FusedSystem, SampledInfo
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.fmi.codegen_c import C_HELPERS, SAMPLED_TWINS
 from cpgblocks.fmi.codegen_c import _Printer as _FmuPrinter
+from cpgblocks.fmi.exp_batch import ExpBatch
 
 #: C integer code of each method in ``cpg_run``.
 METHOD_CODE = {m: i for i, m in enumerate(METHODS)}
@@ -66,13 +67,30 @@ class _TwinContext:
         raise SimulationError(f"native: no parameter {info.path}.{pname} for a sampled block")
 
 
-def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
-    exprs = [e for _, e in finals]
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"c{tag}_"), optimizations=None)
+def _cse_block(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
+    reps, reduced = sp.cse([e for _, e in finals], symbols=sp.numbered_symbols(f"c{tag}_"),
+                           optimizations=None)
     out = [f"    const double {s} = {printer.doprint(e)};" for s, e in reps]
     out += [f"    {name} = {printer.doprint(e)};" for (name, _), e in
             zip(finals, reduced, strict=True)]
     return out
+
+
+def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
+    """``finals`` as C, their exps batched in waves of ``cpg_exp_n`` (as the FMUs'), then the
+    expressions themselves, common subexpressions eliminated within each block."""
+    batch = ExpBatch()
+    items = [(name, batch.extract(e)[0]) for name, e in finals]
+    waves = batch.waves()
+    pos = {k: j for j, k in enumerate(k for wave in waves for k in wave)}
+    ren = {batch.symbols[k]: sp.Symbol(f"ex{tag}[{j}]", real=True) for k, j in pos.items()}
+    out = [f"    double ea{tag}[{len(pos)}], ex{tag}[{len(pos)}];"] if pos else []
+    for w, wave in enumerate(waves):
+        args = [(f"ea{tag}[{pos[k]}]", batch.args[k].xreplace(ren)) for k in wave]
+        out += _cse_block(args, printer, f"{tag}w{w}")
+        first = pos[wave[0]]
+        out.append(f"    cpg_exp_n(ea{tag} + {first}, ex{tag} + {first}, {len(wave)});")
+    return out + _cse_block([(n, e.xreplace(ren)) for n, e in items], printer, tag)
 
 
 def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
@@ -204,7 +222,7 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
     ]
     L += _RUNTIME
     for method in METHODS:
-        L += _run_method(method)
+        L += _run_method(method) + _run_method(method, lanes=2)
     L += _DISPATCH
     return NativeSource("\n".join(L) + "\n", twins and ns > 0, ns)
 
@@ -290,54 +308,89 @@ static void finish(const Run *r, int b, double *x, const double *p, const double
 """.splitlines()
 
 
-def _run_method(method: str) -> list[str]:
+def _run_method(method: str, lanes: int = 1) -> list[str]:
+    """``run_METHOD(r, b)``: steps k0..k1-1 of member b; with ``lanes`` = 2,
+    ``run_METHOD_x2(r, b_a, b_b)`` runs two members in lockstep, so the CPU overlaps their
+    (latency-bound) stages. The arithmetic per member is the same, so are the results. A pair
+    stops at the first non-finite member; the other goes on alone."""
     stages, weights = _TABLEAUX[method]
     ns = len(stages)
-    L = [f"static void run_{method}(const Run *r, int b) {{",
-         "    double *X = r->X + (long)b * NX;",
-         "    const double *p = r->P + (long)b * NP;",
-         "    double *h = r->H + (long)b * NH;",
-         "    Mem *m = r->M + b;",
+    sfx = [""] if lanes == 1 else ["_a", "_b"]
+
+    def each(fmt: str) -> list[str]:
+        return [fmt.format(s=x) for x in sfx]
+
+    name = f"run_{method}" if lanes == 1 else f"run_{method}_x{lanes}"
+    L = [f"static void {name}(const Run *r, {', '.join(f'int b{x}' for x in sfx)}) {{",
+         *each("    double *X{s} = r->X + (long)b{s} * NX;"),
+         *each("    const double *p{s} = r->P + (long)b{s} * NP;"),
+         *each("    double *h{s} = r->H + (long)b{s} * NH;"),
+         *each("    Mem *m{s} = r->M + b{s};"),
          "    const double dt = r->dt;",
-         "    double q[A1(NQ)], sig[A1(NSIG)], e[A1(NE)], xs[A1(NX)];",
-         f"    double d[{ns}][A1(NX)];",
-         "    int g[A1(NG)];",
+         *each("    double q{s}[A1(NQ)], sig{s}[A1(NSIG)], e{s}[A1(NE)], xs{s}[A1(NX)];"),
+         *each(f"    double d{{s}}[{ns}][A1(NX)];"),
+         *each("    int g{s}[A1(NG)];"),
          "    long long gc[A1(NG)];",
-         "    (void)xs;",
+         *each("    (void)xs{s};"),
          "    for (int j = 0; j < NG; j++) gc[j] = 0;",
-         "    hoist(p, q);"]
+         *each("    hoist(p{s}, q{s});")]
     for si, (_, incs) in enumerate(stages):
-        for s, w in incs:
-            L.append(f"    const double w{s}_{si} = dt * {w!r};")
-    for s, w in enumerate(weights):
-        L.append(f"    const double b{s} = dt * {w!r};")
+        for st, w in incs:
+            L.append(f"    const double w{st}_{si} = dt * {w!r};")
+    for st, w in enumerate(weights):
+        L.append(f"    const double b{st} = dt * {w!r};")
     L += ["    long k;",
           "    for (k = r->k0; k < r->k1; k++) {",
-          "        hits(k, dt, r->periods, m, X, p, q, &r->in, b, h, sig);"]
+          *each("        hits(k, dt, r->periods, m{s}, X{s}, p{s}, q{s}, &r->in, b{s}, h{s}, "
+                "sig{s});")]
     last_j = None
     for si, (c, incs) in enumerate(stages):
         j = int(round(2 * c))
         if j != last_j:
-            L.append(f"        load_e(&r->in, 2 * k + {j}, b, e);")
+            L += each(f"        load_e(&r->in, 2 * k + {j}, b{{s}}, e{{s}});")
             last_j = j
         if si == 0:
-            L += ["        stage0(X, p, q, e, h, k * dt, sig, d[0], g);",
-                  "        for (int j = 0; j < NG; j++) gc[j] += g[j] != 0;",
-                  "        if (r->nrec && k % r->rec_every == 0)",
-                  "            record(r->REC, r->T, r->nb, b, k / r->rec_every, r->nrec, "
-                  "r->rec_idx, X, sig, e, h);"]
+            L += [*each("        stage0(X{s}, p{s}, q{s}, e{s}, h{s}, k * dt, sig{s}, d{s}[0], "
+                        "g{s});"),
+                  *each("        for (int j = 0; j < NG; j++) gc[j] += g{s}[j] != 0;"),
+                  "        if (r->nrec && k % r->rec_every == 0) {",
+                  *each("            record(r->REC, r->T, r->nb, b{s}, k / r->rec_every, "
+                        "r->nrec, r->rec_idx, X{s}, sig{s}, e{s}, h{s});"),
+                  "        }"]
         else:
-            inc = " + ".join(f"w{s}_{si} * d[{s}][i]" for s, w in incs)
-            L += [f"        for (int i = 0; i < NX; i++) xs[i] = X[i] + {inc};",
-                  f"        stage(xs, p, q, e, h, (k + {c!r}) * dt, d[{si}]);"]
-    acc = " + ".join(f"b{s} * d[{s}][i]" for s in range(len(weights)))
-    L += [f"        for (int i = 0; i < NX; i++) X[i] = X[i] + {acc};",
-          "        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
+            inc = " + ".join(f"w{st}_{si} * d{{s}}[{st}][i]" for st, w in incs)
+            L += [*each(f"        for (int i = 0; i < NX; i++) xs{{s}}[i] = X{{s}}[i] + {inc};"),
+                  *each(f"        stage(xs{{s}}, p{{s}}, q{{s}}, e{{s}}, h{{s}}, (k + {c!r}) * dt, "
+                        f"d{{s}}[{si}]);")]
+    acc = " + ".join(f"b{st} * d{{s}}[{st}][i]" for st in range(len(weights)))
+    L += each(f"        for (int i = 0; i < NX; i++) X{{s}}[i] = X{{s}}[i] + {acc};")
+    if lanes == 1:
+        L += ["        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
+              "    }",
+              "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
+              "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
+              "}", ""]
+        return L
+    L += ["        const int ok_a = finite_all(X_a), ok_b = finite_all(X_b);",
+          "        if (!(ok_a && ok_b)) {",
+          "            if (!ok_a) r->bad[b_a] = k + 1;",
+          "            if (!ok_b) r->bad[b_b] = k + 1;",
+          "            k++;",
+          "            break;",
+          "        }",
           "    }",
-          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
-          "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
-          "}", ""]
-    return L
+          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];"]
+    for x in sfx:
+        L += [f"    if (!r->bad[b{x}]) {{",
+              "        if (k < r->k1) {",
+              "            Run rest = *r;",
+              "            rest.k0 = k;",
+              f"            run_{method}(&rest, b{x});",
+              "        } else if (k == r->n_total) {",
+              f"            finish(r, b{x}, X{x}, p{x}, q{x}, h{x}, m{x});",
+              "        }",
+              "    }"]
+    return L + ["}", ""]
 
 
 _DISPATCH = r"""
@@ -363,14 +416,28 @@ EXPORT int cpg_run(int method, int nb, long k0, long k1, long n_total, double dt
     Run r = {nb, k0, k1, n_total, dt, X, P, H, M, {E, e_off, e_ts, e_bs}, periods,
              REC, T, nrec, rec_idx, rec_every, G, bad};
     int nbad = 0;
-    for (int b = 0; b < nb; b++) {
-        if (bad[b]) continue;
+    int b = 0;
+    while (b < nb) {  /* members two by two (see run_*_x2), the last odd one alone */
+        int c;
+        if (bad[b]) { b++; continue; }
+        for (c = b + 1; c < nb && bad[c]; c++) {}
+        if (c < nb) {
+            switch (method) {
+            case 0: run_rk4_x2(&r, b, c); break;
+            case 1: run_heun_x2(&r, b, c); break;
+            default: run_euler_x2(&r, b, c); break;
+            }
+            nbad += (bad[b] != 0) + (bad[c] != 0);
+            b = c + 1;
+            continue;
+        }
         switch (method) {
         case 0: run_rk4(&r, b); break;
         case 1: run_heun(&r, b); break;
         default: run_euler(&r, b); break;
         }
         nbad += bad[b] != 0;
+        b++;
     }
     return nbad;
 }

@@ -221,3 +221,35 @@ def test_failed_build_falls_back_once(rs_pair, monkeypatch, caplog):
             res = c.simulate(0.05, 1e-3, inputs={"F": 0.0})
     assert "backend" not in res.meta and len(calls) == 1
     assert caplog.text.count("rejected the generated code") == 1
+
+
+def test_members_run_in_pairs_match_single_runs(rs_pair):
+    # five members: two lockstep pairs and one alone; each equals its own single run
+    tau = np.array([0.3, 0.33, 0.36, 0.4, 0.5])
+    nat = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing},
+                           params={"E.tau_m": tau}, record=["E.V", "Fl.V"], progress=False)
+    for i, v in enumerate(tau):
+        one = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing},
+                               params={"E.tau_m": float(v)}, record=["E.V", "Fl.V"],
+                               progress=False)
+        np.testing.assert_array_equal(one["E.V"], nat["E.V"][:, i])
+        np.testing.assert_array_equal(one["Fl.V"], nat["Fl.V"][:, i])
+
+
+def test_a_failing_member_leaves_its_partner_intact(rs_pair):
+    # member 1 (paired with 0) blows up; 0 and 2 agree with their single runs up to the failure
+    tau = np.array([0.35, 1e-4, 0.4])
+    tau_s = np.array([0.3, 1e-4, 0.3])
+    y0 = np.array([0.0, 1e200, 0.0])
+    with pytest.raises(SimulationError, match="became non-finite") as info:
+        rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
+                         params={"E.tau_m": tau, "E.tau_s": tau_s},
+                         x0={"E.y": y0}, record=["E.V"], progress=False)
+    part = info.value.partial
+    rows = part.time.shape[0]
+    assert 0 < rows < 1001
+    for i in (0, 2):
+        one = rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
+                               params={"E.tau_m": float(tau[i]), "E.tau_s": float(tau_s[i])},
+                               x0={"E.y": 0.0}, record=["E.V"], progress=False)
+        np.testing.assert_array_equal(part["E.V"][:, i], one["E.V"][:rows])

@@ -74,6 +74,9 @@ class _Printer(C99CodePrinter):
     def _print_tanh(self, expr):
         return f"cpg_tanh({self._print(expr.args[0])})"
 
+    def _print_FAbs(self, expr):
+        return f"fabs({self._print(expr.args[0])})"
+
     def _print_TanhE(self, expr):
         return f"cpg_tanh_e({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 

@@ -22,6 +22,13 @@ class TanhE(sp.Function):
     nargs = 2
 
 
+class FAbs(sp.Function):
+    """|x| as C's ``fabs``, kept unevaluated (sympy's Abs rewrites powers of complex symbols
+    into conjugates, which C cannot print)."""
+
+    nargs = 1
+
+
 @dataclass
 class ExpBatch:
     """The exps of one function body: arguments, wave levels, and their symbols."""
@@ -34,7 +41,7 @@ class ExpBatch:
 
     def extract(self, expr: sp.Expr) -> tuple[sp.Expr, int]:
         """``expr`` with its exps replaced by symbols, and the wave it can run in."""
-        expr = expr.replace(sp.tanh, lambda a: TanhE(a, sp.exp(2 * sp.Abs(a))))
+        expr = expr.replace(sp.tanh, lambda a: TanhE(a, sp.exp(2 * FAbs(a))))
         out = self._replace(expr)
         return out, self.level(out)
 

@@ -330,12 +330,17 @@ def derived(rows: list[dict]) -> list[tuple[str, str, str]]:
     for name in ("native", "native-pysampled"):
         if (2, name) in by:
             r = by[(2, name)]
+            # the targets are the native path's; native-pysampled is the fallback for sampled
+            # blocks without a C twin, shown for comparison
+            fallback = name != "native"
             out.append((f"model 2 {name}: one RK4 step (wall / CPU)",
                         f"{r['seconds_median'] / m2steps * 1e6:.2f} / "
-                        f"{r['cpu_seconds_median'] / m2steps * 1e6:.2f} µs", "≤ 5 µs"))
+                        f"{r['cpu_seconds_median'] / m2steps * 1e6:.2f} µs",
+                        "(fallback)" if fallback else "≤ 5 µs"))
             out.append((f"model 2 {name}: 30 s interaction at 1 ms (wall / CPU)",
                         f"{r['seconds_median'] * 1e3:.0f} / "
-                        f"{r['cpu_seconds_median'] * 1e3:.0f} ms", "≤ 150 ms"))
+                        f"{r['cpu_seconds_median'] * 1e3:.0f} ms",
+                        "(fallback)" if fallback else "≤ 150 ms"))
     return out
 
 

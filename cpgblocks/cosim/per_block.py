@@ -17,12 +17,12 @@ from pathlib import Path
 from cpgblocks.core.declaration import Block
 from cpgblocks.core.diagram import Diagram, Leaf
 from cpgblocks.core.errors import DiagramError
-from cpgblocks.fmi.spec import FMUS_DIR
+from cpgblocks.paths import build_dir
 
 log = logging.getLogger(__name__)
 
 #: Where the per-leaf FMUs go by default (ignored by git, like the rest of ``build/``).
-DEFAULT_DIR = FMUS_DIR.parent / "build" / "cosim"
+DEFAULT_DIR = build_dir("build/cosim", "cosim")
 
 
 def unit_name(path: str) -> str:

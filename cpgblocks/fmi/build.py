@@ -23,20 +23,21 @@ from cpgblocks.fmi.build_description import LIBRARIES, build_description
 from cpgblocks.fmi.config_h import config_h
 from cpgblocks.fmi.model_description import model_description
 from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec
+from cpgblocks.paths import build_dir
 
 log = logging.getLogger(__name__)
 
 CFLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-fPIC", "-shared", "-fvisibility=hidden",
           "-Wall", "-Wextra", "-Wpedantic", "-Wshadow", "-Wmissing-prototypes")
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
-DEFAULT_CACHE = FMUS_DIR / "build" / "cache"
+DEFAULT_CACHE = build_dir("fmus/build/cache", "fmus")
 
 
 def runtime_files(fmi_version: int) -> list[Path]:
     """The hand-written runtime and the standard's headers for one FMI version."""
     rt, inc = FMUS_DIR / "runtime", FMUS_DIR / "include"
     headers = sorted(inc.glob(f"fmi{fmi_version}*.h"))
-    return [rt / "model.h", rt / "instance.h", rt / "instance.c",
+    return [rt / "model.h", rt / "instance.h", rt / "instance.c", rt / "cpg_math.h",
             rt / f"fmi{fmi_version}Functions.c", *headers]
 
 

@@ -17,7 +17,7 @@ import sympy as sp
 
 
 class TanhE(sp.Function):
-    """tanh(x) given e = exp(2|x|): printed ``cpg_tanh_e(x, e)`` (see ``C_HELPERS``)."""
+    """tanh(x) given e = exp(2|x|): printed ``cpg_tanh_e(x, e)`` (``fmus/runtime/cpg_math.h``)."""
 
     nargs = 2
 

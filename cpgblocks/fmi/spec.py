@@ -13,13 +13,14 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cpgblocks import paths
 from cpgblocks.core.errors import FmuError
 
 CAUSALITIES = ("independent", "parameter", "input", "output", "local")
 VARIABILITIES = ("fixed", "tunable", "discrete", "continuous")
 
-#: The repository's ``fmus/`` folder: the hand-written C runtime, headers and sampled parts.
-FMUS_DIR = Path(__file__).resolve().parents[2] / "fmus"
+#: The hand-written C runtime, headers and sampled parts (``fmus/``; see :mod:`cpgblocks.paths`).
+FMUS_DIR = paths.FMUS_DIR
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from pathlib import Path
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.fmi.build import vector_exp_flags
 from cpgblocks.fmi.spec import FMUS_DIR
+from cpgblocks.paths import cache_root
 
 log = logging.getLogger(__name__)
 
@@ -31,14 +32,13 @@ FLAG_SETS = (
     ("-O2",),
 )
 COMMON = ("-std=c99", "-fPIC", "-shared", "-fvisibility=hidden")
-SAMPLED_SOURCES = (FMUS_DIR / "sampled" / "sampled.c", FMUS_DIR / "sampled" / "sampled.h")
+C_SOURCES = (FMUS_DIR / "sampled" / "sampled.c", FMUS_DIR / "sampled" / "sampled.h",
+                   FMUS_DIR / "runtime" / "cpg_math.h")
 
 
 def cache_dir() -> Path:
     """Where built libraries are kept."""
-    root = os.environ.get("CPGBLOCKS_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "cpgblocks"
-    return base / "native"
+    return cache_root() / "native"
 
 
 def find_compiler() -> str | None:
@@ -68,7 +68,7 @@ def _compiler_identity(cc: str) -> str:
 def library_key(c_text: str, cc: str) -> str:
     h = hashlib.sha256()
     h.update(c_text.encode())
-    for p in SAMPLED_SOURCES:
+    for p in C_SOURCES:
         h.update(p.read_bytes())
     h.update(repr((FLAG_SETS, COMMON, vector_exp_flags(cc))).encode())
     h.update(_compiler_identity(cc).encode())
@@ -89,7 +89,7 @@ def build_library(c_text: str, key: str, cc: str) -> Path:
     with tempfile.TemporaryDirectory(prefix="cpg-native-", dir=out.parent) as tmp:
         src = Path(tmp) / "model.c"
         src.write_text(c_text)
-        for p in SAMPLED_SOURCES:
+        for p in C_SOURCES:
             shutil.copyfile(p, Path(tmp) / p.name)
         so = Path(tmp) / "lib.so"
         errors = []

@@ -20,7 +20,7 @@ import sympy as sp
 from cpgblocks.core.codegen_py import _TABLEAUX, METHODS, _Invariants
 from cpgblocks.core.compile import FusedSystem, SampledInfo
 from cpgblocks.core.errors import SimulationError
-from cpgblocks.fmi.codegen_c import C_HELPERS, SAMPLED_TWINS
+from cpgblocks.fmi.codegen_c import SAMPLED_TWINS
 from cpgblocks.fmi.codegen_c import _Printer as _FmuPrinter
 from cpgblocks.fmi.exp_batch import ExpBatch
 
@@ -227,10 +227,7 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
     return NativeSource("\n".join(L) + "\n", twins and ns > 0, ns)
 
 
-_HELPERS = C_HELPERS + r"""
-#define fmax cpg_max
-#define fmin cpg_min
-""".splitlines()
+_HELPERS = ['#include "cpg_math.h"', "#define fmax cpg_max", "#define fmin cpg_min", ""]
 
 
 _RUNTIME = r"""

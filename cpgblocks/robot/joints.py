@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cpgblocks.core.errors import CpgBlocksError, ParameterError
+from cpgblocks.paths import MODELS_DIR
 
 #: The joints driven by the CPGs, in port order (CPG1, CPG2, CPG3 of Fig. 2).
 DRIVEN_JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
@@ -65,8 +66,8 @@ class JointSpec:
 
 
 def models_dir() -> Path:
-    """The repository's ``models/`` directory."""
-    return Path(__file__).resolve().parents[2] / "models"
+    """The ``models/`` directory (the repository's, or the wheel's copy: :mod:`cpgblocks.paths`)."""
+    return MODELS_DIR
 
 
 def qibullet_urdf_path() -> Path | None:

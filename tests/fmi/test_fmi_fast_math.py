@@ -1,4 +1,4 @@
-"""The generated C's fast math (``C_HELPERS``: tanh from one exp, batched vector exp) against
+"""The generated C's fast math (``cpg_math.h``: tanh from one exp, batched vector exp) against
 numpy, and the layout and interface choices that make the FMU step cheap."""
 
 from __future__ import annotations
@@ -13,11 +13,10 @@ import pytest
 from fmpy.fmi3 import FMU3Slave
 
 from cpgblocks.fmi.build import vector_exp_flags
-from cpgblocks.fmi.codegen_c import C_HELPERS
+from cpgblocks.fmi.codegen_c import C_HELPERS_H
 
 _WRAPPERS = r"""
-#include <math.h>
-HELPERS
+#include "cpg_math.h"
 void tanh_n(const double *x, double *y, int n);
 void tanh_n(const double *x, double *y, int n) {
     for (int i = 0; i < n; i++) y[i] = cpg_tanh(x[i]);
@@ -29,11 +28,11 @@ void exp_n(const double *x, double *y, int n) { cpg_exp_n(x, y, n); }
 
 def _helpers_lib(tmp_path, vector: bool):
     src = tmp_path / "helpers.c"
-    src.write_text(_WRAPPERS.replace("HELPERS", "\n".join(C_HELPERS)))
+    src.write_text(_WRAPPERS)
     flags, libs = vector_exp_flags("gcc") if vector else ((), ())
     so = tmp_path / f"helpers{int(vector)}.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno", "-Wall", "-Werror", "-shared",
-                    "-fPIC", *flags, "-o", str(so), str(src), "-lm",
+                    "-fPIC", *flags, "-I", str(C_HELPERS_H.parent), "-o", str(so), str(src), "-lm",
                     *(f"-l{lib}" for lib in libs)], check=True)
     lib = ctypes.CDLL(str(so))
     for fn in (lib.tanh_n, lib.exp_n):

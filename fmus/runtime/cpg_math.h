@@ -1,0 +1,54 @@
+/* cpg_math.h: inline math shared by every generated model.c (FMUs) and the native
+ * simulation loop (cpgblocks.native). Written by hand; see docs/fmus.md "The step is cheap". */
+#ifndef CPG_MATH_H
+#define CPG_MATH_H
+
+#include <math.h>
+
+/* max/min as Python's max(a, b)/min(a, b): no libm call, same values as the Python path. */
+static inline double cpg_max(double a, double b) { return b > a ? b : a; }
+static inline double cpg_min(double a, double b) { return b < a ? b : a; }
+
+/* tanh(x) given e = exp(2|x|) (a wave of cpg_exp_n; glibc's tanh costs ~3 exp): absolute
+ * error below 4e-16, relative below 2e-14 (the odd series to x^9 near 0, truncation below
+ * 1e-20 relative). e = inf (|x| > 354) gives 1. */
+static inline double cpg_tanh_e(double x, double e) {
+    const double ax = fabs(x);
+    double r;
+    if (ax < 0.015625) {
+        const double a2 = ax * ax;
+        r = ax * (1.0 + a2 * (-1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0 +
+                                                                  a2 * (62.0 / 2835.0)))));
+    } else {
+        r = 1.0 - 2.0 / (e + 1.0);
+    }
+    return copysign(r, x);
+}
+
+static inline double cpg_tanh(double x) {
+    return cpg_tanh_e(x, exp(2.0 * fabs(x)));
+}
+
+/* y[i] = exp(x[i]): libmvec's vector exp (two lanes, four with AVX2; within 4 ulp of glibc's
+ * exp) when built with CPG_LIBMVEC (and -lmvec), else scalar exp. */
+#if defined(CPG_LIBMVEC) && defined(__x86_64__)
+#include <immintrin.h>
+__m128d _ZGVbN2v_exp(__m128d x);
+#ifdef __AVX2__
+__m256d _ZGVdN4v_exp(__m256d x);
+#endif
+static inline void cpg_exp_n(const double *x, double *y, int n) {
+    int i = 0;
+#ifdef __AVX2__
+    for (; i + 3 < n; i += 4) _mm256_storeu_pd(y + i, _ZGVdN4v_exp(_mm256_loadu_pd(x + i)));
+#endif
+    for (; i + 1 < n; i += 2) _mm_storeu_pd(y + i, _ZGVbN2v_exp(_mm_loadu_pd(x + i)));
+    for (; i < n; i++) y[i] = exp(x[i]);
+}
+#else
+static inline void cpg_exp_n(const double *x, double *y, int n) {
+    for (int i = 0; i < n; i++) y[i] = exp(x[i]);
+}
+#endif
+
+#endif

@@ -237,8 +237,12 @@ CONTENDERS = {
 REFERENCE = {1: "scalar-loop", 2: "compiled"}
 
 
+MIN_RUNS = 5  # the issue's "median of ≥ 5 runs": the budget never cuts below it
+
+
 def _time(run, repeat: int, budget: float):
-    """Wall and CPU medians; fewer runs (≥ 1) when one run would blow ``budget`` seconds."""
+    """Wall and CPU medians; fewer runs when ``repeat`` runs would blow ``budget`` seconds,
+    but never fewer than ``min(repeat, MIN_RUNS)``."""
     walls, cpus, out = [], [], None
     for i in range(repeat):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -246,7 +250,8 @@ def _time(run, repeat: int, budget: float):
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
         if i == 0 and walls[0] * repeat > budget:
-            repeat = max(1, min(repeat, int(budget // max(walls[0], 1e-9))))
+            fits = int(budget // max(walls[0], 1e-9))
+            repeat = min(repeat, max(MIN_RUNS, fits))
         if len(walls) >= repeat:
             break
     return statistics.median(walls), statistics.median(cpus), out, len(walls)
@@ -474,7 +479,8 @@ def main(argv=None) -> int:
                     "reference always runs")
     ap.add_argument("--models", default="1,2", help="comma-separated models")
     ap.add_argument("--budget", type=float, default=150.0,
-                    help="seconds per contender; slower peers get fewer runs (noted)")
+                    help="seconds per contender; slower peers get fewer runs (noted), "
+                         f"never fewer than {MIN_RUNS}")
     ap.add_argument("--no-extras", action="store_true",
                     help="skip the FMU per-step ratio and the sweep scaling")
     args = ap.parse_args(argv)

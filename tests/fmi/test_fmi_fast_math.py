@@ -6,6 +6,7 @@ from __future__ import annotations
 import ctypes
 import subprocess
 import zipfile
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -26,14 +27,21 @@ void exp_n(const double *x, double *y, int n) { cpg_exp_n(x, y, n); }
 """
 
 
-def _helpers_lib(tmp_path, vector: bool):
+def _has_avx2() -> bool:
+    try:
+        return " avx2" in Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+
+
+def _helpers_lib(tmp_path, vector: bool, arch: tuple[str, ...] = ()):
     src = tmp_path / "helpers.c"
     src.write_text(_WRAPPERS)
     flags, libs = vector_exp_flags("gcc") if vector else ((), ())
-    so = tmp_path / f"helpers{int(vector)}.so"
+    so = tmp_path / f"helpers{int(vector)}{len(arch)}.so"
     subprocess.run(["gcc", "-std=c99", "-O2", "-fno-math-errno", "-Wall", "-Werror", "-shared",
-                    "-fPIC", *flags, "-I", str(C_HELPERS_H.parent), "-o", str(so), str(src), "-lm",
-                    *(f"-l{lib}" for lib in libs)], check=True)
+                    "-fPIC", *arch, *flags, "-I", str(C_HELPERS_H.parent), "-o", str(so),
+                    str(src), "-lm", *(f"-l{lib}" for lib in libs)], check=True)
     lib = ctypes.CDLL(str(so))
     for fn in (lib.tanh_n, lib.exp_n):
         fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
@@ -47,9 +55,13 @@ def _call(fn, x):
     return y
 
 
-@pytest.fixture(scope="module", params=[False, True], ids=["scalar-exp", "vector-exp"])
+@pytest.fixture(scope="module", params=["scalar", "sse", "avx2"],
+                ids=["scalar-exp", "vector-exp", "vector-exp-avx2"])
 def helpers(request, tmp_path_factory):
-    return _helpers_lib(tmp_path_factory.mktemp("helpers"), request.param)
+    if request.param == "avx2" and not _has_avx2():
+        pytest.skip("no AVX2 on this CPU (the native path's -march=native variant)")
+    arch = ("-mavx2",) if request.param == "avx2" else ()
+    return _helpers_lib(tmp_path_factory.mktemp("helpers"), request.param != "scalar", arch)
 
 
 def test_tanh_error_bounds(helpers):

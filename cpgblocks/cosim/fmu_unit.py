@@ -34,6 +34,45 @@ from cpgblocks.core.errors import FmuError
 
 log = logging.getLogger(__name__)
 
+
+def instantiate_logged(fmu, fmi_version: int, on_message, logging_on: bool = False) -> None:
+    """Instantiate an fmpy FMU object (FMI 2 or 3, co-simulation or model exchange) with a
+    logger that passes ``(status, text)`` to ``on_message``; the callbacks stay alive on it."""
+    def text(msg) -> str:
+        return msg.decode("utf-8", "replace") if isinstance(msg, bytes) else str(msg)
+
+    if fmi_version == 2:
+        from ctypes import byref
+
+        from fmpy.fmi2 import (
+            calloc,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+            free,
+        )
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(
+            lambda _c, _n, status, _cat, msg: on_message(status, text(msg)))
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except Exception:  # pragma: no cover - the proxy only formats printf arguments
+            pass
+        fmu._cpgblocks_callbacks = cb
+        fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+    else:
+        def log3(_env, status, _cat, msg):
+            on_message(status, text(msg))
+
+        fmu._cpgblocks_callbacks = log3
+        fmu.instantiate(loggingOn=logging_on, logMessage=log3)
+
 _REAL = ("Real", "Float64")
 
 
@@ -291,42 +330,17 @@ class _Instance:
                   instanceName=self.instance_name)
         try:
             if u.fmi_version == 2:
-                from ctypes import byref
-
-                from fmpy.fmi2 import (
-                    FMU2Slave,
-                    calloc,
-                    fmi2CallbackAllocateMemoryTYPE,
-                    fmi2CallbackFreeMemoryTYPE,
-                    fmi2CallbackFunctions,
-                    fmi2CallbackLoggerTYPE,
-                    free,
-                )
+                from fmpy.fmi2 import FMU2Slave
 
                 self.slave = FMU2Slave(**kw)
-                cb = fmi2CallbackFunctions()
-                cb.logger = fmi2CallbackLoggerTYPE(
-                    lambda _c, _n, status, _cat, msg: self._log(status, msg))
-                cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-                cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-                try:
-                    from fmpy.logging import addLoggerProxy
-
-                    addLoggerProxy(byref(cb))
-                except Exception:  # pragma: no cover - the proxy only formats printf arguments
-                    pass
-                self._callbacks = cb
-                self.slave.instantiate(callbacks=cb, loggingOn=u.logging_on)
-                self.live = True
-                self.slave.setupExperiment(startTime=0.0)
             else:
                 from fmpy.fmi3 import FMU3Slave
 
                 self.slave = FMU3Slave(**kw)
-                self.slave.instantiate(
-                    loggingOn=u.logging_on,
-                    logMessage=lambda _env, status, _cat, msg: self._log(status, msg))
-                self.live = True
+            instantiate_logged(self.slave, u.fmi_version, self._log, u.logging_on)
+            self.live = True
+            if u.fmi_version == 2:
+                self.slave.setupExperiment(startTime=0.0)
         except FmuError:
             raise
         except Exception as exc:

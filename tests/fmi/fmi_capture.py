@@ -2,21 +2,12 @@
 
 from __future__ import annotations
 
-from ctypes import byref
-
 import fmpy
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Model,
-    FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
-)
+from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+from cpgblocks.cosim.fmu_unit import instantiate_logged
 
 __all__ = ["open_fmu", "FMICallException", "initialise"]
 
@@ -45,24 +36,7 @@ def open_fmu(path, version: int, kind: str = "cs", name: str = "inst") -> Opened
     ident = (md.coSimulation if kind == "cs" else md.modelExchange).modelIdentifier
     f = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=ident, instanceName=name)
     messages: list[str] = []
-    if version == 2:
-        def logger(env, inst, status, category, message):
-            messages.append(message.decode())
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(byref(cb))
-        f._keep = (cb, logger)
-        f.instantiate(callbacks=cb)
-    else:
-        def log3(env, status, category, message):
-            messages.append(message.decode())
-
-        f.instantiate(logMessage=log3)
+    instantiate_logged(f, version, lambda _status, text: messages.append(text))
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     return Opened(f, vrs, messages, version)
 

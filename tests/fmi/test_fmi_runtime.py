@@ -8,8 +8,7 @@ import fmpy
 import fmpy.validation
 import numpy as np
 import pytest
-from fmpy.fmi2 import FMU2Model, FMU2Slave
-from fmpy.fmi3 import FMU3Model, FMU3Slave
+from fmi_capture import open_fmu
 
 
 def _rk4_reference(t_end, h, k=4.0, d=0.5, F=0.3, x0=(1.0, 0.0)):
@@ -71,15 +70,8 @@ def test_model_exchange_euler_and_sample_hold(fmu, version):
 
 
 def _instantiate(path, version, kind, name="inst"):
-    md = fmpy.read_model_description(str(path))
-    unzip = fmpy.extract(str(path))
-    cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave,
-           (3, "me"): FMU3Model}[(version, kind)]
-    ident = (md.coSimulation if kind == "cs" else md.modelExchange).modelIdentifier
-    f = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=ident, instanceName=name)
-    f.instantiate()
-    vrs = {v.name: v.valueReference for v in md.modelVariables}
-    return f, vrs, unzip
+    o = open_fmu(path, version, kind, name)
+    return o.fmu, o.vr
 
 
 def _init(f, version):
@@ -93,7 +85,7 @@ def _init(f, version):
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_fmu_state_roundtrip_and_serialisation(fmu, version):
-    f, vr, _ = _instantiate(fmu("Oscillator", version), version, "cs")
+    f, vr = _instantiate(fmu("Oscillator", version), version, "cs")
     get = f.getReal if version == 2 else f.getFloat64
     _init(f, version)
     t = 0.0
@@ -133,7 +125,7 @@ def test_fmu_state_roundtrip_and_serialisation(fmu, version):
 
 @pytest.mark.parametrize("version", [2, 3])
 def test_directional_derivatives_of_the_oscillator(fmu, version):
-    f, vr, _ = _instantiate(fmu("Oscillator", version), version, "me")
+    f, vr = _instantiate(fmu("Oscillator", version), version, "me")
     _init(f, version)
     unknowns = [vr["der(x)"], vr["der(v)"], vr["y"], vr["y_held"]]
     cols = {}
@@ -148,8 +140,8 @@ def test_directional_derivatives_of_the_oscillator(fmu, version):
 @pytest.mark.parametrize("version", [2, 3])
 def test_instances_are_independent(fmu, version):
     path = fmu("Oscillator", version)
-    a, vr, _ = _instantiate(path, version, "cs", "a")
-    b, _, _ = _instantiate(path, version, "cs", "b")
+    a, vr = _instantiate(path, version, "cs", "a")
+    b, _ = _instantiate(path, version, "cs", "b")
     (a.setReal if version == 2 else a.setFloat64)([vr["k"]], [1.0])
     (b.setReal if version == 2 else b.setFloat64)([vr["k"]], [9.0])
     for f in (a, b):

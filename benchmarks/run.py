@@ -38,6 +38,29 @@ M2_T_END, M2_DT = 30.0, 1e-3
 M2_OUT = "pos_LShoulderRoll"
 
 
+def _labelled(make, note: str):
+    """A contender factory: the runner ``make()`` returns, labelled with ``note``."""
+
+    def factory():
+        r = make()
+        r.note = note
+        return r
+
+    return factory
+
+
+def _timed(simulate, out: str, batch: int | None):
+    """The timed callable: one full ``simulate()``, its output ``out`` (member 0 of a batch)."""
+
+    def run():
+        y = simulate()[out]
+        return y[:, 0] if batch else y
+
+    if batch:
+        run.per_simulation = batch
+    return run
+
+
 # -- model 1 -----------------------------------------------------------------------------------
 
 def _m1_kw():
@@ -55,38 +78,16 @@ def _m1_sim(backend, batch=None):
     if batch:
         kw["params"]["E.tau_m"] = np.full(batch, m1.PARAMS["tau_m"])
     c.simulate(0.01, m1.DT, backend=backend, **kw)  # generate/build once, outside the timing
-
-    def run():
-        out = c.simulate(m1.T_END, m1.DT, backend=backend, **kw)["E.V"]
-        return out[:, 0] if batch else out
-
-    if batch:
-        run.per_simulation = batch
-    return run
+    return _timed(lambda: c.simulate(m1.T_END, m1.DT, backend=backend, **kw), "E.V", batch)
 
 
-def m1_compiled():
-    r = _m1_sim("python")
-    r.note = "Python path (generated scalar loop): the no-compiler fallback"
-    return r
-
-
-def m1_native():
-    r = _m1_sim("auto")
-    r.note = "default path (backend='auto' -> native)"
-    return r
-
-
-def m1_batch():
-    r = _m1_sim("auto", BATCH_N[1])
-    r.note = f"default path, batch of {BATCH_N[1]}, seconds per simulation"
-    return r
-
-
-def m1_batch_python():
-    r = _m1_sim("python", BATCH_N[1])
-    r.note = f"numpy path, batch of {BATCH_N[1]}, seconds per simulation"
-    return r
+m1_compiled = _labelled(lambda: _m1_sim("python"),
+                        "Python path (generated scalar loop): the no-compiler fallback")
+m1_native = _labelled(lambda: _m1_sim("auto"), "default path (backend='auto' -> native)")
+m1_batch = _labelled(lambda: _m1_sim("auto", BATCH_N[1]),
+                     f"default path, batch of {BATCH_N[1]}, seconds per simulation")
+m1_batch_python = _labelled(lambda: _m1_sim("python", BATCH_N[1]),
+                            f"numpy path, batch of {BATCH_N[1]}, seconds per simulation")
 
 
 def _fmu_run(diagram, name, inputs: dict, out: str, t_end: float, step: float):
@@ -125,24 +126,13 @@ def m1_fmu():
     return r
 
 
-def _peer(make, note: str):
-    """A contender factory: the peer's runner from :mod:`peers`, labelled with ``note``."""
-
-    def factory():
-        r = make()
-        r.note = note
-        return r
-
-    return factory
-
-
-m1_pathsim = _peer(peers.make_pathsim, "pathsim RK4, fixed step dt")
-m1_bdsim = _peer(peers.make_bdsim, "bdsim, solve_ivp RK45, max_step = dt")
-m1_python_control = _peer(peers.make_python_control,
+m1_pathsim = _labelled(peers.make_pathsim, "pathsim RK4, fixed step dt")
+m1_bdsim = _labelled(peers.make_bdsim, "bdsim, solve_ivp RK45, max_step = dt")
+m1_python_control = _labelled(peers.make_python_control,
                           "nlsys + input_output_response, RK45, max_step = dt")
-m1_pythonfmu = _peer(peers.make_pythonfmu,
+m1_pythonfmu = _labelled(peers.make_pythonfmu,
                      "pythonfmu FMI 2 CS through fmpy, RK4 in Python, h = 1 ms (input held)")
-m1_solve_ivp = _peer(peers.make_solve_ivp, "scipy solve_ivp RK45, max_step = dt")
+m1_solve_ivp = _labelled(peers.make_solve_ivp, "scipy solve_ivp RK45, max_step = dt")
 
 
 # -- model 2 -----------------------------------------------------------------------------------
@@ -175,38 +165,17 @@ def _m2_sim(backend, batch=None, sampled=None):
         return c.simulate(t_end, M2_DT, backend=backend, **kw)
 
     sim(0.1)
-
-    def run():
-        out = sim(M2_T_END)[M2_OUT]
-        return out[:, 0] if batch else out
-
-    if batch:
-        run.per_simulation = batch
-    return run
+    return _timed(lambda: sim(M2_T_END), M2_OUT, batch)
 
 
-def m2_compiled():
-    r = _m2_sim("python")
-    r.note = "Python path (generated scalar loop): model 2's reference"
-    return r
-
-
-def m2_native():
-    r = _m2_sim("auto")
-    r.note = "default path (native; sampled blocks through their C twins)"
-    return r
-
-
-def m2_native_pysampled():
-    r = _m2_sim("native", sampled="python")
-    r.note = "native between sample hits, sampled blocks from Python"
-    return r
-
-
-def m2_batch():
-    r = _m2_sim("auto", BATCH_N[2])
-    r.note = f"default path, batch of {BATCH_N[2]}, seconds per simulation"
-    return r
+m2_compiled = _labelled(lambda: _m2_sim("python"),
+                        "Python path (generated scalar loop): model 2's reference")
+m2_native = _labelled(lambda: _m2_sim("auto"),
+                      "default path (native; sampled blocks through their C twins)")
+m2_native_pysampled = _labelled(lambda: _m2_sim("native", sampled="python"),
+                                "native between sample hits, sampled blocks from Python")
+m2_batch = _labelled(lambda: _m2_sim("auto", BATCH_N[2]),
+                     f"default path, batch of {BATCH_N[2]}, seconds per simulation")
 
 
 def m2_fmu():

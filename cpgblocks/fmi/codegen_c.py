@@ -280,8 +280,7 @@ class _Builder:
         for k, d in enumerate(self.sys.derivatives if with_derivatives else []):
             e, lv = batch.extract(self.hoist(sp.sympify(d)))
             items.append((lv, f"v[{self.der_vrs[k]}]", None, e, f"d{k}"))
-        waves = batch.waves()
-        pos = {k: j for j, k in enumerate(k for wave in waves for k in wave)}
+        waves, pos = batch.waves()
         lines: list[str] = [f"    double s{i};" for i in range(len(assignments))]
         if pos:
             lines.append(f"    double ea[{len(pos)}], ex[{len(pos)}];")

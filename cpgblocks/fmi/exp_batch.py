@@ -70,7 +70,9 @@ class ExpBatch:
             return self.symbols[k]
         return e.func(*args) if args != list(e.args) else e
 
-    def waves(self) -> list[list[int]]:
-        """Exp indices by wave (wave 1 first), each wave contiguous in the arrays."""
+    def waves(self) -> tuple[list[list[int]], dict[int, int]]:
+        """Exp indices by wave (wave 1 first), and each exp's position in the C arrays
+        (``ea``/``ex``), where every wave is one contiguous run."""
         top = max(self.levels, default=0)
-        return [[k for k, lv in enumerate(self.levels) if lv == L] for L in range(1, top + 1)]
+        waves = [[k for k, lv in enumerate(self.levels) if lv == L] for L in range(1, top + 1)]
+        return waves, {k: j for j, k in enumerate(k for wave in waves for k in wave)}

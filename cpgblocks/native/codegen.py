@@ -81,8 +81,7 @@ def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str
     expressions themselves, common subexpressions eliminated within each block."""
     batch = ExpBatch()
     items = [(name, batch.extract(e)[0]) for name, e in finals]
-    waves = batch.waves()
-    pos = {k: j for j, k in enumerate(k for wave in waves for k in wave)}
+    waves, pos = batch.waves()
     ren = {batch.symbols[k]: sp.Symbol(f"ex{tag}[{j}]", real=True) for k, j in pos.items()}
     out = [f"    double ea{tag}[{len(pos)}], ex{tag}[{len(pos)}];"] if pos else []
     for w, wave in enumerate(waves):

@@ -41,6 +41,31 @@ def _names_hint(names: Sequence[str]) -> str:
     return shown + (" …" if len(names) > 12 else "")
 
 
+def _index(names: Sequence[str], name: str, what: str) -> int:
+    try:
+        return list(names).index(name)
+    except ValueError:
+        raise DiagramError(f"no {what} {name!r} ({what}s: {_names_hint(names) or 'none'})") \
+            from None
+
+
+def _vector(value, default: np.ndarray, names: Sequence[str], what: str) -> np.ndarray:
+    """``default`` with a mapping's entries set by name, or a whole sequence (length checked)."""
+    if value is None:
+        return default
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            default[_index(names, k, what)] = float(v)
+        return default
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape[0] != len(names):
+        raise ParameterError(
+            f"{what} vector has {arr.shape[0]} entries; the diagram has {len(names)} {what}s "
+            f"({_names_hint(names) or 'none'})"
+        )
+    return arr
+
+
 class NumericSystem:
     """Numpy functions of a compiled diagram: ``f``, ``g`` and their exact Jacobians.
 
@@ -81,62 +106,24 @@ class NumericSystem:
 
     def state_index(self, name: str) -> int:
         """Index of state ``name`` (``"block.state"``) in the state vector."""
-        try:
-            return self.state_names.index(name)
-        except ValueError:
-            raise DiagramError(f"no state {name!r} (states: {_names_hint(self.state_names)})") \
-                from None
+        return _index(self.state_names, name, "state")
 
     def input_index(self, name: str) -> int:
         """Index of input ``name`` (external input or held value) in ``u``."""
-        try:
-            return self.input_names.index(name)
-        except ValueError:
-            raise DiagramError(
-                f"no input {name!r} (inputs: {_names_hint(self.input_names) or 'none'})"
-            ) from None
+        return _index(self.input_names, name, "input")
 
     def output_index(self, name: str) -> int:
-        try:
-            return self.output_names.index(name)
-        except ValueError:
-            raise DiagramError(f"no output {name!r} (outputs: {_names_hint(self.output_names)})")\
-                from None
+        return _index(self.output_names, name, "output")
 
     # -- vectors from dictionaries ---------------------------------------------------------------
     def x_vector(self, x: Mapping[str, float] | Sequence[float] | np.ndarray | None) -> np.ndarray:
         """A state vector from a mapping (missing states take their start values) or a sequence."""
-        if x is None:
-            return np.array([s.start for s in self.system.states], dtype=float)
-        if isinstance(x, Mapping):
-            out = np.array([s.start for s in self.system.states], dtype=float)
-            for k, v in x.items():
-                out[self.state_index(k)] = float(v)
-            return out
-        arr = np.asarray(x, dtype=float).reshape(-1)
-        if arr.shape[0] != len(self.state_names):
-            raise ParameterError(
-                f"state vector has {arr.shape[0]} entries; the diagram has "
-                f"{len(self.state_names)} states ({_names_hint(self.state_names)})"
-            )
-        return arr
+        starts = np.array([s.start for s in self.system.states], dtype=float)
+        return _vector(x, starts, self.state_names, "state")
 
     def u_vector(self, u: Mapping[str, float] | Sequence[float] | np.ndarray | None) -> np.ndarray:
         """An input vector from a mapping (missing inputs are 0) or a sequence."""
-        if u is None:
-            return np.zeros(len(self.input_names))
-        if isinstance(u, Mapping):
-            out = np.zeros(len(self.input_names))
-            for k, v in u.items():
-                out[self.input_index(k)] = float(v)
-            return out
-        arr = np.asarray(u, dtype=float).reshape(-1)
-        if arr.shape[0] != len(self.input_names):
-            raise ParameterError(
-                f"input vector has {arr.shape[0]} entries; the diagram has "
-                f"{len(self.input_names)} inputs ({_names_hint(self.input_names) or 'none'})"
-            )
-        return arr
+        return _vector(u, np.zeros(len(self.input_names)), self.input_names, "input")
 
     def p_vector(self, params: Mapping[str, float] | None = None) -> np.ndarray:
         """Parameter vector: the diagram's values, overridden by ``params`` (checked)."""

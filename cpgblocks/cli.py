@@ -25,6 +25,7 @@ from cpgblocks.cosim import cli as cosim_cli
 from cpgblocks.experiments import cli as experiments_cli
 from cpgblocks.fmi import cli as fmi_cli
 from cpgblocks.robot import cli as robot_cli
+from cpgblocks.robot.naoqi_cli import RefuseToken
 from cpgblocks.vision import cli as vision_cli
 
 #: The ``cli`` modules that contribute subcommands, in ``--help`` order.
@@ -189,8 +190,12 @@ def _apply_config(parser, argv, args):
     defaults = {}
     for key, value in table.items():
         dest = key.replace("-", "_")
+        if isinstance(dests.get(dest), RefuseToken):  # never echo the value
+            raise UsageError(f"config file {path}: [{args.command}] {key} "
+                             f"{RefuseToken.config_refusal}")
         if dest not in dests or not dests[dest].option_strings:
-            allowed = ", ".join(sorted(d for d, a in dests.items() if a.option_strings))
+            allowed = ", ".join(sorted(d for d, a in dests.items()
+                                       if a.option_strings and a.help != argparse.SUPPRESS))
             raise UsageError(
                 f"config file {path}: [{args.command}] has unknown key {key!r}; "
                 f"allowed keys: {allowed}"

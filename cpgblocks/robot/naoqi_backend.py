@@ -26,8 +26,9 @@ Safety
     ``setAngles(joints, last measured angles, hold_fraction)`` (hold posture), waits
     ``hold_time`` (0.5 s) and calls ``rest()``. A detected disconnection trips at once. After a
     trip :meth:`NaoqiArm.update` raises :class:`~cpgblocks.core.errors.SimulationError`. SIGINT
-    (when started from the main thread) does the same emergency stop and raises
-    KeyboardInterrupt.
+    and SIGTERM (when started from the main thread; option ``emergency_stop_on_sigint``) do the
+    same emergency stop and raise :class:`~cpgblocks.core.errors.Interrupted`, a
+    KeyboardInterrupt, so the run keeps what it recorded.
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ class NaoqiOptions:
     hold_time: float = 0.5
     hold_fraction: float = 0.1
     realtime: bool = True
-    emergency_stop_on_sigint: bool = True
+    emergency_stop_on_sigint: bool = True  # SIGINT and SIGTERM: hold, rest, then Interrupted
     insecure: bool = False  # allow credentials over plain tcp:// (they travel in clear text)
     ca_file: str | os.PathLike | None = None
     fingerprint: str | None = None

@@ -1,8 +1,9 @@
 """The command-line options of a NAOqi connection, shared by every command that drives a robot.
 
 The token is never taken from the command line (the process list shows every argument to
-every user of the machine): ``--naoqi-token`` is refused with the two ways that work,
-``NAOQI_TOKEN`` or ``--naoqi-token-file``; the refusal does not repeat the value.
+every user of the machine) nor from a config file (it would sit there in clear text, and
+config files get shared): ``--naoqi-token`` and a ``naoqi_token`` key are refused with the two
+ways that work, ``NAOQI_TOKEN`` or ``--naoqi-token-file``; the refusal does not repeat the value.
 """
 
 from __future__ import annotations
@@ -13,14 +14,24 @@ from pathlib import Path
 from cpgblocks.core.errors import ParameterError, UsageError
 from cpgblocks.robot.naoqi_backend import NaoqiOptions
 
-__all__ = ["add_naoqi_arguments", "check_naoqi_options", "naoqi_options", "uses_naoqi"]
+__all__ = ["RefuseToken", "add_naoqi_arguments", "check_naoqi_options", "naoqi_options",
+           "uses_naoqi"]
 
 TOKEN_REFUSED = ("--naoqi-token is not accepted: a token on the command line is visible to "
                  "every user in the process list. Put it in the NAOQI_TOKEN environment "
                  "variable or in a file readable only by you (--naoqi-token-file FILE)")
+TOKEN_IN_CONFIG_REFUSED = ("is not accepted: a token in a config file sits there in clear "
+                           "text. Put it in the NAOQI_TOKEN environment variable or in a file "
+                           "readable only by you (naoqi_token_file = \"FILE\" in the config, "
+                           "or --naoqi-token-file FILE)")
 
 
-class _RefuseToken(argparse.Action):
+class RefuseToken(argparse.Action):
+    """``--naoqi-token``: refused on the command line and, with :data:`config_refusal`, as a
+    key of a config file."""
+
+    config_refusal = TOKEN_IN_CONFIG_REFUSED
+
     def __call__(self, parser, namespace, values, option_string=None):
         parser.exit(2, f"{parser.prog}: error: {TOKEN_REFUSED}\n")
 
@@ -32,7 +43,7 @@ def add_naoqi_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--naoqi-url", metavar="URL", help="NAOqi URL, e.g. tcps://host:9503")
     g.add_argument("--naoqi-user", metavar="U", help="NAOqi user (or NAOQI_USER)")
     # The abbreviations too: argparse would otherwise echo "--naoqi-tok=VALUE" as ambiguous.
-    g.add_argument("--naoqi-token", "--naoqi-toke", "--naoqi-tok", action=_RefuseToken,
+    g.add_argument("--naoqi-token", "--naoqi-toke", "--naoqi-tok", action=RefuseToken,
                    metavar="T", help=argparse.SUPPRESS)
     g.add_argument("--naoqi-token-file", type=Path, metavar="FILE",
                    help="file holding the NAOqi token (else the NAOQI_TOKEN variable)")

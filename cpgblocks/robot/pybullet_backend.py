@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from cpgblocks.core.atomic import atomic_path
 from cpgblocks.core.declaration import Port, SampledBlock
 from cpgblocks.core.errors import CpgBlocksError, ParameterError, SimulationError
 from cpgblocks.extras import require
@@ -117,10 +118,9 @@ def stripped_urdf(cache_dir: Path | None = None, frozen: dict[str, float] | None
     cache_dir = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "cpgblocks"
     cache_dir.mkdir(parents=True, exist_ok=True)
     dst = cache_dir / f"pepper_stripped_{key}.urdf"
-    if not dst.is_file():
-        tmp = dst.with_suffix(f".{os.getpid()}.tmp")
-        strip_urdf(src, tmp, DRIVEN_JOINTS, frozen)
-        tmp.replace(dst)
+    if not dst.is_file():  # written whole or not at all: runs in parallel may share the cache
+        with atomic_path(dst) as tmp:
+            strip_urdf(src, tmp, DRIVEN_JOINTS, frozen)
     return dst
 
 

@@ -19,8 +19,9 @@ the input sequence, every output is inside the limits and moves at most ``vmax Â
 called for ``timeout`` seconds (default 0.06 s, polled every 5 ms, so a stall is acted on within
 about 70 ms, inside the 100 ms requirement). Real-time backends kick it at every good controller
 update that got a sensor reply, so a controller stall and a lost or slow connection both trip it;
-the backend then holds the posture and goes to rest. :class:`EmergencyStop` turns SIGINT into an
-emergency stop (hold, then rest) before re-raising :class:`KeyboardInterrupt`.
+the backend then holds the posture and goes to rest. :class:`EmergencyStop` turns SIGINT and
+SIGTERM into an emergency stop (hold, then rest) before raising
+:class:`~cpgblocks.core.errors.Interrupted` (a :class:`KeyboardInterrupt`).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cpgblocks.core.errors import ParameterError, SimulationError
+from cpgblocks.core.errors import Interrupted, ParameterError, SimulationError
 from cpgblocks.robot.joints import DRIVEN_JOINTS, load_joint_table
 
 log = logging.getLogger(__name__)
@@ -252,34 +253,48 @@ class Watchdog:
 
 
 class EmergencyStop(contextlib.AbstractContextManager):
-    """While active, SIGINT calls ``stop()`` (hold + rest) and then raises KeyboardInterrupt.
+    """While active, SIGINT and SIGTERM call ``stop()`` (hold + rest) and then raise
+    :class:`~cpgblocks.core.errors.Interrupted` (a KeyboardInterrupt naming the signal).
 
-    Only installs the handler in the main thread (Python's rule); elsewhere it logs and does
-    nothing. The previous handler is restored on exit.
+    A second signal while the stop runs is logged and ignored, so it cannot cut the hold short
+    or skip the rest. Only installs the handlers in the main thread (Python's rule); elsewhere
+    it logs and does nothing. The previous handlers are restored on exit.
     """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self, stop: Callable[[str], None]):
         self.stop = stop
-        self._previous = None
+        self._previous: dict[int, object] = {}
+        self._stopping = False
         self.installed = False
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handler)
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handler)
             self.installed = True
         else:
-            log.warning("safety: emergency stop on SIGINT not installed (not the main thread)")
+            log.warning("safety: emergency stop on SIGINT/SIGTERM not installed (not the main "
+                        "thread)")
         return self
 
     def _handler(self, signum, frame):
-        log.warning("safety: SIGINT: emergency stop")
+        name = signal.Signals(signum).name
+        if self._stopping:
+            log.warning("safety: %s during the emergency stop: ignored", name)
+            return
+        self._stopping = True
+        log.warning("safety: %s: emergency stop", name)
         try:
-            self.stop("SIGINT emergency stop")
+            self.stop(f"{name} emergency stop")
         finally:
-            raise KeyboardInterrupt
+            raise Interrupted(signum)
 
     def __exit__(self, *exc):
         if self.installed:
-            signal.signal(signal.SIGINT, self._previous)
+            for sig, previous in self._previous.items():
+                signal.signal(sig, previous)
+            self._previous.clear()
             self.installed = False
         return False

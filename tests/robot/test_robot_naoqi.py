@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import math
+import os
+import signal
+import threading
 import time
 
 import numpy as np
@@ -14,7 +18,7 @@ pytest.importorskip("qi")
 from robot_loopback import ALLOWED, LoopbackRobot, Proxy, self_signed  # noqa: E402
 
 from cpgblocks.core.diagram import Diagram  # noqa: E402
-from cpgblocks.core.errors import ParameterError, SimulationError  # noqa: E402
+from cpgblocks.core.errors import Interrupted, ParameterError, SimulationError  # noqa: E402
 from cpgblocks.robot.backend import CMD_PORTS, POS_PORTS, make_backend  # noqa: E402
 from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE  # noqa: E402
 from cpgblocks.robot.naoqi_backend import NaoqiArm, NaoqiOptions, RobotConnectionError  # noqa: E402
@@ -252,20 +256,52 @@ def test_connection_refused_is_a_clear_error():
         unit.initial_state({}, 1)
 
 
-def test_sigint_is_an_emergency_stop(robot):
-    import signal
-
-    unit = NaoqiArm(NaoqiOptions(url=robot.url, hold_time=0.05))  # SIGINT handler on
-    previous = signal.getsignal(signal.SIGINT)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_are_an_emergency_stop(robot, sig):
+    unit = NaoqiArm(NaoqiOptions(url=robot.url, hold_time=0.05))  # the signal handlers on
+    previous = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     state = unit.initial_state({}, 1)
     try:
         _run(unit, state, [REST] * 5)
-        with pytest.raises(KeyboardInterrupt):
-            signal.raise_signal(signal.SIGINT)
+        with pytest.raises(Interrupted) as info:
+            signal.raise_signal(sig)
+        assert info.value.signum == sig
         holds = _holds(robot)
         assert len(holds) == 1 and robot.motion.named("rest")
-        assert state.watchdog.reason == "SIGINT emergency stop"
+        assert state.watchdog.reason == f"{sig.name} emergency stop"
     finally:
         unit.close()
-    assert signal.getsignal(signal.SIGINT) is previous
+    assert {s: signal.getsignal(s) for s in previous} == previous
     assert len(robot.motion.named("rest")) == 1
+
+
+def test_sigterm_during_an_experiment_holds_then_rests_and_keeps_the_partial_run(
+        robot, tmp_path, monkeypatch, capsys):
+    from cpgblocks.cli import main
+
+    for name in ("NAOQI_URL", "NAOQI_USER", "NAOQI_TOKEN"):
+        monkeypatch.delenv(name, raising=False)
+
+    def terminate_once_driven():  # the run has started when ALMotion gets commands
+        deadline = time.monotonic() + 120
+        while len(robot.motion.named("setAngles")) < 25 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=terminate_once_driven, daemon=True).start()
+    out = tmp_path / "out"
+    code = main(["experiment", "frequency", "--robot", "naoqi", "--naoqi-url", robot.url,
+                 "--duration", "30", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 128 + signal.SIGTERM
+    assert "interrupted by SIGTERM" in err and "marked partial" in err
+    calls = robot.motion.calls
+    holds = [k for k, c in enumerate(calls) if c[0] == "setAngles" and c[2][2] == 0.1]
+    rests = [k for k, c in enumerate(calls) if c[0] == "rest"]
+    assert len(holds) == 1 and len(rests) == 1 and holds[0] < rests[0]  # hold, then rest
+    assert not [c for c in calls[rests[0]:] if c[0] == "setAngles"]  # nothing after the rest
+    metrics = json.loads((out / "frequency.partial" / "metrics.json").read_text())
+    assert metrics["partial"] is True and metrics["robot"] == "naoqi"
+    assert 0.3 < metrics["recorded_s"] < 30
+    assert not (out / "frequency").exists()  # no complete run is claimed
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL

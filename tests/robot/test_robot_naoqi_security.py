@@ -306,6 +306,32 @@ def test_token_on_the_command_line_is_refused_without_echo(given):
     assert "process list" in res.stderr and TOKEN not in res.stderr + res.stdout
 
 
+@pytest.mark.parametrize("key", ["naoqi_token", "naoqi-token"])
+def test_token_in_a_config_file_is_refused_without_echo(tmp_path, capsys, key):
+    from cpgblocks.cli import main
+
+    config = tmp_path / "cpgblocks.toml"
+    config.write_text(f'[experiment]\nnaoqi_url = "tcps://10.0.0.1:9503"\n{key} = "{TOKEN}"\n')
+    code = main(["--config", str(config), "experiment", "frequency", "--robot", "naoqi",
+                 "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert f"[experiment] {key} is not accepted" in err
+    assert "NAOQI_TOKEN" in err and "naoqi_token_file" in err and "--naoqi-token-file" in err
+    assert TOKEN not in err and not (tmp_path / "out").exists()
+
+
+def test_config_file_error_does_not_offer_the_token_key(tmp_path, capsys):
+    from cpgblocks.cli import main
+
+    config = tmp_path / "cpgblocks.toml"
+    config.write_text('[experiment]\nnaoqi_tokn = "x"\n')
+    assert main(["--config", str(config), "experiment", "frequency"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key 'naoqi_tokn'" in err and "naoqi_token_file" in err
+    assert "naoqi_token," not in err and not err.rstrip().endswith("naoqi_token")
+
+
 def test_token_file(tmp_path, monkeypatch, caplog):
     monkeypatch.delenv("NAOQI_TOKEN", raising=False)
     f = tmp_path / "token"

@@ -45,6 +45,24 @@ def test_stripped_urdf_has_no_geometry_and_keeps_inertia(tmp_path):
     assert masses["LForeArm"] == pytest.approx(0.16579)
 
 
+def test_stripped_urdf_interrupted_while_written_leaves_no_file(tmp_path, monkeypatch):
+    from cpgblocks.robot import pybullet_backend
+
+    strip = pybullet_backend.strip_urdf
+
+    def half_then_interrupt(src, dst, driven, frozen):
+        dst.write_text("<robot>")  # a half-written file, then Ctrl-C
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pybullet_backend, "strip_urdf", half_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        stripped_urdf(tmp_path)
+    assert list(tmp_path.iterdir()) == []  # neither a cached URDF nor a temporary file
+    monkeypatch.setattr(pybullet_backend, "strip_urdf", strip)
+    path = stripped_urdf(tmp_path)
+    assert ET.parse(path).getroot().tag == "robot" and list(tmp_path.iterdir()) == [path]
+
+
 def test_arm_holds_rest_against_gravity_and_tracks_steps():
     arm = PyBulletArm()
     with arm:

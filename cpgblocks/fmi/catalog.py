@@ -39,6 +39,14 @@ BLOCK_MODULES = (
     "cpgblocks.blocks.plasticity",
     "cpgblocks.blocks.servo_simple",
 )
+#: The default internal step of an FMU's co-simulation: the project's base step.
+DEFAULT_STEP = 1e-3
+#: PepperLeftArmFast's internal step. The loop of CPG3 runs without its start-up confidence
+#: (``CPG3_FLL``, n_c = 0), so the kink of its power floor max(v² + q², a_min²) (guard
+#: ``cpg3.fll.hold``) reaches σs at full gain, and RK4 across the kink converges as h² to h³:
+#: the step is the largest 1 ms/2^k meeting the step-halving criterion of docs/fmus.md
+#: ("Co-simulation", tested in tests/fmi/test_fmi_me_flags.py).
+FAST_ARM_STEP = 2.5e-4
 COMPOSITES = ("JointCPG", "PepperLeftArm", "PepperJointServo", "JointCPGFast",
               "PepperLeftArmFast")
 
@@ -79,6 +87,8 @@ class Entry:
     kind: str  # "block" or "composite"
     make: Callable[[], Diagram]
     description: str = ""
+    #: The FMU's default co-simulation internal step (``internalStepSize``, s).
+    step: float = DEFAULT_STEP
 
 
 def wrap_block(name: str, block: Block, description: str = "", *,
@@ -165,11 +175,12 @@ def _composite_entries() -> dict[str, Entry]:
     out = {"PepperJointServo": Entry("PepperJointServo", "composite", _pepper_joint_servo,
                                      "Pepper joint servo behind the 20 ms command hold")}
     # The ``*Fast`` variants: the fast entrainment mode (docs/model.md, "Fast entrainment").
-    for name, candidates, options in (
-            ("JointCPG", ("JointCPG", "joint_cpg"), {}),
-            ("PepperLeftArm", ("PepperLeftArm", "pepper_left_arm"), {}),
-            ("JointCPGFast", ("JointCPG", "joint_cpg"), {"entrainment": "fast"}),
-            ("PepperLeftArmFast", ("PepperLeftArm", "pepper_left_arm"), {"entrainment": "fast"})):
+    for name, candidates, options, step in (
+            ("JointCPG", ("JointCPG", "joint_cpg"), {}, DEFAULT_STEP),
+            ("PepperLeftArm", ("PepperLeftArm", "pepper_left_arm"), {}, DEFAULT_STEP),
+            ("JointCPGFast", ("JointCPG", "joint_cpg"), {"entrainment": "fast"}, DEFAULT_STEP),
+            ("PepperLeftArmFast", ("PepperLeftArm", "pepper_left_arm"), {"entrainment": "fast"},
+             FAST_ARM_STEP)):
         factory = _from_controllers(candidates)
         if factory is None:
             log.info("catalog: composite %s not available yet", name)
@@ -185,7 +196,7 @@ def _composite_entries() -> dict[str, Entry]:
                 raise FmuError(f"composite {name}: factory returned {type(obj).__name__}")
             return obj
 
-        out[name] = Entry(name, "composite", make, name)
+        out[name] = Entry(name, "composite", make, name, step)
     return out
 
 

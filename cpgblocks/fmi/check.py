@@ -103,7 +103,10 @@ def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: flo
     else:
         inputs = {n: input_value for n in compiled.flat.ext_inputs}
         fmu_inputs = {n: input_value for n in names}
-    fres = simulate_fmu(path, mode, t_end, h, {**fmu_inputs, **(params or {})}, signals)
+    start = {**fmu_inputs, **(params or {})}
+    if mode == "cs":  # the same step as the project's, whatever the FMU's default
+        start["internalStepSize"] = h
+    fres = simulate_fmu(path, mode, t_end, h, start, signals)
     pres = compiled.simulate(t_end, h, inputs=inputs, params=params,
                              method="rk4" if mode == "cs" else "euler")
     n = min(len(fres), len(pres.time))

@@ -10,7 +10,7 @@ from cpgblocks.core.errors import UsageError
 from cpgblocks.core.model_ref import FORMS, load_model, parse_settings, split_model_ref
 from cpgblocks.fmi import user_models
 from cpgblocks.fmi.build import build_fmu
-from cpgblocks.fmi.catalog import catalog, entry
+from cpgblocks.fmi.catalog import DEFAULT_STEP, catalog, entry
 from cpgblocks.fmi.check import check_fmu
 from cpgblocks.fmi.describe import interface_markdown
 from cpgblocks.fmi.export import DEFAULT_OUT, diagram_spec, export_catalog
@@ -26,8 +26,9 @@ def register(subparsers) -> None:
                    help="blocks or composites to export (default: all; see 'fmu list')")
     b.add_argument("--fmi", choices=("2", "3"), help="only this FMI version (default: both)")
     b.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
-    b.add_argument("--step", type=float, default=1e-3,
-                   help="co-simulation internal step (s), also the FMU's default")
+    b.add_argument("--step", type=float, default=None,
+                   help="co-simulation internal step (s), also the FMU's default (default: "
+                        "each catalog entry's own, 1 ms or less; 1 ms for --model)")
     b.add_argument("--jobs", type=int, default=None, metavar="N",
                    help="models built at a time (default: the CPU count)")
     b.add_argument("--model", metavar="MODEL",
@@ -64,7 +65,7 @@ def _names(args) -> list[str]:
 
 
 def _build(args) -> int:
-    if not args.step > 0:
+    if args.step is not None and not args.step > 0:
         raise UsageError(f"--step {args.step} must be > 0")
     versions = [int(args.fmi)] if args.fmi else [2, 3]
     if args.model or args.name or args.set:
@@ -90,11 +91,12 @@ def _build_user_model(args, versions: list[int]) -> int:
         raise UsageError(f"--name {name!r}: an FMU's model identifier must be a C identifier "
                          "(letters, digits, '_', not starting with a digit)")
     settings = parse_settings(args.set)
-    spec = diagram_spec(load_model(args.model, settings), name, args.step)
+    step = args.step or DEFAULT_STEP
+    spec = diagram_spec(load_model(args.model, settings), name, step)
     for v in versions:
         print(build_fmu(spec, v, Path(args.out) / f"fmi{v}" / f"{name}.fmu",
                         windows="win64" in args.platform))
-    user_models.record(Path(args.out), name, args.model, args.set, args.step)
+    user_models.record(Path(args.out), name, args.model, args.set, step)
     return 0
 
 
@@ -131,7 +133,7 @@ def _check(args) -> int:
 def _list(args) -> int:
     if args.markdown:
         for name in _names(args):
-            print(interface_markdown(diagram_spec(entry(name).make(), name)))
+            print(interface_markdown(diagram_spec(entry(name).make(), name, entry(name).step)))
         return 0
     for name, e in catalog().items():
         if not args.names or name in args.names:

@@ -80,30 +80,33 @@ def export_diagram(diagram: Diagram, fmi_version: int, out: Path | str, *,
 
 
 def export_named(name: str, fmi_version: int, out_dir: Path | str = DEFAULT_OUT, *,
-                 step: float = 1e-3, cache_dir: Path | str | None = DEFAULT_CACHE,
+                 step: float | None = None, cache_dir: Path | str | None = DEFAULT_CACHE,
                  windows: bool = False) -> Path:
-    """Build catalog entry ``name`` as ``out_dir/fmi{V}/NAME.fmu``."""
+    """Build catalog entry ``name`` as ``out_dir/fmi{V}/NAME.fmu`` (``step``: the internal
+    step, default the entry's own)."""
     out = Path(out_dir) / f"fmi{fmi_version}" / f"{name}.fmu"
-    return export_diagram(entry(name).make(), fmi_version, out, name=name, step=step,
+    e = entry(name)
+    return export_diagram(e.make(), fmi_version, out, name=name, step=step or e.step,
                           cache_dir=cache_dir, windows=windows)
 
 
-def _export_versions(name: str, versions: tuple[int, ...], out_dir: str, step: float,
+def _export_versions(name: str, versions: tuple[int, ...], out_dir: str, step: float | None,
                      cache_dir, windows: bool = False) -> list[Path]:
     # one task per model: one spec for every version, whose builds share the runtime objects
-    spec = diagram_spec(entry(name).make(), name, step, cache_dir=cache_dir)
+    e = entry(name)
+    spec = diagram_spec(e.make(), name, step or e.step, cache_dir=cache_dir)
     return [build_fmu(spec, v, Path(out_dir) / f"fmi{v}" / f"{name}.fmu", cache_dir=cache_dir,
                       windows=windows)
             for v in versions]
 
 
 def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFAULT_OUT, *,
-                   step: float = 1e-3, cache_dir: Path | str | None = DEFAULT_CACHE,
+                   step: float | None = None, cache_dir: Path | str | None = DEFAULT_CACHE,
                    jobs: int | None = None, windows: bool = False
                    ) -> dict[tuple[str, int], Path]:
     """Build catalog entries ``names`` for each FMI version, ``jobs`` models at a time in
-    worker processes (default: the CPU count), with the Windows binary too if ``windows``;
-    ``{(name, version): path}``."""
+    worker processes (default: the CPU count), with the Windows binary too if ``windows``, at
+    internal step ``step`` (default: each entry's own); ``{(name, version): path}``."""
     versions = tuple(versions)
     jobs = jobs or os.cpu_count() or 1
     out: dict[tuple[str, int], Path] = {}

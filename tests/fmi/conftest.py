@@ -26,7 +26,7 @@ def _spec(name: str):
     if name == "Oscillator":
         return oscillator()
     c = _compiled(name)
-    return diagram_spec(c.diagram, name, compiled=c)
+    return diagram_spec(c.diagram, name, entry(name).step, compiled=c)
 
 
 @functools.cache

@@ -1,8 +1,10 @@
 """Model exchange in a variable-step importer that restarts CVODE only on the FMU's flags.
 
 Every composite is integrated by CVODE (rtol 1e-10) through model exchange and compared with
-its own co-simulation (RK4 at 1 ms): they agree to 1e-6 only if every sample hit that changes
-what the derivatives read is signalled as a change of continuous states (docs/fmus.md).
+its own co-simulation (RK4 at its default internal step, 1 ms communication step): they agree
+to 1e-6 only if every sample hit that changes what the derivatives read is signalled as a
+change of continuous states (docs/fmus.md), and if the default internal step is accurate
+enough (the step-halving criterion of docs/fmus.md, "Co-simulation", tested here too).
 """
 
 from __future__ import annotations
@@ -12,14 +14,14 @@ import numpy as np
 import pytest
 from flag_importer import simulate_on_flags
 
-from cpgblocks.fmi.catalog import catalog
+from cpgblocks.fmi.catalog import DEFAULT_STEP, catalog
 
 COMPOSITES = [n for n, e in catalog().items() if e.kind == "composite"]
-#: Where the co-simulation reference is not within 1e-6 of the ODE: PepperLeftArmFast's CPG3 σs
-#: differs by 3.4e-6 while ME is converged (rtol 1e-10 and 1e-12 differ by 9e-8), so that is
-#: the fixed 1 ms step's share (the model's co-simulation also depends on internalStepSize).
-TOLERANCE = {"PepperLeftArmFast": 5e-6}
 T_END, DT_OUT = 1.0, 0.01
+#: The default internal step's criterion (docs/fmus.md, "Co-simulation"): halving it changes
+#: no output by more than this over the run below. RK4 converges here with order ≥ 2 (the
+#: guards' kinks), so the step's own error is at most 4/3 of that: a third of the 1e-6.
+HALVING_LIMIT = 2.5e-7
 
 
 def _inputs(md) -> dict:
@@ -40,15 +42,17 @@ def _as_cs_sees(inputs: dict) -> dict:
     return {n: held(u) for n, u in inputs.items()}
 
 
-def _cs(path, inputs, outputs):
-    """Co-simulation at a 1 ms communication step, the inputs set at every point."""
+def _cs(path, inputs, outputs, step: float | None = None):
+    """Co-simulation at a 1 ms communication step, the inputs set at every point, at internal
+    step ``step`` (default: the FMU's)."""
     grid = np.arange(0.0, T_END + 5e-4, 1e-3)
     table = np.zeros(len(grid), dtype=[("time", float)] + [(n, float) for n in inputs])
     table["time"] = grid
     for n, u in inputs.items():
         table[n] = [u(t) for t in grid]
     res = fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", stop_time=T_END,
-                            output_interval=1e-3, input=table, output=outputs)
+                            output_interval=1e-3, input=table, output=outputs,
+                            start_values={} if step is None else {"internalStepSize": step})
     every = int(round(DT_OUT / 1e-3))
     return res["time"][::every], np.column_stack([res[n] for n in outputs])[::every]
 
@@ -64,8 +68,28 @@ def test_me_cvode_on_flags_matches_cs(fmu, name, version):
     t_me, y_me = simulate_on_flags(path, version, T_END, DT_OUT, _as_cs_sees(inputs), outputs)
     np.testing.assert_allclose(t_me, t_cs, atol=1e-12)
     err = np.max(np.abs(y_me - y_cs))
-    tol = TOLERANCE.get(name, 1e-6)
-    assert err <= tol, f"{name} FMI {version}: ME (CVODE on flags) vs CS max error {err:.3g}"
+    assert err <= 1e-6, f"{name} FMI {version}: ME (CVODE on flags) vs CS max error {err:.3g}"
+
+
+@pytest.mark.parametrize("name", COMPOSITES)
+def test_default_internal_step_is_the_largest_meeting_the_criterion(fmu, name):
+    """At the default internalStepSize, halving the step moves no output by more than
+    HALVING_LIMIT; a default below 1 ms is the largest 1 ms/2^k that does (at twice it, the
+    criterion fails)."""
+    path = fmu(name, 3)
+    md = fmpy.read_model_description(str(path))
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    inputs = _inputs(md)
+    h = catalog()[name].step
+    assert float(md.coSimulation.fixedInternalStepSize) == h
+
+    def halving(step):
+        return np.max(np.abs(_cs(path, inputs, outputs, step)[1]
+                             - _cs(path, inputs, outputs, step / 2)[1]))
+
+    assert halving(h) <= HALVING_LIMIT, f"{name}: halving {h:g} s moves the outputs"
+    if h < DEFAULT_STEP:
+        assert halving(2 * h) > HALVING_LIMIT, f"{name}: {2 * h:g} s meets the criterion too"
 
 
 def test_without_the_restart_the_importer_goes_wrong(fmu):

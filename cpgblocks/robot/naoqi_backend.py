@@ -167,9 +167,10 @@ class _AuthenticatorFactory:
         return _Authenticator(self._user, self._token)
 
 
-def connect_motion(opts: NaoqiOptions):
+def connect_service(opts: NaoqiOptions, service: str):
     """Connect to ``opts.url`` through a verifying :class:`~cpgblocks.robot.naoqi_transport.Relay`
-    and return ``(session, ALMotion proxy, relay)``."""
+    and return ``(session, proxy of service, relay)`` (``ALMotion``, ``ALVideoDevice``); the
+    caller closes the session, then the relay."""
     qi = require("naoqi")
     addr = parse_url(opts.url)
     if addr.scheme == "tcp" and (opts.user or opts.token):
@@ -193,11 +194,11 @@ def connect_motion(opts: NaoqiOptions):
              f"({relay.diagnosis()}); no command was sent")
     if fut.hasError():
         fail(f"NAOqi: connection to {opts.url} failed: {relay.diagnosis()}; no command was sent")
-    fut = session.service("ALMotion", _async=True)
+    fut = session.service(service, _async=True)
     fut.wait(int(opts.connect_timeout * 1000))
     if not fut.isFinished() or fut.hasError():
         err = fut.error() if fut.isFinished() else "timeout"
-        fail(f"NAOqi: service ALMotion unavailable at {opts.url}: {err}")
+        fail(f"NAOqi: service {service} unavailable at {opts.url}: {err}")
     return session, fut.value(), relay
 
 
@@ -207,7 +208,7 @@ class NaoqiState:
     def __init__(self, opts: NaoqiOptions, limits: SafetyLimits | None, period: float):
         self.opts = opts
         self.names = list(DRIVEN_JOINTS)
-        self.session, self.motion, self.relay = connect_motion(opts)
+        self.session, self.motion, self.relay = connect_service(opts, "ALMotion")
         self.events: list[tuple[str, float]] = []
         self.stopped = False
         self.stop_reason = ""

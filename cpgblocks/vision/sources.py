@@ -18,7 +18,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from cpgblocks.core.errors import CpgBlocksError, ParameterError
-from cpgblocks.extras import lazy, require
+from cpgblocks.extras import lazy
+from cpgblocks.robot.naoqi_backend import NaoqiOptions, connect_service
+from cpgblocks.robot.naoqi_transport import RobotConnectionError
 
 cv2 = lazy("vision")
 
@@ -187,8 +189,13 @@ class CameraSource(_Source):
 class NaoqiCameraSource(_Source):
     """Pepper's camera through NAOqi ``ALVideoDevice`` with the ``qi`` package.
 
-    ``session`` is a connected ``qi.Session`` or a URL (``tcp://host:9559``; NAOqi 2.9 robots
-    need a session authenticated over ``tcps://host:9503``, passed in). Subscribes with
+    ``session`` is a connected ``qi.Session``, a URL or a
+    :class:`~cpgblocks.robot.naoqi_backend.NaoqiOptions`. A URL or options connect the way the
+    robot back end does (:func:`~cpgblocks.robot.naoqi_backend.connect_service`): ``tcp://host:9559``,
+    or ``tcps://host:9503`` (NAOqi 2.9) with the user and token from the options or from
+    ``NAOQI_USER``/``NAOQI_TOKEN``, the robot's certificate verified (CA file, pinned fingerprint
+    or trust on first use) before any credential is sent, and credentials never sent over plain
+    ``tcp://`` unless ``insecure``. Subscribes with
     ``subscribeCamera(name, camera, resolution, color_space, fps)``, polls ``getImageRemote`` at
     ``fps`` and unsubscribes on :meth:`close`. Camera 0 is the top (front) camera; resolution 1
     is kQVGA (320x240); colour space 13 is kBGR.
@@ -217,21 +224,23 @@ class NaoqiCameraSource(_Source):
         if not (0 < float(self.fps) <= 30):
             raise ParameterError(f"NAOqi fps={self.fps!r} is not allowed: expected (0, 30]")
         self._own_session = False
-        if isinstance(self.session, str):
-            qi = require("naoqi")
-            url = self.session
-            self.session = qi.Session()
+        self._relay = None
+        if isinstance(self.session, (str, NaoqiOptions)):
+            opts = (self.session if isinstance(self.session, NaoqiOptions)
+                    else NaoqiOptions.from_env(url=self.session))
             try:
-                self.session.connect(url)
-            except RuntimeError as exc:
-                raise FrameSourceError(f"cannot connect to NAOqi at {url!r}: {exc}") from None
+                self.session, self._video, self._relay = connect_service(opts, "ALVideoDevice")
+            except RobotConnectionError as exc:
+                raise FrameSourceError(f"cannot connect to the NAOqi camera: {exc}") from None
             self._own_session = True
         try:
-            self._video = self.session.service("ALVideoDevice")
+            if not self._own_session:
+                self._video = self.session.service("ALVideoDevice")
             self._handle = self._video.subscribeCamera(
                 self.name, self.camera, self.resolution, self.color_space, int(self.fps)
             )
         except RuntimeError as exc:
+            self._disconnect()
             raise FrameSourceError(f"ALVideoDevice subscription failed: {exc}") from None
         self.status = "ok"
 
@@ -268,9 +277,15 @@ class NaoqiCameraSource(_Source):
             except RuntimeError as exc:  # the robot may already be gone
                 log.warning("ALVideoDevice.unsubscribe(%s) failed: %s", handle, exc)
             self._handle = None
+        self._disconnect()
+
+    def _disconnect(self) -> None:
         if self._own_session:
             self.session.close()
             self._own_session = False
+        if self._relay is not None:
+            self._relay.close()
+            self._relay = None
 
 
 def _decode_alimage(img) -> tuple[float, np.ndarray | None]:

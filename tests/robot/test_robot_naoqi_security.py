@@ -1,4 +1,5 @@
-"""NAOqi credentials: never over plain TCP, never to an unverified TLS peer, never in argv.
+"""NAOqi credentials (robot and camera): never over plain TCP, never to an unverified TLS peer,
+never in argv or a config file.
 
 Every server here records the bytes it receives (after TLS, the decrypted ones). A test that
 expects a refusal asserts the token is not among them; the tests that complete a connection do
@@ -290,6 +291,72 @@ def test_one_trust_option_at_a_time(tmp_path):
                      tofu=True)
     with pytest.raises(ParameterError, match="need tcps://"):
         NaoqiOptions(url="tcp://10.0.0.1:9559", tofu=True)
+
+
+# -- Pepper's camera (ALVideoDevice): the same verified path -------------------------------------
+
+@pytest.fixture(scope="module")
+def camera(tmp_path_factory):
+    """A loopback ALVideoDevice serving a short synthetic clip; yields its port."""
+    pytest.importorskip("cv2")
+    from cpgblocks.experiments.scenarios import ScenarioOptions
+    from cpgblocks.vision.naoqi_sim import serve_video_device
+    from cpgblocks.vision.synthetic import write_video
+
+    clip, _ = write_video("frequency", ScenarioOptions(duration=1.0, t_change=0.5),
+                          tmp_path_factory.mktemp("camera") / "clip.avi")
+    with serve_video_device(clip) as url:
+        yield parse_url(url).port
+
+
+def test_camera_refuses_an_unverified_certificate_before_credentials(tmp_path, monkeypatch):
+    from cpgblocks.vision.sources import FrameSourceError, NaoqiCameraSource
+
+    monkeypatch.setenv("NAOQI_USER", "nao")
+    monkeypatch.setenv("NAOQI_TOKEN", TOKEN)
+    monkeypatch.setenv("CPGBLOCKS_CONFIG", str(tmp_path / "config"))
+    impostor = Recorder(tls=self_signed(tmp_path / "other").server_context())
+    url = f"tcps://127.0.0.1:{impostor.port}"
+    try:
+        with pytest.raises(FrameSourceError, match="camera.*not trusted.*no credential was sent"):
+            NaoqiCameraSource(url)  # the system store: a self-signed robot is refused
+        ca = make_ca(tmp_path / "ca")
+        with pytest.raises(FrameSourceError, match="not trusted.*no credential was sent"):
+            NaoqiCameraSource(NaoqiOptions.from_env(url, ca_file=ca.cert))
+    finally:
+        impostor.close()
+    assert impostor.received == b""
+
+
+def test_camera_never_sends_the_token_over_plain_tcp(monkeypatch):
+    from cpgblocks.vision.sources import NaoqiCameraSource
+
+    monkeypatch.setenv("NAOQI_USER", "nao")
+    monkeypatch.setenv("NAOQI_TOKEN", TOKEN)
+    server = Recorder()
+    try:
+        with pytest.raises(ParameterError, match="plain text over tcp://; refused"):
+            NaoqiCameraSource(f"tcp://127.0.0.1:{server.port}")
+    finally:
+        server.close()
+    assert server.connections == 0 and server.received == b""
+
+
+def test_camera_through_a_verified_tls_robot(camera, tmp_path):
+    from cpgblocks.vision.sources import NaoqiCameraSource
+
+    cert = self_signed(tmp_path / "robot")
+    proxy = Proxy(camera, tls=cert.server_context(), require_token=TOKEN)
+    opts = NaoqiOptions(url=f"tcps://127.0.0.1:{proxy.port}", user="nao", token=TOKEN,
+                        fingerprint=cert.fingerprint)
+    try:
+        with NaoqiCameraSource(opts, pace=False, max_frames=3) as cam:
+            frames = list(cam)
+            assert cam.status == "ok"
+    finally:
+        proxy.close()
+    assert proxy.accepted == 1 and proxy.refused == 0  # the token went in the TLS handshake
+    assert [f.image.shape for f in frames] == [(240, 320, 3)] * 3
 
 
 # -- the token's sources ---------------------------------------------------------------------------

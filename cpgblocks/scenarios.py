@@ -41,6 +41,7 @@ __all__ = [
     "ScenarioOptions",
     "camera_samples",
     "channel_frequencies",
+    "hand_trajectories",
     "hand_trajectory",
     "input_frequencies",
 ]
@@ -57,6 +58,8 @@ _FREQ_RATIO = {"frequency": 2.0, "amplitude": 1.0, "movement": 1.0, "infinity": 
 #: Amplitude ratio of the second half (amplitude scenario).
 _AMPLITUDE_RATIO = 0.5
 _MAX_HZ = 5.0
+#: Elements per block of :func:`hand_trajectories` (its temporaries then fit in a core's cache).
+BLOCK_ELEMENTS = 8192
 
 
 def _check_range(
@@ -175,26 +178,73 @@ def hand_trajectory(
     """Continuous ground-truth hand position ``(F_H(t), F_V(t))``, without noise or dropouts."""
     name = _check_name(name)
     options = _check_options(options)
+    t = _check_times(t)
+    f1, f2 = input_frequencies(name, options)
+    return _trajectory(name, t, f1, f2, float(options.t_change), options.asymmetry,
+                       float(options.amplitude))
+
+
+def hand_trajectories(
+    names: list[str], t: np.ndarray, options: list[ScenarioOptions]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`hand_trajectory` of many runs at once: ``(F_H, F_V)`` of shape ``(len(t), B)``,
+    column ``b`` equal (bit for bit) to ``hand_trajectory(names[b], t, options[b])``.
+
+    The runs' options become rows of numbers broadcast against the time column, so the
+    element-wise operations are those of one run; a sweep's chunk builds its inputs in one go.
+    """
+    if len(names) != len(options):
+        raise ParameterError(f"hand_trajectories: {len(names)} names but {len(options)} options")
+    names = [_check_name(n) for n in names]
+    options = [_check_options(o) for o in options]
+    t = _check_times(t)
+    f_h = np.empty((t.shape[0], len(names)))
+    f_v = np.empty_like(f_h)
+    for name in dict.fromkeys(names):
+        cols = [b for b, n in enumerate(names) if n == name]
+        opts = [options[b] for b in cols]
+        freqs = np.array([input_frequencies(name, o) for o in opts]).reshape(-1, 2)
+
+        def row(values):
+            return np.array(values, dtype=float)[None, :]
+
+        rows = (row(freqs[:, 0]), row(freqs[:, 1]), row([o.t_change for o in opts]),
+                row([o.asymmetry for o in opts]), row([o.amplitude for o in opts]))
+        whole = len(cols) == len(names)
+        step = max(1, BLOCK_ELEMENTS // len(cols))  # temporaries stay in the cache
+        for r in range(0, t.shape[0], step):
+            h, v = _trajectory(name, t[r:r + step, None], *rows)
+            if whole:
+                f_h[r:r + step], f_v[r:r + step] = h, v
+            else:
+                f_h[r:r + step, cols], f_v[r:r + step, cols] = h, v
+    return f_h, f_v
+
+
+def _check_times(t) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     if not np.all(np.isfinite(t)):
         raise ParameterError("hand_trajectory: t contains non-finite values: expected finite times")
-    f1, f2 = input_frequencies(name, options)
-    tc = float(options.t_change)
+    return t
+
+
+def _trajectory(name: str, t, f1, f2, tc, asymmetry, a) -> tuple[np.ndarray, np.ndarray]:
+    """The motion of ``name``: times ``t`` and options (floats, or rows broadcast against a
+    time column) in the same element-wise operations either way."""
     phi = 2.0 * np.pi * (f1 * t + (f2 - f1) * _ramp_integral(t, tc))
-    theta = phi + options.asymmetry * np.sin(phi)
-    a = float(options.amplitude)
-    ramp = _ramp(t, tc)
-    s, c = np.sin(theta), np.cos(theta)
+    # with no asymmetry theta = phi + 0·sin(phi) is phi exactly (x + ±0 = x, and -0 + -0 = -0)
+    theta = phi + asymmetry * np.sin(phi) if np.any(asymmetry) else phi
+    s = np.sin(theta)
     if name == "frequency":
         f_h = a * s
         f_v = a * s
     elif name == "amplitude":
-        amp = a * (1.0 + (_AMPLITUDE_RATIO - 1.0) * ramp)
+        amp = a * (1.0 + (_AMPLITUDE_RATIO - 1.0) * _ramp(t, tc))
         f_h = amp * s
-        f_v = -amp * c
+        f_v = -amp * np.cos(theta)
     elif name == "movement":
         f_h = a * s
-        f_v = -a * ramp * c
+        f_v = -a * _ramp(t, tc) * np.cos(theta)
     else:  # infinity
         f_h = a * s
         f_v = a * np.sin(2.0 * theta)

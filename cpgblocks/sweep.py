@@ -49,15 +49,16 @@ from tqdm import tqdm
 from cpgblocks.core.atomic import atomic_path, write_text
 from cpgblocks.core.errors import ParameterError
 from cpgblocks.core.model_ref import Settings, load_model, resolve_callable
+from cpgblocks.core.run import record_names
 from cpgblocks.core.workers import init_worker, stop_new_workers
-from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectories
 from cpgblocks.extras import require
 from cpgblocks.native.simulate import native_model
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ModelSpec", "SweepResult", "forcing_inputs", "grid", "random_points", "run_chunk",
-           "run_sweep", "scenario_inputs"]
+__all__ = ["ModelSpec", "SweepResult", "check_memory", "forcing_inputs", "grid", "random_points",
+           "recorded_values", "run_chunk", "run_sweep", "scenario_inputs"]
 
 
 @dataclass(frozen=True)
@@ -124,19 +125,22 @@ def scenario_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
     """``F_H``/``F_V`` of each point's scenario (default ``"frequency"``) on the step grid.
 
     Options come from ``"scenario.<field>"`` keys (:class:`ScenarioOptions`); the duration is
-    ``t_end``. Returns ``(t, values)`` inputs with a batch axis when there is more than one point.
+    ``t_end``. Returns ``(t, values)`` inputs with a batch axis when there is more than one point;
+    a column is :func:`~cpgblocks.scenarios.hand_trajectory` of its point, built for the whole
+    chunk at once
+    (:func:`hand_trajectories`).
     """
     t = np.arange(int(round(t_end / dt)) + 2) * dt
-    fh, fv = [], []
+    names, options = [], []
     for pt in points:
         opts = {k.split(".", 1)[1]: v for k, v in pt.items() if k.startswith("scenario.")}
         opts.setdefault("duration", float(t_end))
-        h, v = hand_trajectory(pt.get("scenario", "frequency"), t, ScenarioOptions(**opts))
-        fh.append(h)
-        fv.append(v)
+        names.append(pt.get("scenario", "frequency"))
+        options.append(ScenarioOptions(**opts))
+    fh, fv = hand_trajectories(names, t, options)
     if len(points) == 1:
-        return {"F_H": (t, fh[0]), "F_V": (t, fv[0])}
-    return {"F_H": (t, np.stack(fh, -1)), "F_V": (t, np.stack(fv, -1))}
+        return {"F_H": (t, fh[:, 0]), "F_V": (t, fv[:, 0])}
+    return {"F_H": (t, fh), "F_V": (t, fv)}
 
 
 def forcing_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
@@ -337,9 +341,16 @@ def available_memory() -> int | None:
         return None
 
 
+def recorded_values(model: ModelSpec, dt: float, record: Iterable[str] | None) -> int:
+    """Values one run records per sample: one per element of each signal in ``record`` (a
+    vector signal counts its elements), or every column when ``record`` is empty."""
+    return len(record_names(_compiled(model, dt).system, list(record or ()) or None))
+
+
 def estimate_bytes(n_points: int, n_keys: int, n_signals: int, n_samples: int) -> int:
     """Peak memory of a sweep's points and result: the points, plus the traces twice (the
-    chunks and their concatenation)."""
+    chunks and their concatenation); ``n_signals`` counts recorded values (signal elements,
+    :func:`recorded_values`)."""
     return (n_points * (POINT_BYTES + POINT_KEY_BYTES * n_keys)
             + 2 * 8 * n_points * n_signals * n_samples)
 
@@ -352,7 +363,7 @@ def check_memory(n_points: int, n_keys: int, n_signals: int, n_samples: int,
     have = available_memory() if available is None else available
     if have is not None and need > 0.8 * have:
         raise ParameterError(
-            f"sweep: {n_points} points × {n_signals} recorded signals × {n_samples} samples "
+            f"sweep: {n_points} points × {n_signals} recorded values × {n_samples} samples "
             f"need about {_gib(need)} of memory, {_gib(have)} is available; reduce it with "
             "--record (fewer signals), --record-every (fewer samples), a metrics function "
             "(metrics=, one number per point) or fewer points"
@@ -420,12 +431,8 @@ def run_sweep(
                builder, const, backend, metrics)
     chunks = [(i, min(i + chunk_size, n)) for i in range(0, n, chunk_size)]
     if metrics is None:
-        if job.record:
-            n_signals = len(job.record)
-        else:
-            sysm = _compiled(model, job.dt).system
-            n_signals = len(sysm.states) + len(sysm.signals)
-        check_memory(n, len({k for p in points for k in p}), n_signals,
+        check_memory(n, len({k for p in points for k in p}),
+                     recorded_values(model, job.dt, job.record),
                      samples_of(job.t_end, job.dt, record_every))
 
     folder = Path(checkpoint) if checkpoint is not None else None
@@ -469,7 +476,7 @@ def run_sweep(
         if not todo:
             pass
         elif scheduler is not None:
-            _run_dask(scheduler, job, points, chunks, todo, finished)
+            _run_dask(scheduler, job, points, chunks, todo, finished, key)
         elif nproc == 1 or len(todo) == 1:
             for i in todo:
                 a, b = chunks[i]
@@ -511,14 +518,14 @@ def _run_local(nproc, job, points, chunks, todo, finished) -> None:
                 finished(i, data)
 
 
-def _run_dask(scheduler, job, points, chunks, todo, finished) -> None:
+def _run_dask(scheduler, job, points, chunks, todo, finished, key: str) -> None:
     distributed = require("dask", "distributed")
     Client, as_completed = distributed.Client, distributed.as_completed
     own = not hasattr(scheduler, "submit")
     client = Client(scheduler) if own else scheduler
     try:
         futures = [client.submit(_chunk_task, job, points[chunks[i][0]:chunks[i][1]], i,
-                                 key=f"cpgblocks-sweep-{_sweep_key(job, points, chunks)}-{i}",
+                                 key=f"cpgblocks-sweep-{key}-{i}",
                                  pure=False)
                    for i in todo]
         for fut in as_completed(futures):

@@ -12,7 +12,15 @@ import numpy as np
 from cpgblocks.core.errors import UsageError
 from cpgblocks.core.run import off_grid_end
 from cpgblocks.experiments.scenarios import SCENARIOS
-from cpgblocks.sweep import ModelSpec, check_memory, grid, random_points, run_sweep, samples_of
+from cpgblocks.sweep import (
+    ModelSpec,
+    check_memory,
+    grid,
+    random_points,
+    recorded_values,
+    run_sweep,
+    samples_of,
+)
 
 log = logging.getLogger(__name__)
 
@@ -104,9 +112,10 @@ def _run(args) -> int:
         raise UsageError(f"--record-every {args.record_every}: expected a positive integer")
     n_points = args.random if args.random is not None else math.prod(
         [v[2] for v in specs.values()] + [len(scenarios) if pepper else 1])
-    if record:  # before the points exist: a grid too large is refused, not built
-        check_memory(n_points, len(specs) + pepper, len(record),
-                     samples_of(args.t_end, args.dt, args.record_every))
+    spec = ModelSpec(factory, kwargs)
+    # before the points exist: a grid too large is refused, not built
+    check_memory(n_points, len(specs) + pepper, recorded_values(spec, args.dt, record),
+                 samples_of(args.t_end, args.dt, args.record_every))
     if args.random is not None:
         points = random_points(args.random, {k: (v[0], v[1]) for k, v in specs.items()},
                                seed=args.seed)
@@ -120,7 +129,7 @@ def _run(args) -> int:
         if not axes:
             raise UsageError("nothing to sweep: give --param or --scenario")
         points = grid(axes)
-    res = run_sweep(ModelSpec(factory, kwargs), points, t_end=args.t_end, dt=args.dt,
+    res = run_sweep(spec, points, t_end=args.t_end, dt=args.dt,
                     method=args.method, record=record, record_every=args.record_every,
                     inputs=builder or {},
                     chunk_size=args.chunk_size, workers=args.workers,

@@ -130,8 +130,7 @@ def input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batc
             )
         if np.any(np.diff(tt) <= 0):
             raise SimulationError(f"external input {name!r}: times must increase strictly")
-        flat = vv.reshape(len(tt), -1)
-        arr = np.stack([np.interp(t_half, tt, flat[:, c]) for c in range(flat.shape[1])], -1)
+        arr = interp_columns(t_half, tt, vv.reshape(len(tt), -1))
         arr = arr.reshape((len(t_half),) + vv.shape[1:])
     else:
         arr = np.asarray(value, dtype=float)
@@ -175,6 +174,33 @@ def input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batc
     return out
 
 
+
+#: Rows per block of :func:`interp_columns` (about this many values: the block stays in cache).
+INTERP_BLOCK = 16384
+
+
+def interp_columns(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """``np.interp(x, xp, fp[:, c])`` of every column ``c`` of ``fp`` at once, bit for bit
+    (the same knot search, slope and ``slope·(x − xp[j]) + fp[j]``; a value on a knot, or
+    past either end, is that knot's value). Shape ``(len(x), columns)``."""
+    n, cols = fp.shape
+    if cols == 1 or n < 2 or not np.all(np.isfinite(fp)):  # np.interp's own non-finite rules
+        return np.stack([np.interp(x, xp, fp[:, c]) for c in range(cols)], -1)
+    j = np.searchsorted(xp, x, side="right") - 1  # xp[j] <= x < xp[j + 1]
+    lo = np.clip(j, 0, n - 2)
+    dx = (x - xp[lo])[:, None]
+    width = (xp[lo + 1] - xp[lo])[:, None]
+    knot = ((j < 0) | (j == n - 1) | (xp[np.clip(j, 0, n - 1)] == x))
+    on = np.clip(j, 0, n - 1)
+    out = np.empty((x.shape[0], cols))
+    step = max(1, INTERP_BLOCK // cols)
+    for r in range(0, x.shape[0], step):
+        s = slice(r, r + step)
+        a, b = fp[lo[s]], fp[lo[s] + 1]
+        np.add((b - a) / width[s] * dx[s], a, out=out[s])
+        k = np.flatnonzero(knot[s])
+        out[r + k] = fp[on[s][k]]
+    return out
 
 
 def check_method(method: str) -> None:

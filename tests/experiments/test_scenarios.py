@@ -13,6 +13,7 @@ from cpgblocks.experiments.scenarios import (
     ScenarioOptions,
     camera_samples,
     channel_frequencies,
+    hand_trajectories,
     hand_trajectory,
     input_frequencies,
 )
@@ -147,3 +148,25 @@ def test_bounded_property(name, amplitude, asymmetry, fhz):
     opts = ScenarioOptions(amplitude=amplitude, asymmetry=asymmetry, frequency_hz=fhz)
     fh, fv = hand_trajectory(name, np.linspace(0, 30, 3001), opts)
     assert np.all(np.abs(fh) <= amplitude + 1e-9) and np.all(np.abs(fv) <= amplitude + 1e-9)
+
+
+def test_many_trajectories_at_once_equal_each_one_bit_for_bit():
+    rng = np.random.default_rng(7)
+    t = np.arange(1502) * 0.02
+    names = [SCENARIOS[i % 4] for i in range(23)] + ["frequency"] * 3
+    opts = [ScenarioOptions(frequency_hz=float(rng.uniform(0.2, 2.0)),
+                            amplitude=float(rng.uniform(0.1, 1.0)),
+                            asymmetry=float(rng.choice([0.0, rng.uniform(0.0, 0.9)])),
+                            t_change=float(rng.uniform(1.0, 25.0))) for _ in names]
+    fh, fv = hand_trajectories(names, t, opts)
+    assert fh.shape == fv.shape == (t.size, len(names))
+    for b, (name, o) in enumerate(zip(names, opts, strict=True)):
+        h, v = hand_trajectory(name, t, o)
+        np.testing.assert_array_equal(fh[:, b], h)
+        np.testing.assert_array_equal(fv[:, b], v)
+    one_name = hand_trajectories(["amplitude"] * 4, t, opts[:4])
+    np.testing.assert_array_equal(one_name[1][:, 2], hand_trajectory("amplitude", t, opts[2])[1])
+    with pytest.raises(ParameterError, match="2 names but 1 options"):
+        hand_trajectories(["frequency", "amplitude"], t, opts[:1])
+    with pytest.raises(ParameterError, match="waving"):
+        hand_trajectories(["waving"], t, opts[:1])

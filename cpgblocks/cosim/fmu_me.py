@@ -1,6 +1,9 @@
 """A model-exchange FMU stepped as a sampled unit: its continuous states advance with the
 scheduler's classical RK4 (:data:`cpgblocks.lowering.integrators.TABLEAUX` ``"rk4"``), one step per
-communication period, inputs held over the step.
+communication period. Inputs the host knows as functions of time over the step (in
+:func:`cpgblocks.cosim.master.cosimulate`: the diagram's external inputs) are set at every RK4
+stage, as the scheduler evaluates the external inputs of its own blocks; the others are held
+over the step at their value at its start.
 
 Events (FMI 2.0 §3.1, FMI 3.0 §3.1):
 
@@ -18,6 +21,7 @@ Events (FMI 2.0 §3.1, FMI 3.0 §3.1):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from ctypes import c_double
 
 import numpy as np
@@ -113,28 +117,34 @@ class ModelExchange:
             self.model.getContinuousStateDerivatives(self._dx, self.nx)
         return np.frombuffer(self._dx, dtype=float, count=self.nx).copy()
 
-    def _rk4(self, t: float, h: float) -> None:
+    def _rk4(self, t: float, h: float, stage: Callable[[float], None] | None) -> None:
         x0 = self.x
         if self.nx:
             ks: list[np.ndarray] = []
             acc = np.zeros(self.nx)
             for c, prev, w in RK4_STAGES:
                 xs = x0 if prev is None else x0 + (c * h) * ks[prev]
+                if stage is not None:
+                    stage(t + c * h)
                 k = self._derivatives(t + c * h, xs)
                 ks.append(k)
                 acc += w * k
             self.x = x0 + h * acc
+        elif stage is not None:
+            stage(t + h)
         self._set(t + h, self.x)
 
-    def advance(self, t: float, h: float) -> None:
-        """From ``t`` to ``t + h``, stopping at time events and handling every event."""
+    def advance(self, t: float, h: float, stage: Callable[[float], None] | None = None) -> None:
+        """From ``t`` to ``t + h``, stopping at time events and handling every event;
+        ``stage(τ)``, if given, sets the inputs known at τ before each derivative evaluation
+        (the last stage of a (sub)step is its end, so they are set there at its end too)."""
         end = t + h
         eps = 1e-12 * max(1.0, abs(end))
         while t < end - eps:
             te = end
             if self.next_event is not None and t + eps < self.next_event < end - eps:
                 te = self.next_event
-            self._rk4(t, te - t)
+            self._rk4(t, te - t, stage)
             t = te
             enter, term = self.model.completedIntegratorStep()
             if term:

@@ -18,7 +18,8 @@ instance per batch member.
 Ports of every numeric type are real diagram signals with explicit conversions
 (:mod:`cpgblocks.cosim.fmu_io`). A model-exchange FMU is integrated by the unit with the
 scheduler's RK4, one step per period, honouring time, state and step events
-(:mod:`cpgblocks.cosim.fmu_me`).
+(:mod:`cpgblocks.cosim.fmu_me`); its continuous inputs that the host gives as functions of time
+(``update(..., along=…)``: the master's external inputs) are set at every RK4 stage.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import math
 import re
 import shutil
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from ctypes import byref, c_double, c_uint32, c_void_p
 from pathlib import Path
 from typing import Any
@@ -209,6 +210,11 @@ class FmuUnit(SampledBlock):
         ins, self._in_vars, self.in_ports = ports("input")
         outs, self._out_vars, self.out_ports = ports("output")
         self.plain_io = is_plain_real(self.in_ports + self.out_ports)
+        #: model exchange: the input ports (indices) set at every RK4 stage when the host gives
+        #: them over the step; discrete ones change only in event mode, at the hits
+        self.stage_inputs = [k for k, p in enumerate(self.in_ports) if self.model_exchange
+                             and p.type in ("Real", "Float64", "Float32")
+                             and p.var.variability != "discrete"]
         self.inputs = tuple(ins)
         self.outputs = tuple(outs)
         params, self._param_vars = [], []
@@ -306,16 +312,33 @@ class FmuUnit(SampledBlock):
         return state
 
     def update(self, state: FmuState, u: Mapping[str, np.ndarray], t: float,
-               params: Mapping[str, np.ndarray]) -> FmuState:
+               params: Mapping[str, np.ndarray],
+               along: Callable[[float], Mapping[str, np.ndarray]] | None = None) -> FmuState:
+        """One communication step from ``t``, inputs ``u`` at ``t``. ``along(τ)``, if given,
+        returns the inputs the host knows at any τ of the step (port -> one row per batch
+        member); in model exchange those of :attr:`stage_inputs` are set at every RK4 stage."""
         n = len(state.instances)
         cols = [np.asarray(u[p.name], dtype=float).reshape(n, -1) for p in self.inputs]
         y = np.empty((n, sum(p.size for p in self.outputs)))
+        known = [k for k in self.stage_inputs if along is not None
+                 and self.inputs[k].name in along(t)]
         for b, inst in enumerate(state.instances):
-            inst.step(t, self.period, [c[b] for c in cols])
+            stage = self._stage_setter(inst, along, known, b, n) if known else None
+            inst.step(t, self.period, [c[b] for c in cols], stage)
             y[b] = inst.outputs()
         state.y = y
         state.t = t + self.period
         return state
+
+    def _stage_setter(self, inst: _Instance, along, known: list[int], b: int, n: int
+                      ) -> Callable[[float], None]:
+        """``stage(τ)``: set batch member ``b``'s inputs ``known`` (port indices) to
+        ``along(τ)``."""
+        def stage(tau: float) -> None:
+            at = along(tau)
+            inst.set_stage_inputs(tau, {k: np.asarray(at[self.inputs[k].name], dtype=float)
+                                        .reshape(n, -1)[b] for k in known})
+        return stage
 
     def output(self, state: FmuState, params: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         out, k = {}, 0
@@ -501,13 +524,25 @@ class _Instance:
             self.me.discrete_inputs(lambda: put(changed))
         self.last_inputs = converted
 
-    def step(self, t: float, h: float, u: list[np.ndarray]) -> None:
+    def set_stage_inputs(self, t: float, given: Mapping[int, np.ndarray]) -> None:
+        """Set the continuous inputs ``given`` (input port index -> values) at an RK4 stage."""
+        unit = self.unit
+        for k, x in given.items():
+            p = unit.in_ports[k]
+            vals = to_fmu(p, np.asarray(x, dtype=float).reshape(-1), unit.name, t)
+            try:
+                write(self.slave, unit.fmi_version, p, vals)
+            except Exception as exc:
+                raise self._fail(f"setting input {p.var.name} at t = {t:.6g} s", exc) from None
+
+    def step(self, t: float, h: float, u: list[np.ndarray],
+             stage: Callable[[float], None] | None = None) -> None:
         unit = self.unit
         if self.in_vrs:
             self.set_inputs(t, u)
         if unit.model_exchange:
             try:
-                self.me.advance(t, h)
+                self.me.advance(t, h, stage)
             except FmuError:
                 raise
             except Exception as exc:

@@ -120,10 +120,11 @@ def cosimulate(
     """Co-simulate the units of ``diagram`` from 0 to ``t_end`` with communication step ``step``.
 
     ``inputs`` maps each exposed input to a constant, a callable of time or ``(times, values)``
-    (sampled at the communication points). Returns a :class:`SimResult` on the communication
-    grid with every unit output (``"unit.port"``), the exposed outputs as aliases and the
-    external inputs. ``params`` overrides parameters (``"unit.param"``; a 1-D array gives one
-    value per batch member); ``batch`` runs that many copies (one FMU instance each).
+    (linear in between), sampled at the communication points; a model-exchange FMU unit reads
+    the ones it is given at every stage of its RK4 step. Returns a :class:`SimResult` on the
+    communication grid with every unit output (``"unit.port"``), the exposed outputs as aliases
+    and the external inputs. ``params`` overrides parameters (``"unit.param"``; a 1-D array
+    gives one value per batch member); ``batch`` runs that many copies (one FMU instance each).
     """
     check_choice("ordering", ordering, ORDERINGS, SimulationError)
     check_choice("initial", initial, INITIAL, SimulationError)
@@ -213,6 +214,19 @@ def cosimulate(
                 u[port.name] = ev[drv[1]] if drv[0] == "ext" else view[drv[1]][drv[2]]
             return u
 
+        # Units that read inputs along their step (model-exchange FMUs): the external inputs
+        # they are given as functions of time, wherever in the step they ask.
+        along: dict[str, Callable | None] = {}
+        for p in paths:
+            blk = flat.leaves[p].block
+            known = {q.name: flat.drivers[(p, q.name)][1] for q in blk.inputs
+                     if flat.drivers[(p, q.name)][0] == "ext"}
+            along[p] = None
+            if known and getattr(blk, "stage_inputs", None):
+                def at(tau, known=known):
+                    return {q: ext_value(name, tau) for q, name in known.items()}
+                along[p] = at
+
         out_ports = [(p, port.name) for p in paths for port in flat.leaves[p].block.outputs]
         rows: list[list[np.ndarray]] = [[Y[p][q] for p, q in out_ports]]
         ext_rows: list[dict[str, np.ndarray]] = []
@@ -232,7 +246,10 @@ def cosimulate(
                     continue
                 blk = flat.leaves[p].block
                 u = gather(p, view, ev)
-                states[p] = blk.update(states[p], u, t, values[p])
+                if along[p]:
+                    states[p] = blk.update(states[p], u, t, values[p], along=along[p])
+                else:
+                    states[p] = blk.update(states[p], u, t, values[p])
                 Y[p] = _outputs(blk, blk.output(states[p], values[p]), nb, p)
             rows.append([Y[p][q] for p, q in out_ports])
         ext_rows.append({name: ext_value(name, n_steps * step) for name in flat.ext_inputs})

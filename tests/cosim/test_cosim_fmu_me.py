@@ -139,3 +139,38 @@ def test_fmi3_typed_and_array_ports(typed_fmi3_fmu):
         cosimulate(d, 0.2, 0.1, inputs={**inputs, "gain": -1.0})
     with pytest.raises(FmuError, match="overflows Float32"):
         cosimulate(d, 0.2, 0.1, inputs={**inputs, "scale": 1e40})
+
+
+def _lag_closed_form(t, tau: float, omega: float):
+    """y(t) of τ dy/dt = sin(ωt) − y, y(0) = 0."""
+    wt = omega * tau
+    return (np.sin(omega * t) - wt * np.cos(omega * t) + wt * np.exp(-t / tau)) / (1 + wt**2)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_inputs_at_the_rk4_stages_converge_at_fourth_order(cosim_out, version):
+    """A model-exchange Lag driven by an external sine: the master sets the input at every RK4
+    stage, so the error against the closed form falls as h⁴ (held over the step, as a unit's
+    output is, it falls as h)."""
+    from cpgblocks.blocks.basic import SineSource
+    from cpgblocks.cosim.block_unit import BlockUnit
+    from cpgblocks.fmi.export import export_named
+
+    lag = export_named("Lag", version, cosim_out)
+    tau, omega, t_end = 0.1, 2 * np.pi * 2.0, 1.0
+
+    def error(h, held=False):
+        d = Diagram("lag")
+        d.add("lag", FmuUnit(lag, period=h, interface="model-exchange"))
+        if held:  # the same sine as a unit's output: known at the communication points only
+            d.add("src", BlockUnit(SineSource(), h), SineSource__frequency=2.0)
+            d.connect("src.y", "lag.u")
+        else:
+            d.expose_input("u", "lag.u")
+        res = cosimulate(d, t_end, h, inputs={} if held else {"u": lambda t: np.sin(omega * t)})
+        return np.max(np.abs(res["lag.y"] - _lag_closed_form(res.time, tau, omega)))
+
+    e1, e2 = error(0.02), error(0.01)
+    assert e2 < 1e-6 and 12 < e1 / e2 < 20  # fourth order
+    h1, h2 = error(0.02, held=True), error(0.01, held=True)
+    assert h2 > 100 * e2 and 1.5 < h1 / h2 < 3  # first order

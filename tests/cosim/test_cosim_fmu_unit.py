@@ -176,9 +176,10 @@ def test_model_exchange_only_fmu_runs_with_the_schedulers_rk4(oscillator_fmu, tm
         FmuUnit(dst, period=0.01, interface="co-simulation")
     me = FmuUnit(dst, period=0.001)
     assert me.interface == "model-exchange"
-    # RK4 at 1 ms in the unit against the FMU's own RK4 at 1 ms behind doStep
-    a = cosimulate(_osc_diagram(dst, period=0.001), 1.0, 0.001, inputs={"F": np.sin})
-    b = cosimulate(_osc_diagram(src, period=0.001), 1.0, 0.001, inputs={"F": np.sin})
+    # RK4 at 1 ms in the unit against the FMU's own RK4 at 1 ms behind doStep (a constant
+    # input: doStep holds it, the unit would set a time-varying one at every RK4 stage)
+    a = cosimulate(_osc_diagram(dst, period=0.001), 1.0, 0.001, inputs={"F": 0.5})
+    b = cosimulate(_osc_diagram(src, period=0.001), 1.0, 0.001, inputs={"F": 0.5})
     assert np.ptp(b["y"]) > 0.01
     assert np.max(np.abs(a["y"] - b["y"])) < 1e-12
 

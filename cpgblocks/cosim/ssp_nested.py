@@ -9,7 +9,12 @@ SSV bindings, units declared.
   The SSV names are the FMU variable names, as SSP 1.0 asks of component bindings.
 * An :class:`~cpgblocks.cosim.fmu_unit.FmuUnit` leaf (for instance a diagram read back by
   :func:`cpgblocks.cosim.ssp_import.import_ssp`) keeps its own FMU file; its start values and
-  parameter values become its binding, its connectors keep the FMU's variable names and types.
+  parameter values become its binding, its connectors keep the FMU's variable names and types
+  (an ``Enumeration`` names its type, defined under the SSD's ``Enumerations``).
+* A system's connectors take the type of the component connectors they lead to (through the
+  nested systems): ``Integer``, ``Boolean`` or ``Enumeration`` where an FMU unit's port is one,
+  ``Real`` otherwise; an input that drives connectors of two types is refused (SSP 1.0
+  connections do not convert).
 * Every unit a connector or a parameter names is declared under ``Units`` with its SI base-unit
   exponents (:func:`cpgblocks.fmi.model_description.base_unit`); a unit that function does not
   understand is left off the connector rather than declared wrongly.
@@ -54,11 +59,22 @@ class _Leaf:
 
     def __init__(self, source: str, inputs: list[tuple[str, str, str]],
                  outputs: list[tuple[str, str, str]], values: list[tuple[str, Any, str, str]],
-                 port_connector: dict[str, str]):
+                 port_connector: dict[str, str],
+                 enumerations: dict[str, list[tuple[str, int]]] | None = None):
         self.source = source
-        self.inputs, self.outputs = inputs, outputs  # (connector, ssp type, unit)
+        # (connector, ssp type, unit; for an Enumeration, its type name)
+        self.inputs, self.outputs = inputs, outputs
         self.values = values  # (variable, value, ssp type, unit)
         self.port_connector = port_connector  # diagram port -> connector name
+        self.enumerations = enumerations or {}  # type name -> [(item, value)]
+
+    def connector_type(self, port: str) -> tuple[str, str]:
+        """(SSP type, enumeration type name or "") of the connector behind ``port``."""
+        cname = self.port_connector.get(port)
+        for name, kind, unit in self.inputs + self.outputs:
+            if name == cname:
+                return kind, unit if kind == "Enumeration" else ""
+        return "Real", ""
 
 
 def _project_leaf(path: str, leaf, fmu: Path) -> _Leaf:
@@ -105,6 +121,8 @@ def _fmu_unit_leaf(path: str, leaf, source: str) -> _Leaf:
                            "allowed: scalar Real, Integer, Boolean or Enumeration")
         bound.append((vname, value, kind, v.unit or ""))
 
+    enumerations: dict[str, list[tuple[str, int]]] = {}
+
     def conns(ports):
         out = []
         for p in ports:
@@ -112,11 +130,18 @@ def _fmu_unit_leaf(path: str, leaf, source: str) -> _Leaf:
             if getattr(v, "dimensions", None):
                 raise FmuError(f"SSP export: {path}.{p.name} is an array; allowed: scalar "
                                "ports (SSP 1.0 connectors are scalar)")
-            out.append((v.name, SSP_TYPE[v.type], v.unit or ""))
+            kind = SSP_TYPE[v.type]
+            if kind == "Enumeration":
+                declared = v.declaredType
+                enumerations[declared.name] = [(i.name, int(i.value)) for i in declared.items]
+                out.append((v.name, kind, declared.name))
+            else:
+                out.append((v.name, kind, v.unit or ""))
         return out
 
     return _Leaf(source, conns(unit.inputs), conns(unit.outputs), bound,
-                 {p.name: unit.port_variables[p.name].name for p in unit.inputs + unit.outputs})
+                 {p.name: unit.port_variables[p.name].name for p in unit.inputs + unit.outputs},
+                 enumerations)
 
 
 def leaf_entries(diagram: Diagram, *, internal_step: float, out_dir, reuse: bool
@@ -210,6 +235,30 @@ def ssv_name(path: str) -> str:
     return f"resources/parameters/{path}.ssv"
 
 
+def _input_types(d: Diagram, prefix: str, name: str, entries: dict[str, _Leaf]
+                 ) -> set[tuple[str, str]]:
+    """The connector types (:meth:`_Leaf.connector_type`) that exposed input ``name`` of ``d``
+    leads to, through the nested systems."""
+    out: set[tuple[str, str]] = set()
+    for dst, dport in d.inputs_exposed[name][1]:
+        blk = d.blocks[dst]
+        if isinstance(blk, Diagram):
+            out |= _input_types(blk, f"{prefix}{dst}.", dport, entries)
+        else:
+            out.add(entries[f"{prefix}{dst}"].connector_type(dport))
+    return out
+
+
+def _output_type(d: Diagram, prefix: str, name: str, entries: dict[str, _Leaf]
+                 ) -> tuple[str, str]:
+    """The connector type exposed output ``name`` of ``d`` comes from."""
+    src, sport = d.outputs_exposed[name]
+    blk = d.blocks[src]
+    if isinstance(blk, Diagram):
+        return _output_type(blk, f"{prefix}{src}.", sport, entries)
+    return entries[f"{prefix}{src}"].connector_type(sport)
+
+
 def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
                      t_end: float) -> str:
     """The hierarchical ``SystemStructure.ssd`` text."""
@@ -218,12 +267,23 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
 
     def connector(parent: ET.Element, name: str, kind: str, ssp_type: str = "Real",
                   unit: str = "") -> None:
+        """``unit``: a Real's unit, an Enumeration's type name."""
         c = ET.SubElement(parent, q("ssd", "Connector"), {"name": name, "kind": kind})
         attrs = {}
         if ssp_type == "Real" and _declarable(unit):
             attrs["unit"] = unit
             units.add(unit)
+        elif ssp_type == "Enumeration":
+            attrs["name"] = unit
         ET.SubElement(c, q("ssc", ssp_type), attrs)
+
+    def typed(types: set[tuple[str, str]], unit: str, where: str) -> tuple[str, str]:
+        if len(types) > 1:
+            raise FmuError(f"SSP export of {diagram.name}: {where} leads to connectors of "
+                           f"types {', '.join(sorted(t for t, _ in types))}; allowed: one "
+                           "type (SSP 1.0 connections do not convert)")
+        kind, enum = types.pop() if types else ("Real", "")
+        return kind, unit if kind == "Real" else enum
 
     def system(parent: ET.Element, d: Diagram, prefix: str) -> None:
         el = ET.SubElement(parent, q("ssd", "System"),
@@ -235,13 +295,15 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
                 raise FmuError(f"SSP export of {diagram.name}: input {prefix}{name} has size "
                                f"{port.size}; allowed: scalar ports")
             if prefix or name in used_top:
-                connector(conns, name, "input", unit=port.unit)
+                connector(conns, name, "input", *typed(_input_types(d, prefix, name, entries),
+                                                       port.unit, f"input {prefix}{name}"))
         for name in d.outputs_exposed:
             port = d.exposed_port(name, "output")
             if port.size != 1:
                 raise FmuError(f"SSP export of {diagram.name}: output {prefix}{name} has size "
                                f"{port.size}; allowed: scalar ports")
-            connector(conns, name, "output", unit=port.unit)
+            connector(conns, name, "output", *typed({_output_type(d, prefix, name, entries)},
+                                                    port.unit, f"output {prefix}{name}"))
         if not len(conns):
             el.remove(conns)
         elements = ET.SubElement(el, q("ssd", "Elements"))
@@ -293,6 +355,13 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
     root = ET.Element(q("ssd", "SystemStructureDescription"),
                       {"version": "1.0", "name": diagram.name, "generationTool": "cpgblocks"})
     system(root, diagram, "")
+    enumerations = {k: v for e in entries.values() for k, v in e.enumerations.items()}
+    if enumerations:
+        el = ET.SubElement(root, q("ssd", "Enumerations"))
+        for name, items in sorted(enumerations.items()):
+            en = ET.SubElement(el, q("ssc", "Enumeration"), {"name": name})
+            for item, value in items:
+                ET.SubElement(en, q("ssc", "Item"), {"name": item, "value": str(value)})
     _units(root, "ssd", units)
     default_experiment(root, step, t_end)
     return _text(root)

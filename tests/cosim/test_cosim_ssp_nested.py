@@ -190,3 +190,85 @@ def test_an_ssp_fmpy_cannot_run_goes_to_the_master(square_wave_fmu, tmp_path, ca
     out = capsys.readouterr().out
     assert "fmpy cannot simulate it (sq: model exchange only)" in out
     assert "the project's master ran 100 steps of 0.01 s" in out
+
+
+def _with_enumeration(fmu, out):
+    """The square-wave FMU with its Integer input ``amplitude`` declared as an Enumeration."""
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'<Integer start="1"/>',
+                                    b'<Enumeration declaredType="Amplitude" start="1"/>', 1)
+                data = data.replace(b"<DefaultExperiment", b'<TypeDefinitions><SimpleType name='
+                                    b'"Amplitude"><Enumeration><Item name="low" value="1"/><Item'
+                                    b' name="high" value="2"/></Enumeration></SimpleType>'
+                                    b"</TypeDefinitions><DefaultExperiment", 1)
+            zout.writestr(item, data)
+    return out
+
+
+def _connector_types(path) -> dict[str, str]:
+    """'system/…/connector' -> its SSP type (with an Enumeration's type name) for every system
+    connector of the SSP file ``path``."""
+    from cpgblocks.cosim.ssp_nested import NS
+
+    def walk(system, prefix, out):
+        for c in system.findall("ssd:Connectors/ssd:Connector", NS):
+            t = c[0]
+            name = t.tag.rsplit("}", 1)[1]
+            out[f"{prefix}{c.get('name')}"] = name + (f":{t.get('name')}" if t.get("name") else "")
+        for sub in system.findall("ssd:Elements/ssd:System", NS):
+            walk(sub, f"{prefix}{sub.get('name')}/", out)
+        return out
+
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+    return walk(root.find("ssd:System", NS), "", {})
+
+
+def test_system_connectors_take_the_fmu_variables_types(square_wave_fmu, tmp_path):
+    """Typed system connectors, at the top and in a nested system, validated against the XSDs
+    and kept by an import and a second export."""
+    from cpgblocks.cosim.fmu_unit import FmuUnit
+
+    enum_fmu = _with_enumeration(square_wave_fmu, tmp_path / "enum_wave.fmu")
+    inner = Diagram("inner")
+    inner.add("sq", FmuUnit(enum_fmu, period=0.01, start_values={"half_period": 0.25}))
+    for port in ("amplitude", "enable"):
+        inner.expose_input(port, f"sq.{port}")
+    for port in ("level", "positive", "y"):
+        inner.expose_output(port, f"sq.{port}")
+    d = Diagram("wave")
+    d.add("inner", inner)
+    d.expose_input("amp", "inner.amplitude")
+    d.expose_input("on", "inner.enable")
+    for port in ("level", "positive", "y"):
+        d.expose_output(port, f"inner.{port}")
+    path = export_ssp(d, tmp_path / "wave.ssp", step=0.01, t_end=1.0, nested=True)
+    assert validate_ssp(path) == []
+    types = _connector_types(path)
+    assert types == {
+        "amp": "Enumeration:Amplitude", "on": "Boolean", "level": "Integer",
+        "positive": "Boolean", "y": "Real",
+        "inner/amplitude": "Enumeration:Amplitude", "inner/enable": "Boolean",
+        "inner/level": "Integer", "inner/positive": "Boolean", "inner/y": "Real"}
+    with zipfile.ZipFile(path) as zf:
+        assert b'<ssc:Item name="high" value="2" />' in zf.read("SystemStructure.ssd")
+    # the round trip: import, simulate as the original, export again with the same types
+    back = import_ssp(path)
+    direct = cosimulate(d, 1.0, 0.01, inputs={"amp": 2.0, "on": 1.0})
+    again = cosimulate(back, 1.0, 0.01, inputs={"amp": 2.0, "on": 1.0})
+    assert np.array_equal(direct["level"], again["level"]) and set(again["level"][1:]) == {-2, 2}
+    assert main(["ssp", "import", str(path), "--export", str(tmp_path / "again.ssp")]) == 0
+    assert validate_ssp(tmp_path / "again.ssp") == []
+    assert _connector_types(tmp_path / "again.ssp") == types
+    # one input into an Integer and a Boolean connector: no single type to give it
+    mixed = Diagram("mixed")
+    mixed.add("sq", FmuUnit(square_wave_fmu, period=0.01))
+    mixed.expose_input("u", "sq.amplitude", "sq.enable")
+    mixed.expose_output("y", "sq.y")
+    with pytest.raises(FmuError, match=r"input u leads to connectors of types Boolean, "
+                                       r"Integer; allowed: one type"):
+        export_ssp(mixed, tmp_path / "mixed.ssp", nested=True)

@@ -141,7 +141,8 @@ def build_pythonfmu(dest: Path) -> Path:
     from pythonfmu.builder import FmuBuilder
 
     dest.mkdir(parents=True, exist_ok=True)
-    return Path(FmuBuilder.build_FMU(_PYTHONFMU_SLAVE, dest=dest))
+    return Path(FmuBuilder.build_FMU(_PYTHONFMU_SLAVE, dest=dest,
+                                     project_files=[HERE / "rs_pair_reference.py"]))
 
 
 def make_pythonfmu():

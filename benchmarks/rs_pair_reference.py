@@ -60,20 +60,24 @@ def scalar_loop(t_end: float = T_END, dt: float = DT) -> np.ndarray:
     return np.array(out)
 
 
-def rhs(x, F):
-    """dx/dt of (V_E, y_E, V_F, y_F) under forcing ``F`` (the same equations as the loop)."""
+def derivatives(x, F) -> tuple[float, float, float, float]:
+    """dx/dt of (V_E, y_E, V_F, y_F) under forcing ``F`` (the same equations as the loop), in
+    plain floats: the pythonfmu FMU packs this module and steps with it."""
     tm, ts, W, sf = PARAMS["tau_m"], PARAMS["tau_s"], PARAMS["W"], PARAMS["sigma_f"]
     ss, Af, eps = PARAMS["sigma_s"], PARAMS["A_f"], PARAMS["eps"]
     ve, ye, vf, yf = x
     ze = math.tanh(sf * ve / Af)
     zf = math.tanh(sf * vf / Af)
     c_lin, c_amp, c_damp = (1 + ss) / (ts * tm), Af / (ts * tm), sf - tm / ts - 1
-    return np.array([
-        ye - W * ye / (1 + math.exp(-4 * yf)) - eps * F,
-        (c_damp - sf * ze * ze) * ye / tm - c_lin * ve + c_amp * ze,
-        yf - W * yf / (1 + math.exp(-4 * ye)) + eps * F,
-        (c_damp - sf * zf * zf) * yf / tm - c_lin * vf + c_amp * zf,
-    ])
+    return (ye - W * ye / (1 + math.exp(-4 * yf)) - eps * F,
+            (c_damp - sf * ze * ze) * ye / tm - c_lin * ve + c_amp * ze,
+            yf - W * yf / (1 + math.exp(-4 * ye)) + eps * F,
+            (c_damp - sf * zf * zf) * yf / tm - c_lin * vf + c_amp * zf)
+
+
+def rhs(x, F) -> np.ndarray:
+    """:func:`derivatives` as an array (for the peers' ODE interfaces)."""
+    return np.array(derivatives(x, F))
 
 
 def grid() -> np.ndarray:

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib.figure import Figure
 
 from cpgblocks.analysis.entrainment import MODES, lock_map, locked_orbit, slowest_decay_cycles
 from cpgblocks.analysis.equilibria import Equilibrium, find_equilibria
@@ -68,6 +69,12 @@ def clean_json(obj: Any):
 
 
 # -- kinds ---------------------------------------------------------------------------------------
+def with_plots(result: dict, out: Path, figures: dict[str, Figure]) -> dict:
+    """``result`` with ``plots``: the file names of ``figures``, each laid out and saved in
+    ``out`` under its name (written whole or not at all)."""
+    return {**result, "plots": [save(fig, out / name) for name, fig in figures.items()]}
+
+
 def analyze_equilibria(out: Path) -> dict:
     rs = NumericSystem(rs_cell())
     eq_rs = find_equilibria(rs, n_random=8, spread=2.0)
@@ -103,8 +110,7 @@ def analyze_equilibria(out: Path) -> dict:
     ax.set_ylabel("Im λ (rad/s)")
     ax.set_title("Rest-state eigenvalues, paper parameters")
     ax.legend()
-    result["plots"] = [save(fig, out / "equilibria_eigenvalues.png")]
-    return result
+    return with_plots(result, out, {"equilibria_eigenvalues.png": fig})
 
 
 def analyze_hopf(out: Path) -> dict:
@@ -144,8 +150,7 @@ def analyze_hopf(out: Path) -> dict:
     ax2.plot([a["sigma_f"] for a in amps], [a["V_amplitude"] for a in amps], "o-")
     ax2.set_xlabel("σf")
     ax2.set_ylabel("limit-cycle max |V|")
-    result["plots"] = [save(fig, out / "hopf_sigma_f.png")]
-    return result
+    return with_plots(result, out, {"hopf_sigma_f.png": fig})
 
 
 def analyze_floquet(out: Path) -> dict:
@@ -178,8 +183,7 @@ def analyze_floquet(out: Path) -> dict:
     ax.set_ylabel("Im μ")
     ax.set_title("Floquet multipliers")
     ax.legend(fontsize=7)
-    result["plots"] = [save(fig, out / "floquet_multipliers.png")]
-    return result
+    return with_plots(result, out, {"floquet_multipliers.png": fig})
 
 
 def _bode_axes(fig, title):
@@ -224,7 +228,7 @@ def analyze_bode(out: Path) -> dict:
                          "k_max": lp["k_max"], "k_min": lp["k_min"],
                          "margins": lp["frozen_time"]["k_max"]["margins"]},
     }
-    plots = []
+    figures = {}
     fgrid = np.geomspace(0.05, 20, 300)
     for name, sys_, sd in (("servo", G, sd_sv), ("cpg", H, sd_cpg), ("open_loop", L, None)):
         fig = figure(5.5, 4.5)
@@ -241,7 +245,7 @@ def analyze_bode(out: Path) -> dict:
             a1.plot(sd.freqs_hz, eg, "o", mfc="none", label="sine dwell (nonlinear)")
             a2.plot(sd.freqs_hz, lph + sd.phase_error_deg, "o", mfc="none")
         a1.legend(fontsize=7)
-        plots.append(save(fig, out / f"bode_{name}.png"))
+        figures[f"bode_{name}.png"] = fig
     fig = figure(8, 3)
     for k, (name, sys_) in enumerate((("servo", G), ("cpg", H), ("open loop at k_max", L))):
         ax = fig.add_subplot(1, 3, k + 1)
@@ -252,9 +256,8 @@ def analyze_bode(out: Path) -> dict:
         ax.plot([-1], [0], "r+", ms=10)
         ax.set_title(f"Nyquist: {name}", fontsize=9)
         ax.set_xlabel("Re")
-    plots.append(save(fig, out / "bode_nyquist.png"))
-    result["plots"] = plots
-    return result
+    figures["bode_nyquist.png"] = fig
+    return with_plots(result, out, figures)
 
 
 def analyze_tongue(out: Path, **opts) -> dict:
@@ -307,8 +310,7 @@ def analyze_loop(out: Path) -> dict:
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xlabel("t (s) on the 0.5 Hz orbit")
     ax.set_ylabel("k = ∂cmd/∂pos")
-    result["plots"] = [save(fig, out / "loop_maps.png")]
-    return result
+    return with_plots(result, out, {"loop_maps.png": fig})
 
 
 def analyze_plasticity(out: Path) -> dict:
@@ -339,7 +341,7 @@ def analyze_plasticity(out: Path) -> dict:
     ax.set_xlabel("A_f (frozen)")
     ax.set_ylabel("⟨dA_f/dt⟩ (1/s), eq. (8)")
     ax.set_yscale("symlog", linthresh=1e-7)
-    result["plots"] = [save(fig, out / "plasticity_drift.png")]
+    drift = fig
     stars = [z[0]["value"] if z else None for z in zs]
     fig = figure(4.5, 3.5)
     ax = fig.add_subplot(111)
@@ -350,8 +352,8 @@ def analyze_plasticity(out: Path) -> dict:
     ax.set_xlabel("input frequency (Hz)")
     ax.set_ylabel("σs")
     ax.legend(fontsize=7)
-    result["plots"].append(save(fig, out / "plasticity_sigma_s.png"))
-    return result
+    return with_plots(result, out, {"plasticity_drift.png": drift,
+                                    "plasticity_sigma_s.png": fig})
 
 
 def analyze_entrainment(out: Path) -> dict:
@@ -382,8 +384,8 @@ def analyze_entrainment(out: Path) -> dict:
         a.set_title(f"{mode}: cycles to lock ({lm.locked[mode].mean():.0%} lock)", fontsize=9)
     fig.colorbar(im, ax=a, label="cycles (white: no lock)")
     fig.tight_layout()
-    return {"orbits": orbits, "lock_map": lm.to_json(),
-            "plots": [save(fig, out / "entrainment_modes.png")]}
+    return with_plots({"orbits": orbits, "lock_map": lm.to_json()}, out,
+                      {"entrainment_modes.png": fig})
 
 
 _DISPATCH = {"equilibria": analyze_equilibria, "hopf": analyze_hopf, "floquet": analyze_floquet,

@@ -11,15 +11,9 @@ import numpy as np
 from cpgblocks.core.atomic import write_text
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError, UsageError
+from cpgblocks.cosim import ssp
 from cpgblocks.cosim.error_study import DEFAULT_STEPS, ORDERINGS, SINGLE, error_table, markdown
 from cpgblocks.cosim.master import cosimulate
-from cpgblocks.cosim.ssp import (
-    export_ssp,
-    fmpy_rows,
-    project_equivalent,
-    simulate_with_fmpy,
-    ssp_step,
-)
 from cpgblocks.cosim.ssp_import import fmpy_limits, import_ssp, stop_time
 from cpgblocks.fmi.catalog import catalog
 
@@ -94,14 +88,14 @@ def _ssp_export(args) -> int:
         raise UsageError(f"unknown name {args.name!r}; known: {', '.join(cat)}")
     if not args.step > 0:
         raise UsageError(f"--step {args.step} must be > 0")
-    path = export_ssp(cat[args.name].make(), args.out / f"{args.name}.ssp", step=args.step,
-                      t_end=args.t_end, nested=args.nested)
+    path = ssp.export_ssp(cat[args.name].make(), args.out / f"{args.name}.ssp", step=args.step,
+                          t_end=args.t_end, nested=args.nested)
     sys.stdout.write(f"{path}\n")
     return 0
 
 
 def _ssp_simulate(args) -> int:
-    step = args.step or ssp_step(args.path)
+    step = args.step or ssp.ssp_step(args.path)
     if not step:
         raise UsageError(f"{args.path}: no communication step recorded; pass --step")
     limits = fmpy_limits(args.path)
@@ -114,9 +108,9 @@ def _ssp_simulate(args) -> int:
         for name in d.outputs_exposed:
             sys.stdout.write(f"{name}(t = {res.time[-1]:g} s) = {float(res[name][-1]):.9g}\n")
         return 0
-    ref = simulate_with_fmpy(args.path, args.t_end, step)
-    proj = project_equivalent(args.path, args.t_end, step)
-    _, rows = fmpy_rows(ref, step)
+    ref = ssp.simulate_with_fmpy(args.path, args.t_end, step)
+    proj = ssp.project_equivalent(args.path, args.t_end, step)
+    _, rows = ssp.fmpy_rows(ref, step)
     n = min(len(rows), len(proj.time) - 1)
     err, count = 0.0, 0
     for name in ref.dtype.names[1:]:
@@ -158,7 +152,7 @@ def _ssp_import(args) -> int:
             sys.stdout.write(f"{name}(t = {res.time[-1]:g} s) = {float(res[name][-1]):.9g}\n")
     if args.export:
         step = args.step or min(leaf.block.period for leaf in flat.leaves.values())
-        path = export_ssp(d, args.export, step=step, t_end=stop_time(args.path) or 10.0,
-                          nested=True)
+        path = ssp.export_ssp(d, args.export, step=step, t_end=stop_time(args.path) or 10.0,
+                              nested=True)
         sys.stdout.write(f"{path}\n")
     return 0

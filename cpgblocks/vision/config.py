@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -17,33 +17,20 @@ BACKGROUNDS = ("reference", "mog2", "none")
 POLARITIES = ("brighter", "absdiff")
 
 
-#: Allowed ranges of the integer options: name -> (lowest, highest, must be odd).
-_INT_RANGES = {
-    "clahe_tile": (1, 64, False),
-    "white_threshold": (1, 255, False),
-    "white_chroma": (0, 127, False),
-    "white_threshold_grey": (1, 255, False),
-    "white_dilate": (0, 51, True),
-    "blur_ksize": (1, 51, True),
-    "reference_frames": (1, 1000, False),
-    "threshold": (1, 254, False),
-    "mog2_history": (1, 100000, False),
-    "relearn_after": (1, 100000, False),
-    "open_ksize": (0, 51, True),
-    "close_ksize": (0, 51, True),
-}
-#: Allowed ranges of the real options: name -> (lowest, highest, lowest excluded).
-_NUM_RANGES = {
-    "clahe_clip": (0.0, 100.0, True),
-    "reference_update": (0.0, 1.0, False),
-    "mog2_var_threshold": (0.0, 1e4, True),
-    "min_area_frac": (0.0, 1.0, False),
-    "max_area_frac": (0.0, 1.0, True),
-    "second_blob_ratio": (0.0, 1.0, True),
-    "black_level": (0.0, 255.0, False),
-    "saturated_level": (0.0, 255.0, False),
-    "edge_margin": (0.0, 0.9, False),
-}
+@dataclass(frozen=True)
+class _Range:
+    """Allowed values of a numeric option, closed ``[lo, hi]`` unless marked."""
+
+    lo: float
+    hi: float
+    odd: bool = False  # integer sizes: odd only (0 = off where lo is 0)
+    lo_open: bool = False  # real options: lo itself excluded
+
+
+def _ranged(default, lo, hi, *, odd=False, lo_open=False):
+    """A numeric option and its allowed range, checked as the field's declared type (int or
+    float) says."""
+    return field(default=default, metadata={"range": _Range(lo, hi, odd, lo_open)})
 
 
 @dataclass(frozen=True)
@@ -56,41 +43,49 @@ class TrackerConfig:
 
     # CLAHE contrast enhancement ("if needed", off by default)
     clahe: bool = False
-    clahe_clip: float = 2.0
-    clahe_tile: int = 8
+    clahe_clip: float = _ranged(2.0, 0.0, 100.0, lo_open=True)
+    clahe_tile: int = _ranged(8, 1, 64)
     # removal of white parts (the robot's own hand): bright and colourless pixels,
     # luma Y >= white_threshold and |Cr - 128|, |Cb - 128| <= white_chroma (YCrCb)
     remove_white: bool = True
-    white_threshold: int = 150
-    white_chroma: int = 16
-    white_threshold_grey: int = 220  # for grey frames (no colour to tell white from skin)
-    white_dilate: int = 5  # odd kernel size growing the white mask over its blurred rim; 0 = off
+    white_threshold: int = _ranged(150, 1, 255)
+    white_chroma: int = _ranged(16, 0, 127)
+    # for grey frames (no colour to tell white from skin)
+    white_threshold_grey: int = _ranged(220, 1, 255)
+    # odd kernel size growing the white mask over its blurred rim; 0 = off
+    white_dilate: int = _ranged(5, 0, 51, odd=True)
     # Gaussian blur
     blur: bool = True
-    blur_ksize: int = 5
+    blur_ksize: int = _ranged(5, 1, 51, odd=True)
     # background model
     background: str = "reference"  # "reference" (learned from the first frames), "mog2", "none"
-    reference_frames: int = 10  # frames whose per-pixel median is the reference
-    reference_update: float = 0.05  # running update of background pixels per frame; 0 = frozen
+    reference_frames: int = _ranged(10, 1, 1000)  # frames whose per-pixel median is the reference
+    # running update of background pixels per frame; 0 = frozen
+    reference_update: float = _ranged(0.05, 0.0, 1.0)
     polarity: str = "brighter"  # hand brighter than the background (black backdrop), or absdiff
-    threshold: int = 25  # grey-level difference (or absolute level for background="none")
-    mog2_history: int = 100
-    mog2_var_threshold: float = 100.0  # squared Mahalanobis distance; 16 picks up the sleeves
-    relearn_after: int = 10  # frames in a row with too much foreground before relearning
+    # grey-level difference (or absolute level for background="none")
+    threshold: int = _ranged(25, 1, 254)
+    mog2_history: int = _ranged(100, 1, 100000)
+    # squared Mahalanobis distance; 16 picks up the sleeves
+    mog2_var_threshold: float = _ranged(100.0, 0.0, 1e4, lo_open=True)
+    # frames in a row with too much foreground before relearning
+    relearn_after: int = _ranged(10, 1, 100000)
     # morphology
     morphology: bool = True
-    open_ksize: int = 3
-    close_ksize: int = 7
+    open_ksize: int = _ranged(3, 0, 51, odd=True)
+    close_ksize: int = _ranged(7, 0, 51, odd=True)
     # blobs
-    min_area_frac: float = 0.002  # smallest hand blob, fraction of the frame area
-    max_area_frac: float = 0.25  # more foreground than this: lighting change, not a hand
-    second_blob_ratio: float = 0.3  # a second blob this large (vs the largest) flags two_blobs
+    min_area_frac: float = _ranged(0.002, 0.0, 1.0)  # smallest hand blob, fraction of the frame
+    # more foreground than this: lighting change, not a hand
+    max_area_frac: float = _ranged(0.25, 0.0, 1.0, lo_open=True)
+    # a second blob this large (vs the largest) flags two_blobs
+    second_blob_ratio: float = _ranged(0.3, 0.0, 1.0, lo_open=True)
     reject_two_blobs: bool = False  # if True, two comparable blobs count as no detection
     # frame checks
-    black_level: float = 5.0  # mean grey below this: black frame
-    saturated_level: float = 245.0  # mean grey above this: saturated frame
+    black_level: float = _ranged(5.0, 0.0, 255.0)  # mean grey below this: black frame
+    saturated_level: float = _ranged(245.0, 0.0, 255.0)  # mean grey above this: saturated frame
     # output
-    edge_margin: float = 0.2  # see cpgblocks.vision.geometry
+    edge_margin: float = _ranged(0.2, 0.0, 0.9)  # see cpgblocks.vision.geometry
 
     def __post_init__(self) -> None:
         _choice("background", self.background, BACKGROUNDS)
@@ -101,10 +96,14 @@ class TrackerConfig:
                     f"TrackerConfig.{name}={getattr(self, name)!r} is not allowed: "
                     "expected true or false"
                 )
-        for name, (lo, hi, odd) in _INT_RANGES.items():
-            _int(name, getattr(self, name), lo, hi, odd=odd)
-        for name, (lo, hi, lo_open) in _NUM_RANGES.items():
-            _num(name, getattr(self, name), lo, hi, lo_open=lo_open)
+        for f in fields(self):
+            r = f.metadata.get("range")
+            if r is None:
+                continue
+            if f.type in ("int", int):
+                _int(f.name, getattr(self, f.name), r.lo, r.hi, odd=r.odd)
+            else:
+                _num(f.name, getattr(self, f.name), r.lo, r.hi, lo_open=r.lo_open)
         if self.min_area_frac >= self.max_area_frac:
             raise ParameterError(
                 f"TrackerConfig.min_area_frac={self.min_area_frac!r} is not allowed: must be "

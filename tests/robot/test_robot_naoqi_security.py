@@ -115,6 +115,15 @@ def _drive(unit, state, n=3):
                             0.02 * k, {})
 
 
+def _connect_and_drive(url, **kw):
+    """Connect, send three commands, close."""
+    unit, state = _connect(url, **kw)
+    try:
+        _drive(unit, state)
+    finally:
+        unit.close()
+
+
 # -- plain TCP -------------------------------------------------------------------------------------
 
 def test_token_never_goes_over_plain_tcp(monkeypatch):
@@ -214,12 +223,8 @@ def test_ca_signed_robot_is_driven(robot, tmp_path):
     proxy = Proxy(robot.port, tls=signed_by(ca, tmp_path / "srv").server_context(),
                   require_token=TOKEN)
     try:
-        unit, state = _connect(f"tcps://127.0.0.1:{proxy.port}", user="nao", token=TOKEN,
-                               ca_file=ca.cert)
-        try:
-            _drive(unit, state)
-        finally:
-            unit.close()
+        _connect_and_drive(f"tcps://127.0.0.1:{proxy.port}", user="nao", token=TOKEN,
+                           ca_file=ca.cert)
     finally:
         proxy.close()
     assert proxy.accepted == 1 and len(robot.motion.named("setAngles")) == 3
@@ -235,12 +240,8 @@ def test_pinned_fingerprint(robot, tmp_path):
                      fingerprint=other.fingerprint)
         assert TOKEN.encode() not in proxy.client_bytes and proxy.accepted == 0
         colons = ":".join(cert.fingerprint[i:i + 2] for i in range(0, 64, 2)).upper()
-        unit, state = _connect(f"tcps://127.0.0.1:{proxy.port}", user="nao", token=TOKEN,
-                               fingerprint=colons)  # openssl's format is accepted
-        try:
-            _drive(unit, state)
-        finally:
-            unit.close()
+        _connect_and_drive(f"tcps://127.0.0.1:{proxy.port}", user="nao", token=TOKEN,
+                           fingerprint=colons)  # openssl's format is accepted
     finally:
         proxy.close()
     assert proxy.accepted == 1
@@ -256,11 +257,7 @@ def test_trust_on_first_use(robot, tmp_path, config):
     proxy = Proxy(robot.port, tls=first.server_context(), require_token=TOKEN)
     url = f"tcps://127.0.0.1:{proxy.port}"
     try:
-        unit, state = _connect(url, user="nao", token=TOKEN, tofu=True)
-        try:
-            _drive(unit, state)
-        finally:
-            unit.close()
+        _connect_and_drive(url, user="nao", token=TOKEN, tofu=True)
         known = config / KNOWN_ROBOTS
         assert json.loads(known.read_text()) == {f"127.0.0.1:{proxy.port}": first.fingerprint}
         assert sorted(p.name for p in config.iterdir()) == [KNOWN_ROBOTS]  # no temp files

@@ -30,16 +30,24 @@ def reference(tmp_path):
     return _sweep(tmp_path / "reference")["VE"]
 
 
+def _resume_recomputes(ckpt, caplog, reference, chunk, warning):
+    """Resume the sweep in ``ckpt``: only ``chunk`` is computed again, with a WARNING saying
+    ``warning``, and the result equals the uninterrupted ``reference``."""
+    with caplog.at_level(logging.WARNING, "cpgblocks.sweep"):
+        res = _sweep(ckpt)
+    assert res.computed == [chunk]
+    assert warning in caplog.text
+    np.testing.assert_array_equal(res["VE"], reference)
+    return res
+
+
 def test_torn_chunk_is_recomputed_with_a_warning(tmp_path, reference, caplog):
     ckpt = tmp_path / "ckpt"
     _sweep(ckpt)
     chunk = ckpt / "chunk-00002.npz"
     chunk.write_bytes(chunk.read_bytes()[:150])  # truncated mid-file
-    with caplog.at_level(logging.WARNING, "cpgblocks.sweep"):
-        res = _sweep(ckpt)
-    assert res.computed == [2]
-    assert "torn" in caplog.text and "chunk-00002" in caplog.text
-    np.testing.assert_array_equal(res["VE"], reference)
+    _resume_recomputes(ckpt, caplog, reference, 2, "torn")
+    assert "chunk-00002" in caplog.text
 
 
 def test_foreign_chunk_is_recomputed_with_a_warning(tmp_path, reference, caplog):
@@ -47,22 +55,14 @@ def test_foreign_chunk_is_recomputed_with_a_warning(tmp_path, reference, caplog)
     _sweep(ckpt)
     _sweep(other, taus=(0.4, 0.42, 0.44, 0.46))
     (ckpt / "chunk-00001.npz").write_bytes((other / "chunk-00001.npz").read_bytes())
-    with caplog.at_level(logging.WARNING, "cpgblocks.sweep"):
-        res = _sweep(ckpt)
-    assert res.computed == [1]
-    assert "another sweep" in caplog.text
-    np.testing.assert_array_equal(res["VE"], reference)
+    _resume_recomputes(ckpt, caplog, reference, 1, "another sweep")
 
 
 def test_duplicated_chunk_is_recomputed_with_a_warning(tmp_path, reference, caplog):
     ckpt = tmp_path / "ckpt"
     _sweep(ckpt)
     (ckpt / "chunk-00001.npz").write_bytes((ckpt / "chunk-00000.npz").read_bytes())
-    with caplog.at_level(logging.WARNING, "cpgblocks.sweep"):
-        res = _sweep(ckpt)
-    assert res.computed == [1]
-    assert "duplicated" in caplog.text
-    np.testing.assert_array_equal(res["VE"], reference)
+    res = _resume_recomputes(ckpt, caplog, reference, 1, "duplicated")
     assert not np.array_equal(res["VE"][0], res["VE"][1])
 
 

@@ -177,6 +177,15 @@ class FmuUnit(SampledBlock):
         #: "co-simulation" or "model-exchange" (RK4 at ``period``, see :mod:`.fmu_me`)
         self.interface = interface
         self.model_exchange = interface == "model-exchange"
+        # A co-simulation instance runs without event mode, so the FMU handles a local clock
+        # inside doStep; an input or output clock (refused as a port below) or, in model
+        # exchange, any clock would need fmi3GetClock/SetClock in event mode, which the unit
+        # never calls (docs/fmus.md, "FMI 3 clocks").
+        clocks = [v for v in md.modelVariables if v.type == "Clock"]
+        if self.model_exchange and clocks:
+            raise FmuError(f"FMU unit {self.name}: clock {clocks[0].name!r} "
+                           f"({clocks[0].causality}): FMI 3 clocks are not supported in model "
+                           "exchange; allowed: co-simulation of an FMU whose clocks are local")
         if period is None:
             de = md.defaultExperiment
             period = _float(getattr(de, "stepSize", None), math.nan) if de else math.nan

@@ -174,3 +174,38 @@ def test_inputs_at_the_rk4_stages_converge_at_fourth_order(cosim_out, version):
     assert e2 < 1e-6 and 12 < e1 / e2 < 20  # fourth order
     h1, h2 = error(0.02, held=True), error(0.01, held=True)
     assert h2 > 100 * e2 and 1.5 < h1 / h2 < 3  # first order
+
+
+def _with_clock(fmu, out, causality: str, before: bytes):
+    """``fmu`` with a triggered FMI 3 Clock of ``causality`` declared before ``before``."""
+    import zipfile
+
+    clock = (f'<Clock name="tick" valueReference="999" causality="{causality}" '
+             'variability="discrete" intervalVariability="triggered"/>\n    ').encode()
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(out, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                assert before in data
+                data = data.replace(before, clock + before, 1)
+            zout.writestr(item, data)
+    return out
+
+
+def test_fmi3_clocks_the_unit_cannot_drive_are_refused(typed_fmi3_fmu, oscillator_fmu,
+                                                       tmp_path):
+    """Co-simulation without event mode: a local clock is the FMU's own business, an input or
+    output clock is refused as a port; model exchange: every clock is refused."""
+    anchor = b'<Int32 name="count"'
+    for causality in ("input", "output"):
+        fmu = _with_clock(typed_fmi3_fmu, tmp_path / f"{causality}.fmu", causality, anchor)
+        with pytest.raises(FmuError, match=f"{causality} 'tick' has type Clock; allowed: Real"):
+            FmuUnit(fmu, period=0.1)
+    local = FmuUnit(_with_clock(typed_fmi3_fmu, tmp_path / "local.fmu", "local", anchor),
+                    period=0.1)
+    assert "tick" not in [p.name for p in local.inputs + local.outputs]
+    osc = _with_clock(oscillator_fmu(3), tmp_path / "osc.fmu", "local", b"<Float64")
+    assert FmuUnit(osc, period=0.01).interface == "co-simulation"
+    with pytest.raises(FmuError, match=r"clock 'tick' \(local\): FMI 3 clocks are not supported "
+                                       "in model exchange"):
+        FmuUnit(osc, period=0.01, interface="model-exchange")

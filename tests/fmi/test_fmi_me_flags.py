@@ -125,3 +125,32 @@ def test_me_cvode_on_flags_with_sine_inputs_matches_the_project(fmu, compiled, n
     assert np.max(np.abs(y_py)) > 0.01  # the outputs move
     err = np.max(np.abs(y_me - y_py))
     assert err <= 1e-6, f"{name}: ME (CVODE on flags) vs the project's RK4: {err:.3g}"
+
+
+def test_the_fmus_declare_no_clocks_and_refuse_the_clock_calls(fmu):
+    """Sample hits are time events, not clocks (docs/fmus.md, "FMI 3 clocks"): no Clock in the
+    model description, and the clock functions log and return fmi3Error."""
+    from ctypes import c_double, c_int
+
+    from fmi_capture import FMICallException, initialise, open_fmu
+
+    path = fmu("PepperJointServo", 3)
+    md = fmpy.read_model_description(str(path))
+    assert not [v for v in md.modelVariables if v.type == "Clock" or v.clocks]
+    assert md.coSimulation.hasEventMode is False and md.scheduledExecution is None
+    o = open_fmu(path, 3, "me")
+    f = o.fmu
+    initialise(o)
+    vr = (fmpy.fmi3.fmi3ValueReference * 1)(1)
+    calls = {"fmi3GetClock": lambda: f.getClock([1]),
+             "fmi3GetIntervalDecimal": lambda: f.getIntervalDecimal(vr, (c_double * 1)(),
+                                                                    (c_int * 1)()),
+             "fmi3GetShiftDecimal": lambda: f.getShiftDecimal(vr, (c_double * 1)())}
+    try:
+        for name, call in calls.items():
+            with pytest.raises(FMICallException, match=f"{name} failed with status 3"):
+                call()
+        assert "fmi3GetShiftDecimal: not supported by this FMU" in o.last()
+    finally:
+        f.terminate()
+        f.freeInstance()

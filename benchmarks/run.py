@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import statistics
 import sys
 import time
@@ -379,30 +380,66 @@ def fmu_step_ratio(repeat: int) -> list[tuple[str, str, str]]:
 
 
 SWEEP_NS = (10, 100, 1000, 10000)
+SWEEP_MODEL = "cpgblocks.controllers.pepper_left_arm:pepper_left_arm"
+SWEEP_KW = dict(t_end=30.0, dt=0.01, record=[M2_OUT], record_every=10, progress=False)
+
+
+def _process_cpu() -> float:
+    """CPU seconds of this process (run on each Dask worker by ``client.run``)."""
+    return time.process_time()
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's finished child processes (the local sweep workers)."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _warm_worker() -> None:
+    """Compile the sweep's model and load its native library in this (worker) process."""
+    from cpgblocks.sweep import ModelSpec, run_sweep
+
+    run_sweep(ModelSpec(SWEEP_MODEL, {}), [{"scenario": "frequency"}] * 2, workers=1,
+              **SWEEP_KW)
 
 
 def sweep_scaling(ns=SWEEP_NS, log=print) -> list[dict]:
     """Model 2 sweeps (30 s interactions at dt = 10 ms): seconds vs N, on 1 and 2 local
-    processes and on a Dask LocalCluster of 1 and 2 workers. Rows: contender ``sweep``."""
+    processes and on a Dask LocalCluster of 1 and 2 workers. Rows: contender ``sweep``, with
+    the wall seconds, the CPU seconds of this process and of the workers, and the load.
+
+    Outside the timings: the native library's first build (a warm run), the cluster's start
+    and, on every Dask worker, the model's compilation (as the local workers inherit it from
+    this process by fork)."""
     from cpgblocks.sweep import ModelSpec, random_points, run_sweep
 
-    spec = ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm", {})
-    kw = dict(t_end=30.0, dt=0.01, record=[M2_OUT], record_every=10, progress=False)
+    spec = ModelSpec(SWEEP_MODEL, {})
     ranges = {"cpg1.E.tau_m": (0.3, 0.4), "scenario.frequency_hz": (0.3, 0.6)}
     points = {n: random_points(n, ranges, seed=n, fixed={"scenario": "frequency"}) for n in ns}
-    # warm the native cache (first build) outside the timings
-    run_sweep(spec, points[min(ns)][:2], workers=1, **kw)
+    _warm_worker()  # the native cache (first build) and this process's compiled model
     rows = []
 
-    def timed(where, workers, n, **extra):
-        t0, c0 = time.perf_counter(), time.process_time()
-        run_sweep(spec, points[n], workers=workers, **extra, **kw)
+    def timed(where, workers, n, client=None):
+        load = os.getloadavg()[0]
+        w0 = client.run(_process_cpu) if client is not None else {}
+        t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
+        run_sweep(spec, points[n], workers=workers, scheduler=client, **SWEEP_KW)
         el = time.perf_counter() - t0
+        parent = time.process_time() - c0
+        if client is not None:
+            w1 = client.run(_process_cpu)
+            busy = sum(w1[a] - w0[a] for a in w1)
+        else:
+            busy = _children_cpu() - k0
         rows.append({"contender": "sweep", "model": 2, "n": n, "workers": workers,
                      "scheduler": where, "seconds": el,
                      "ms_per_simulation": el / n * 1e3,
-                     "parent_cpu_seconds": time.process_time() - c0})
-        log(f"sweep {where} workers={workers} N={n}: {el:.2f} s")
+                     "parent_cpu_seconds": parent, "worker_cpu_seconds": busy,
+                     "cpu_seconds": parent + busy,
+                     "cpu_ms_per_simulation": (parent + busy) / n * 1e3,
+                     "load_average": load})
+        log(f"sweep {where} workers={workers} N={n}: {el:.2f} s wall, {parent + busy:.2f} s CPU "
+            f"(load {load:.1f})")
 
     for workers in (1, 2):
         for n in ns:
@@ -415,9 +452,9 @@ def sweep_scaling(ns=SWEEP_NS, log=print) -> list[dict]:
         with distributed.LocalCluster(n_workers=workers, threads_per_worker=1,
                                       processes=True, dashboard_address=None) as cluster, \
                 distributed.Client(cluster) as client:
-            run_sweep(spec, points[min(ns)][:2], scheduler=client, **kw)  # warm the workers
+            client.run(_warm_worker)
             for n in ns:
-                timed("dask", workers, n, scheduler=client)
+                timed("dask", workers, n, client)
     return rows
 
 
@@ -427,14 +464,20 @@ def sweep_table(rows: list[dict]) -> str:
         return ""
     cols = sorted({(r["scheduler"], r["workers"]) for r in sw}, key=lambda c: (c[0] != "local",
                                                                                c[1]))
-    lines = ["| N | " + " | ".join(f"{s}, {w} worker{'s' * (w > 1)} (s)" for s, w in cols) + " |",
+    lines = ["| N | " + " | ".join(f"{s}, {w} worker{'s' * (w > 1)}: wall s (ms/sim) · CPU s · "
+                                   "load" for s, w in cols) + " |",
              "|---" * (len(cols) + 1) + "|"]
     for n in sorted({r["n"] for r in sw}):
         cells = []
         for s, w in cols:
             r = next((r for r in sw if (r["n"], r["scheduler"], r["workers"]) == (n, s, w)), None)
-            cells.append(f"{r['seconds']:.2f} ({r['ms_per_simulation']:.2f} ms/sim)" if r
-                         else "–")
+            if r is None:
+                cells.append("–")
+                continue
+            cpu = r.get("cpu_seconds", r.get("parent_cpu_seconds"))
+            load = r.get("load_average")
+            cells.append(f"{r['seconds']:.2f} ({r['ms_per_simulation']:.2f}) · {cpu:.2f}"
+                         + (f" · {load:.1f}" if load is not None else ""))
         lines.append(f"| {n} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -503,6 +546,28 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
+MODELS_TEXT = (
+    "Model 1: forced RS cell pair, eqs. (1)-(2), 30 s at dt = 1 ms, RK4; reference: the "
+    "hand-written scalar loop (`benchmarks/rs_pair_reference.py`). Model 2: "
+    "`pepper_left_arm()` (three joints, servos, camera hold, 5 Hz low-pass, 1 s "
+    "windows), the frequency interaction, 30 s at dt = 1 ms, output "
+    f"`{M2_OUT}`; reference: the project's Python path (a generated scalar loop of "
+    "the same equations; a hand-written loop of 37 states and 5 sampled blocks was not "
+    "written). `batch` is seconds per simulation of a batch "
+    f"({BATCH_N[1]} for model 1, {BATCH_N[2]} for model 2). Peers come from "
+    "`benchmarks/requirements.txt`.\n\n")
+
+SWEEP_TEXT = (
+    "Model 2, the frequency interaction with random `cpg1.E.tau_m` and hand frequency, 30 s "
+    "at dt = 10 ms, `pos_LShoulderRoll` recorded every 10 steps (`sweep_scaling` in "
+    "`benchmarks/run.py`). Each cell: wall seconds of the whole `run_sweep` call (ms per "
+    "simulation), the CPU seconds of this process and its workers together, and the 1-minute "
+    "load average when the row started (the machine's other work shows in the wall time, "
+    "not in the CPU time). Local: 1 worker runs in this process, 2 are forked processes; "
+    "Dask: a `LocalCluster` of 1 or 2 single-threaded worker processes with its default "
+    "configuration, started, and each worker's model compiled, before the timings.")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="write the rows as JSON to this file")
@@ -543,7 +608,8 @@ def main(argv=None) -> int:
               and r["workers"] == 2]
         for r in sw:
             figures.append((f"sweep: {r['n']} model-2 interactions, 2 {r['scheduler']} workers",
-                            f"{r['seconds']:.2f} s", "≤ 10 s"))
+                            f"{r['seconds']:.2f} s wall ({r['cpu_seconds']:.2f} s CPU, load "
+                            f"{r['load_average']:.1f})", "≤ 10 s"))
     load1 = os.getloadavg()
     text = table(rows)
     ftext = figures_table(figures)
@@ -569,20 +635,10 @@ def main(argv=None) -> int:
             + (": the machine was shared, so wall times are inflated" if max(load0[0], load1[0])
                > 1.9 else "") + "; ratios are taken within the run and CPU times are given "
             "beside them.\n\n"
-            "Model 1: forced RS cell pair, eqs. (1)-(2), 30 s at dt = 1 ms, RK4; reference: the "
-            "hand-written scalar loop (`benchmarks/rs_pair_reference.py`). Model 2: "
-            "`pepper_left_arm()` (three joints, servos, camera hold, 5 Hz low-pass, 1 s "
-            "windows), the frequency interaction, 30 s at dt = 1 ms, output "
-            f"`{M2_OUT}`; reference: the project's Python path (a generated scalar loop of "
-            "the same equations; a hand-written loop of 37 states and 5 sampled blocks was not "
-            "written). `batch` is seconds per simulation of a batch "
-            f"({BATCH_N[1]} for model 1, {BATCH_N[2]} for model 2). Peers come from "
-            "`benchmarks/requirements.txt`.\n\n"
-            f"{text}\n\n## Figures against the targets\n\n{ftext}\n\n"
-            + (f"## Sweep scaling\n\nModel 2, the frequency interaction with random "
-               "`cpg1.E.tau_m` and hand frequency, 30 s at dt = 10 ms, `pos_LShoulderRoll` "
-               "recorded every 10 steps; wall seconds of the whole `run_sweep` call (same "
-               f"run, same machine).\n\n{stext}\n\n" if stext else "")
+            + (MODELS_TEXT + f"{text}\n\n" if any(r["contender"] != "sweep" for r in rows)
+               else "")
+            + f"## Figures against the targets\n\n{ftext}\n\n"
+            + (f"## Sweep scaling\n\n{SWEEP_TEXT}\n\n{stext}\n\n" if stext else "")
             + f"Compile + code generation of a 30-state diagram: {ct:.3f} s.\n\n"
             + (Path(__file__).with_name("performance_notes.md").read_text()
                if Path(__file__).with_name("performance_notes.md").exists() else "")

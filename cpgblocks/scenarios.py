@@ -59,7 +59,7 @@ _FREQ_RATIO = {"frequency": 2.0, "amplitude": 1.0, "movement": 1.0, "infinity": 
 _AMPLITUDE_RATIO = 0.5
 _MAX_HZ = 5.0
 #: Elements per block of :func:`hand_trajectories` (its temporaries then fit in a core's cache).
-BLOCK_ELEMENTS = 8192
+BLOCK_ELEMENTS = 4096
 
 
 def _check_range(

@@ -175,7 +175,9 @@ def input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batc
 
 
 
-#: Rows per block of :func:`interp_columns` (about this many values: the block stays in cache).
+#: Values per block of :func:`interp_columns`; its two scratch blocks are allocated once per
+#: call (not per block: where malloc returns freed memory at once, as under Dask's workers,
+#: every fresh block would cost new pages).
 INTERP_BLOCK = 16384
 
 
@@ -190,16 +192,22 @@ def interp_columns(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
     lo = np.clip(j, 0, n - 2)
     dx = (x - xp[lo])[:, None]
     width = (xp[lo + 1] - xp[lo])[:, None]
-    knot = ((j < 0) | (j == n - 1) | (xp[np.clip(j, 0, n - 1)] == x))
     on = np.clip(j, 0, n - 1)
+    knot = (j < 0) | (j == n - 1) | (xp[on] == x)
     out = np.empty((x.shape[0], cols))
     step = max(1, INTERP_BLOCK // cols)
+    a, b = np.empty((step, cols)), np.empty((step, cols))
     for r in range(0, x.shape[0], step):
-        s = slice(r, r + step)
-        a, b = fp[lo[s]], fp[lo[s] + 1]
-        np.add((b - a) / width[s] * dx[s], a, out=out[s])
-        k = np.flatnonzero(knot[s])
-        out[r + k] = fp[on[s][k]]
+        s = slice(r, min(r + step, x.shape[0]))
+        m = s.stop - r
+        np.take(fp, lo[s], axis=0, out=a[:m])
+        np.take(fp, lo[s] + 1, axis=0, out=b[:m])
+        np.subtract(b[:m], a[:m], out=b[:m])  # (fp[j+1] - fp[j]) / (xp[j+1] - xp[j]) · dx + fp[j]
+        np.divide(b[:m], width[s], out=b[:m])
+        np.multiply(b[:m], dx[s], out=b[:m])
+        np.add(b[:m], a[:m], out=out[s])
+        k = r + np.flatnonzero(knot[s])
+        out[k] = fp[on[k]]
     return out
 
 

@@ -1,8 +1,9 @@
 """Build the generated C with the system compiler into a shared library, cached by content hash.
 
 The cache lives in ``$CPGBLOCKS_CACHE/native`` (default ``~/.cache/cpgblocks/native``). A
-library's key hashes the generated C, the twins' sources, the compiler's version, its flags and
-the machine, so a library built with ``-march=native`` is never loaded on another CPU. The
+library's key hashes the generated C, the twins' sources, the compiler's version, its flags, the
+batch's SIMD lane count (:func:`lane_flags`) and the machine, so a library built with
+``-march=native`` is never loaded on another CPU. The
 generated C itself is kept by what it is generated from (:func:`cached_source`), so a fresh
 process with a built library generates nothing.
 """
@@ -16,6 +17,7 @@ import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
 
 from cpgblocks.core.atomic import write_text
@@ -39,6 +41,28 @@ FLAG_SETS = (
 COMMON = ("-std=c99", "-fPIC", "-shared", "-fvisibility=hidden")
 C_SOURCES = (FMUS_DIR / "sampled" / "sampled.c", FMUS_DIR / "sampled" / "sampled.h",
              FMUS_DIR / "runtime" / "cpg_math.h")
+
+
+#: Lane count (``CPG_LANES``) by the widest vector the compiler targets here: (macro, lanes).
+LANE_WIDTHS = (("__AVX512F__", 8), ("__AVX2__", 4))
+
+
+@lru_cache(maxsize=4)
+def lane_flags(cc: str) -> tuple[str, ...]:
+    """The flags of the batch's SIMD lanes (:mod:`cpgblocks.native.lanes`) for ``-march=native``:
+    eight members per group where the compiler targets AVX-512 (with 512-bit vectors preferred:
+    a group is one register), four with AVX2; none (two lanes, SSE2) otherwise."""
+    try:
+        probe = subprocess.run([cc, "-march=native", "-dM", "-E", "-x", "c", "-"], input="",
+                               capture_output=True, text=True, timeout=30)
+        macros = set(probe.stdout.split()) if probe.returncode == 0 else set()
+    except (OSError, subprocess.SubprocessError):
+        macros = set()
+    for macro, lanes in LANE_WIDTHS:
+        if macro in macros:
+            extra = ("-mprefer-vector-width=512",) if lanes == 8 else ()
+            return (f"-DCPG_LANES={lanes}", *extra)
+    return ()
 
 
 def cache_dir() -> Path:
@@ -69,7 +93,7 @@ def library_key(c_text: str, cc: str) -> str:
     h.update(c_text.encode())
     for p in C_SOURCES:
         h.update(p.read_bytes())
-    h.update(repr((FLAG_SETS, COMMON, vector_exp_flags(cc))).encode())
+    h.update(repr((FLAG_SETS, COMMON, vector_exp_flags(cc), lane_flags(cc))).encode())
     h.update(_toolchain(cc).encode())
     return h.hexdigest()[:24]
 
@@ -93,7 +117,9 @@ def build_library(c_text: str, key: str, cc: str) -> Path:
         so = Path(tmp) / "lib.so"
         errors = []
         vec_flags, vec_libs = vector_exp_flags(cc)
-        attempts = [(FLAG_SETS[0] + vec_flags, vec_libs)] if vec_flags else []
+        fast = FLAG_SETS[0] + lane_flags(cc)
+        attempts = [(fast + vec_flags, vec_libs)] if vec_flags else []
+        attempts += [(fast, ())] if fast != FLAG_SETS[0] else []
         attempts += [(flags, ()) for flags in FLAG_SETS]
         for flags, libs in attempts:
             cmd = [cc, *COMMON, *flags, "-I", tmp, "-o", str(so), str(src),
@@ -121,6 +147,7 @@ def load(path: Path) -> ctypes.CDLL:
     I = ctypes.c_int  # noqa: E741
     D = ctypes.c_double
     lib.cpg_mem_size.restype = L
+    lib.cpg_lanes.restype = I
     lib.cpg_sizes.argtypes = [P]
     lib.cpg_init.argtypes = [I, P, P, P]
     lib.cpg_init.restype = None

@@ -54,20 +54,22 @@ class NativeSource:
 
 
 class _NativeTwinHost:
-    """Where the twin generators find values, in the native layout (a :class:`TwinHost`)."""
+    """Where the twin generators find values, in the native layout (a :class:`TwinHost`);
+    ``lane`` = ``"[l]"``: in the lane arrays of ``twin_update_x``."""
 
-    def __init__(self, where: dict[sp.Symbol, str], system: FusedSystem):
+    def __init__(self, where: dict[sp.Symbol, str], system: FusedSystem, lane: str = ""):
         self.where = where
         self.system = system
+        self.lane = lane
 
     def read(self, sym: sp.Symbol) -> str:
-        return self.where[sym]
+        return self.where[sym] + self.lane
 
     def param_c(self, info: SampledInfo, pname: str) -> str:
         j = sampled_param_index(self.system, info, pname)
         if j is None:
             raise SimulationError(f"native: no parameter {info.path}.{pname} for a sampled block")
-        return f"p[{j}]"
+        return f"p[{j}]{self.lane}"
 
 
 def _cse_block(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
@@ -76,8 +78,9 @@ def _cse_block(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str
 
 
 def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
-    """``finals`` as C, their exps batched in waves of ``cpg_exp_n`` (as the FMUs'), then the
-    expressions themselves, common subexpressions eliminated within each block."""
+    """``finals`` as C, their exps batched in waves of ``cpg_exp_v`` (as the FMUs' of
+    ``cpg_exp_n``, but every exp from the vector exp the SIMD lanes use), then the expressions
+    themselves, common subexpressions eliminated within each block."""
     batch = ExpBatch()
     items = [(name, batch.extract(e)[0]) for name, e in finals]
     waves, pos = batch.waves()
@@ -87,7 +90,7 @@ def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str
         args = [(f"ea{tag}[{pos[k]}]", batch.args[k].xreplace(ren)) for k in wave]
         out += _cse_block(args, printer, f"{tag}w{w}")
         first = pos[wave[0]]
-        out.append(f"    cpg_exp_n(ea{tag} + {first}, ex{tag} + {first}, {len(wave)});")
+        out.append(f"    cpg_exp_v(ea{tag} + {first}, ex{tag} + {first}, {len(wave)});")
     return out + _cse_block([(n, e.xreplace(ren)) for n, e in items], printer, tag)
 
 
@@ -142,17 +145,18 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
 
     # Sampled blocks.
     ns = len(system.sampled)
-    fields, init, update = [], [], []
+    fields, init, update, update_x = [], [], [], []
     if twins and ns:
         ctx = _NativeTwinHost(where, system)
+        ctx_x = _NativeTwinHost(where, system, lane="[l]")
         for i, info in enumerate(system.sampled):
+            twin = SAMPLED_TWINS[type(info.block).__name__]
             # no invariant checks: this state is never read from outside
-            f, ini, upd, _checks = SAMPLED_TWINS[type(info.block).__name__](ctx, i, info)
+            f, ini, upd, _checks = twin(ctx, i, info)
             fields += f
             init += ini
-            update.append(f"    case {i}:")
-            update += upd
-            update.append("        break;")
+            update += [f"    case {i}:", *upd, "        break;"]
+            update_x += [f"    case {i}:", *twin(ctx_x, i, info)[2], "        break;"]
     # Which earlier samplers' held outputs each sampler's inputs depend on (bit masks).
     held_owner = {sym: i for i, s in enumerate(system.sampled)
                   for syms in s.outputs.values() for sym in syms}
@@ -233,8 +237,9 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         "}",
         "",
     ]
-    L += _RUNTIME
-    L += lane_functions(stage0_lines, stage_lines, hit_lines) + LANE_RUNTIME
+    L += _RUNTIME[0] + _hits(lanes=False) + _RUNTIME[1]
+    L += lane_functions(stage0_lines, stage_lines, hit_lines, update_x) + LANE_RUNTIME
+    L += _hits(lanes=True)
     for method in METHODS:
         L += _run_method(method) + _run_method(method, lanes=2)
         L += lane_run(method, *TABLEAUX[method])
@@ -255,28 +260,7 @@ static inline void load_e(const Inputs *in, long idx, int b, double *e) {
         e[i] = in->E[in->e_off[i] + idx * in->e_ts[i] + (long)b * in->e_bs[i]];
 }
 
-/* Sample hits at step k (twins in C), in diagram order; re-evaluate only when a sampler
- * depends on a held output updated since the last evaluation. */
-static void hits(long k, double dt, const long *periods, Mem *m, const double *x,
-                 const double *p, const double *q, const Inputs *in, int b, double *h,
-                 double *sig) {
-    if (NS == 0 || periods == 0) return;
-    double e[A1(NE)];
-    int fresh = 0;
-    uint64_t changed = 0;
-    for (int i = 0; i < NS; i++) {
-        if (k % periods[i]) continue;
-        if (!fresh || (DEPS[i] & changed)) {
-            load_e(in, 2 * k, b, e);
-            sampler_inputs(x, p, q, e, h, k * dt, sig);
-            fresh = 1;
-            changed = 0;
-        }
-        twin_update(i, m, x, p, e, h, sig);
-        changed |= (i < 63) ? (1ULL << i) : ~0ULL;
-    }
-}
-
+""".splitlines(), r"""
 static inline void record(double *REC, long T, int nb, int b, long row, int nrec,
                           const int *rec_idx, const double *x, const double *sig,
                           const double *e, const double *h) {
@@ -317,6 +301,42 @@ static void finish(const Run *r, int b, double *x, const double *p, const double
     }
 }
 """.splitlines()
+
+
+def _hits(lanes: bool) -> list[str]:
+    """``hits`` (member ``b``) or, with ``lanes``, ``hits_x`` (the ``LANES`` members ``b[]``):
+    the sample hits at step k (twins in C), in diagram order; the sampled blocks' inputs are
+    evaluated again only when a sampler depends on a held output updated since the last
+    evaluation."""
+    if lanes:
+        name, x, a, arr, cast = "hits_x", "_x", "(*{})[LANES]", "[A1({})][LANES]", \
+            "(const double (*)[LANES])"
+        mem, member, update = "Mem *const *m", "const int *b", \
+            "for (int l = 0; l < LANES; l++) twin_update_x(i, m[l], l, x, p, cst e, h, cst sig);"
+    else:
+        name, x, a, arr, cast = "hits", "", "*{}", "[A1({})]", ""
+        mem, member, update = "Mem *m", "int b", "twin_update(i, m, x, p, e, h, sig);"
+    update = update.replace("cst ", cast)
+    return [f"static void {name}(long k, double dt, const long *periods, {mem},",
+            f"    const double {a.format('x')}, const double {a.format('p')}, "
+            f"const double {a.format('q')},",
+            f"    const Inputs *in, {member}, double {a.format('h')}, double {a.format('sig')}) {{",
+            "    if (NS == 0 || periods == 0) return;",
+            f"    double e{arr.format('NE')};",
+            "    int fresh = 0;",
+            "    uint64_t changed = 0;",
+            "    for (int i = 0; i < NS; i++) {",
+            "        if (k % periods[i]) continue;",
+            "        if (!fresh || (DEPS[i] & changed)) {",
+            f"            load_e{x}(in, 2 * k, b, e);",
+            f"            sampler_inputs{x}(x, p, q, {cast}e, {cast}h, k * dt, sig);",
+            "            fresh = 1;",
+            "            changed = 0;",
+            "        }",
+            f"        {update}",
+            "        changed |= (i < 63) ? (1ULL << i) : ~0ULL;",
+            "    }",
+            "}", ""]
 
 
 def _run_method(method: str, lanes: int = 1) -> list[str]:
@@ -407,6 +427,7 @@ EXPORT int cpg_sizes(int *out) {
     out[6] = NS; out[7] = NQ;
     return 8;
 }
+EXPORT int cpg_lanes(void) { return LANES; }
 
 EXPORT void cpg_init(int nb, const double *P, double *H, Mem *M) {
     for (int b = 0; b < nb; b++) twin_init(M + b, P + (long)b * NP, H + (long)b * NH);

@@ -3,11 +3,13 @@
 Every statement of a stage (``x[3]``, ``c0_5``, ``ex0[2]``…) becomes the same statement over a
 lane index ``l`` (``x[3][l]``, ``c0_5[l]``, ``ex0[2][l]``), and the statements between two exp
 waves form one ``for (l…)`` loop, which the compiler turns into vector arithmetic (divisions,
-``sqrt``, ``fmax``, the exp-based ``tanh``); each exp wave is one ``cpg_exp_n`` call over every
-lane of the wave, so it runs in whole vectors. The arithmetic of a lane is the scalar code's,
-statement for statement (``-ffp-contract=off``), and only the exps of a wave's remainder differ
-between the scalar and the vector exp (within 4 ulp), so a member's results equal its single
-run to rounding. Sampled blocks' twins, recording and the input look-up stay per member.
+``sqrt``, ``fmax``, the exp-based ``tanh``, the guards' comparisons); each exp wave is one
+``cpg_exp_v`` call over every lane of the wave, so it runs in whole vectors. The arithmetic of a
+lane is the scalar code's, statement for statement (``-ffp-contract=off``), and the scalar code's
+exps come from the same vector exp (``cpg_exp_v``), so a member's results equal its single run to
+the bit. ``LANES`` is chosen when the library is built (``CPG_LANES``: 8 doubles with AVX-512, 4
+with AVX2, else 2; :mod:`cpgblocks.native.build`). The sampled blocks' twins run per member on
+the lane arrays; the input look-up and the recording stay per member.
 """
 
 from __future__ import annotations
@@ -16,13 +18,13 @@ import re
 
 from cpgblocks.lowering.integrators import c_step_weights
 
-#: Members per lane group (four doubles: one AVX2 register).
-LANES = 4
+#: Members per lane group where the build does not choose (``CPG_LANES``): two doubles, SSE2.
+DEFAULT_LANES = 2
 
 _ARRAY = re.compile(r"\b(x|p|q|e|h|sig|dx|g|ea\w+|ex\w+)\[(\d+)\]")
 _TEMP = re.compile(r"\b(c\w+_\d+)\b")
 _DECL = re.compile(r"^\s*double (ea\w+)\[(\d+)\], (ex\w+)\[(\d+)\];$")
-_WAVE = re.compile(r"^\s*cpg_exp_n\((\w+) \+ (\d+), (\w+) \+ (\d+), (\d+)\);$")
+_WAVE = re.compile(r"^\s*cpg_exp_v\((\w+) \+ (\d+), (\w+) \+ (\d+), (\d+)\);$")
 _CONST = re.compile(r"^\s*const double (c\w+_\d+) = (.*);$")
 _ASSIGN = re.compile(r"^\s*([\w]+\[\d+\]) = (.*);$")
 
@@ -77,8 +79,10 @@ def _lanes(expr: str) -> str:
     return _calls(_ARRAY.sub(lambda m: f"{m[1]}[{m[2]}][l]", expr))
 
 
+# ``||``/``&&`` of comparisons as ``|``/``&``: the same 0/1 (both sides are pure), and no branch
+# that would keep the loop from vectorising
 _RENAMES = (("cpg_tanh_e(", "tanh_e_x("), ("cpg_max(", "max_x("), ("cpg_min(", "min_x("),
-            ("fmax(", "max_x("), ("fmin(", "min_x("))
+            ("fmax(", "max_x("), ("fmin(", "min_x("), (" || ", " | "), (" && ", " & "))
 
 
 def _calls(expr: str) -> str:
@@ -87,17 +91,19 @@ def _calls(expr: str) -> str:
     return expr
 
 
-def lane_functions(stage0_lines: list[str], stage_lines: list[str],
-                   hit_lines: list[str]) -> list[str]:
-    """``stage0_x``, ``stage_x`` and ``sampler_inputs_x``: the stage functions and a sample
-    hit's evaluation over ``LANES`` lanes."""
+def lane_functions(stage0_lines: list[str], stage_lines: list[str], hit_lines: list[str],
+                   twin_lines: list[str]) -> list[str]:
+    """``stage0_x``, ``stage_x``, ``sampler_inputs_x`` (the stage functions and a sample hit's
+    evaluation over ``LANES`` lanes) and ``twin_update_x`` (the twins' update of lane ``l``;
+    ``twin_lines``: the cases of ``twin_update`` printed for the lane arrays)."""
     # restrict: the outputs alias no input, so every lane loop vectorises without alias checks
     args = ("const double (*restrict x)[LANES], const double (*restrict p)[LANES],\n"
             "    const double (*restrict q)[LANES], const double (*restrict e)[LANES],\n"
             "    const double (*restrict h)[LANES], double t")
     unused = "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t;"
     # stage_x inlined (three calls per step): the call costs a quarter of a model-1 lane step
-    return [f"#define LANES {LANES}", "", *_HELPERS.splitlines(),
+    return ["#ifndef CPG_LANES", f"#define CPG_LANES {DEFAULT_LANES}", "#endif",
+            "#define LANES CPG_LANES", "", *_HELPERS.splitlines(),
             f"static void stage0_x({args},\n    double (*restrict sig)[LANES], "
             "double (*restrict dx)[LANES], int (*restrict g)[LANES]) {",
             unused, "    (void)sig; (void)dx; (void)g;",
@@ -107,7 +113,12 @@ def lane_functions(stage0_lines: list[str], stage_lines: list[str],
             *lane_body(stage_lines), "}", "",
             f"static void sampler_inputs_x({args},\n    double (*restrict sig)[LANES]) {{",
             unused, "    (void)sig;",
-            *lane_body(hit_lines), "}", ""]
+            *lane_body(hit_lines), "}", "",
+            "static void twin_update_x(int i, Mem *m, int l, const double (*x)[LANES],",
+            "                          const double (*p)[LANES], const double (*e)[LANES],",
+            "                          double (*h)[LANES], const double (*sig)[LANES]) {",
+            "    (void)m; (void)l; (void)x; (void)p; (void)e; (void)h; (void)sig;",
+            "    switch (i) {", *twin_lines, "    default:", "        break;", "    }", "}", ""]
 
 
 _HELPERS = r"""
@@ -123,7 +134,7 @@ static inline double select_x(int c, double a, double b) {
 }
 /* A wave over every lane; not inlined, so the arrays stay plain memory for the lane loops. */
 static __attribute__((noinline)) void exp_x(const double *x, double *y, int n) {
-    cpg_exp_n(x, y, n);
+    cpg_exp_v(x, y, n);
 }
 static inline double max_x(double a, double b) { return select_x(b > a, b, a); }
 static inline double min_x(double a, double b) { return select_x(b < a, b, a); }
@@ -151,35 +162,14 @@ static inline void lane_put(double (*a)[LANES], int n, int l, const double *row)
     for (int i = 0; i < n; i++) a[i][l] = row[i];
 }
 
-/* The sample hits of `hits`, for every lane: one lane evaluation, the twins per member. */
-static void hits_x(long k, double dt, const long *periods, Mem *const *m,
-                   double (*x)[LANES], const double *const *prow, const double (*p)[LANES],
-                   const double (*q)[LANES], const Inputs *in, const int *b, double (*h)[LANES],
-                   double (*sig)[LANES]) {
-    if (NS == 0 || periods == 0) return;
-    double e[A1(NE)][LANES];
-    double xr[A1(NX)], er[A1(NE)], hr[A1(NH)], sr[A1(NSIG)];
-    int fresh = 0;
-    uint64_t changed = 0;
-    for (int i = 0; i < NS; i++) {
-        if (k % periods[i]) continue;
-        if (!fresh || (DEPS[i] & changed)) {
-            load_e_x(in, 2 * k, b, e);
-            sampler_inputs_x((const double (*)[LANES])x, p, q, (const double (*)[LANES])e,
-                             (const double (*)[LANES])h, k * dt, sig);
-            fresh = 1;
-            changed = 0;
-        }
-        for (int l = 0; l < LANES; l++) {
-            lane_get(x, NX, l, xr);
-            lane_get(e, NE, l, er);
-            lane_get(h, NH, l, hr);
-            lane_get(sig, NSIG, l, sr);
-            twin_update(i, m[l], xr, prow[l], er, hr, sr);
-            lane_put(h, NH, l, hr);
-        }
-        changed |= (i < 63) ? (1ULL << i) : ~0ULL;
-    }
+/* The lane row of value j of the record() layout (states, signals, inputs, held). */
+static inline const double *lane_value(int j, const double (*x)[LANES],
+                                       const double (*sig)[LANES], const double (*e)[LANES],
+                                       const double (*h)[LANES]) {
+    if (j < NX) return x[j];
+    if (j < NX + NSIG) return sig[j - NX];
+    if (j < NX + NSIG + NE) return e[j - NX - NSIG];
+    return h[j - NX - NSIG - NE];
 }
 """.splitlines()
 
@@ -191,16 +181,18 @@ def lane_run(method: str, stages, weights) -> list[str]:
     ns = len(stages)
     L = [f"static void run_{method}_x(const Run *r, const int *b) {{",
          "    const double dt = r->dt;",
-         "    double X[A1(NX)][LANES], P[A1(NP)][LANES], Q[A1(NQ)][LANES], H[A1(NH)][LANES];",
+         "    double X[A1(NX)][LANES], P[A1(NP)][LANES], Q[A1(NQ)][LANES];",
+         "    double H[A1(NH)][LANES] = {{0.0}};  /* defined even without held values */",
          "    double sig[A1(NSIG)][LANES], e[A1(NE)][LANES], xs[A1(NX)][LANES];",
          f"    double d[{ns}][A1(NX)][LANES];",
          "    int g[A1(NG)][LANES];",
-         "    double q1[A1(NQ)], row[A1(NALL)];",
+         "    double q1[A1(NQ)];",
          "    const double *prow[LANES];",
          "    Mem *m[LANES];",
-         "    long long gc[A1(NG)];",
-         "    (void)xs; (void)row;",
-         "    for (int j = 0; j < NG; j++) gc[j] = 0;",
+         "    long long gc[A1(NG)][LANES];  /* per lane: the counting loop vectorises */",
+         "    (void)xs;",
+         "    for (int j = 0; j < NG; j++)",
+         "        for (int l = 0; l < LANES; l++) gc[j][l] = 0;",
          "    for (int l = 0; l < LANES; l++) {",
          "        prow[l] = r->P + (long)b[l] * NP;",
          "        m[l] = r->M + b[l];",
@@ -213,8 +205,9 @@ def lane_run(method: str, stages, weights) -> list[str]:
     L += c_step_weights(method)
     L += ["    long k;",
           "    for (k = r->k0; k < r->k1; k++) {",
-          "        hits_x(k, dt, r->periods, m, X, prow, (const double (*)[LANES])P,",
-          "               (const double (*)[LANES])Q, &r->in, b, H, sig);"]
+          "        hits_x(k, dt, r->periods, m, (const double (*)[LANES])X,",
+          "               (const double (*)[LANES])P, (const double (*)[LANES])Q, &r->in, b, H,",
+          "               sig);"]
     cst = ("(const double (*)[LANES])")
     last_j = None
     for si, (c, incs) in enumerate(stages):
@@ -226,16 +219,14 @@ def lane_run(method: str, stages, weights) -> list[str]:
             L += [f"        stage0_x({cst}X, {cst}P, {cst}Q, {cst}e, {cst}H, k * dt, sig, d[0], "
                   "g);",
                   "        for (int j = 0; j < NG; j++)",
-                  "            for (int l = 0; l < LANES; l++) gc[j] += g[j][l] != 0;",
+                  "            for (int l = 0; l < LANES; l++) gc[j][l] += g[j][l] != 0;",
                   "        if (r->nrec && k % r->rec_every == 0) {",
-                  "            for (int l = 0; l < LANES; l++) {",
-                  "                lane_get(X, NX, l, row);",
-                  "                lane_get(sig, NSIG, l, row + NX);",
-                  "                lane_get(e, NE, l, row + NX + NSIG);",
-                  "                lane_get(H, NH, l, row + NX + NSIG + NE);",
-                  "                for (int i = 0; i < r->nrec; i++)",
-                  "                    r->REC[((long)i * r->T + k / r->rec_every) * r->nb + b[l]]"
-                  " = row[r->rec_idx[i]];",
+                  "            for (int i = 0; i < r->nrec; i++) {",
+                  f"                const double *v = lane_value(r->rec_idx[i], {cst}X, "
+                  f"{cst}sig, {cst}e, {cst}H);",
+                  "                double *out = r->REC + ((long)i * r->T + k / r->rec_every)"
+                  " * r->nb;",
+                  "                for (int l = 0; l < LANES; l++) out[b[l]] = v[l];",
                   "            }",
                   "        }"]
         else:
@@ -254,7 +245,8 @@ def lane_run(method: str, stages, weights) -> list[str]:
           "            }",
           "        if (!ok) { k++; break; }",
           "    }",
-          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
+          "    for (int j = 0; j < NG; j++)",
+          "        for (int l = 0; l < LANES; l++) r->G[j] += gc[j][l];",
           "    for (int l = 0; l < LANES; l++) {",
           "        double *xr = r->X + (long)b[l] * NX, *hr = r->H + (long)b[l] * NH;",
           "        lane_get(X, NX, l, xr);",

@@ -10,9 +10,11 @@ import pytest
 from cpgblocks.blocks.basic import Constant, Gain
 from cpgblocks.blocks.conditioning import SampleHold, WindowRange
 from cpgblocks.blocks.neurons import RSCell
+from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
 from cpgblocks.controllers.reference import forced_rs_pair
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import ParameterError, SimulationError
+from cpgblocks.experiments.scenarios import hand_trajectory
 from cpgblocks.native import compiler_available, native_model, simulate_native
 
 pytestmark = pytest.mark.skipif(not compiler_available(), reason="no C compiler")
@@ -255,24 +257,32 @@ def test_a_failing_member_leaves_its_partner_intact(rs_pair):
         np.testing.assert_array_equal(part["E.V"][:, i], one["E.V"][:rows])
 
 
+def lanes_of(compiled) -> int:
+    """Members per SIMD lane group of the library built here (8, 4 or 2)."""
+    return native_model(compiled).lib.cpg_lanes()
+
+
+def test_lanes_follow_the_compiler_target(rs_pair):
+    assert lanes_of(rs_pair) in (2, 4, 8)
+
+
 def test_members_in_lanes_match_single_runs(rs_pair):
-    # seven members: one group of four SIMD lanes, a lockstep pair, one alone
-    tau = np.linspace(0.3, 0.5, 7)
+    # one group of SIMD lanes, a lockstep pair, one alone
+    tau = np.linspace(0.3, 0.5, lanes_of(rs_pair) + 3)
     nat = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing},
                            params={"E.tau_m": tau}, record=["E.V", "Fl.y"], progress=False)
     for i, v in enumerate(tau):
         one = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing},
                                params={"E.tau_m": float(v)}, record=["E.V", "Fl.y"],
                                progress=False)
-        # the same operations per lane: equal to the last bit here (only the remainder of an
-        # exp wave could differ, by the vector exp's 4 ulp; this model's waves have none)
+        # the same operations per lane, every exp from the same vector exp: equal to the bit
         np.testing.assert_array_equal(one["E.V"], nat["E.V"][:, i])
         np.testing.assert_array_equal(one["Fl.y"], nat["Fl.y"][:, i])
 
 
 def test_a_failing_lane_leaves_the_other_lanes_intact(rs_pair):
-    # member 2 of the first lane group blows up; the other four go on to their single runs
-    n = 5
+    # member 2 of the first lane group blows up; the others go on to their single runs
+    n = lanes_of(rs_pair) + 1
     tau, tau_s, y0 = np.full(n, 0.35), np.full(n, 0.3), np.zeros(n)
     tau[2], tau_s[2], y0[2] = 1e-4, 1e-4, 1e200
     with pytest.raises(SimulationError, match="became non-finite") as info:
@@ -285,15 +295,36 @@ def test_a_failing_lane_leaves_the_other_lanes_intact(rs_pair):
     one = rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
                            params={"E.tau_m": 0.35, "E.tau_s": 0.3}, x0={"E.y": 0.0},
                            record=["E.V"], progress=False)
-    for i in (0, 1, 3, 4):
+    for i in (i for i in range(n) if i != 2):
         np.testing.assert_array_equal(part["E.V"][:, i], one["E.V"][:rows])
 
 
 def test_sampled_blocks_in_lanes_match_python():
-    # five members with sampled twins: a lane group (hits per lane) and one member alone
+    # members with sampled twins: a lane group (hits per lane) and one member alone
     c = _sampled_diagram()
-    kw = dict(inputs={"F": forcing}, params={"E.tau_m": np.linspace(0.3, 0.45, 5)},
-              record_every=2)
+    kw = dict(inputs={"F": forcing},
+              params={"E.tau_m": np.linspace(0.3, 0.45, lanes_of(c) + 1)}, record_every=2)
     py = c.simulate(1.0, 1e-3, backend="python", **kw)
     nat = simulate_native(c, 1.0, 1e-3, backend="native", sampled="c", **kw)
     assert_same(py, nat)
+
+
+def test_pepper_left_arm_members_in_lanes_match_single_runs():
+    # sampled twins on the lane arrays, exp waves with remainders: each member equals its
+    # single run to the bit
+    c = pepper_left_arm().compile()
+    t = np.arange(0, 0.5001, 0.001)
+    fh, fv = hand_trajectory("frequency", t)
+    n = lanes_of(c) + 1
+    inputs = {"F_H": (t, fh), "F_V": (t, fv)}
+    tau = float(next(p.value for p in c.system.params if p.name == "cpg1.E.tau_m"))
+    gains = np.linspace(0.8, 1.2, n)
+    nat = c.simulate(0.5, 1e-3, backend="native", inputs=inputs,
+                     params={"cpg1.E.tau_m": tau * gains}, progress=False)
+    assert nat.meta["sampled"] == "c"
+    for i, g in enumerate(gains):
+        one = c.simulate(0.5, 1e-3, backend="native", inputs=inputs,
+                         params={"cpg1.E.tau_m": float(tau * g)}, progress=False)
+        for name in one.names:
+            np.testing.assert_array_equal(one[name], nat[name][:, i],
+                                          err_msg=f"{name}, member {i}")

@@ -6,6 +6,7 @@ import types
 
 import pytest
 
+import cpgblocks.native.build as native_build
 import cpgblocks.native.simulate as native_simulate
 from cpgblocks.controllers.reference import forced_rs_pair
 from cpgblocks.lowering.c_compiler import find_compiler
@@ -46,6 +47,17 @@ def test_library_key_follows_the_generated_code_and_the_compiler():
     cc = find_compiler()
     assert library_key("int x;", cc) == library_key("int x;", cc)
     assert library_key("int x;", cc) != library_key("int y;", cc)
+
+
+def test_library_key_follows_the_lane_count(monkeypatch):
+    # a library of eight-member lanes is never taken for one of four
+    if not compiler_available():
+        pytest.skip("no C compiler")
+    cc = find_compiler()
+    here, flags = library_key("int x;", cc), native_build.lane_flags(cc)
+    for other in {("-DCPG_LANES=4",), ("-DCPG_LANES=8",), ()} - {flags}:
+        monkeypatch.setattr(native_build, "lane_flags", lambda cc, f=other: f)
+        assert library_key("int x;", cc) != here
 
 
 @pytest.mark.skipif(not compiler_available(), reason="no C compiler")

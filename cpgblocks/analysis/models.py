@@ -12,7 +12,7 @@ from cpgblocks.blocks.basic import Constant
 from cpgblocks.blocks.joint_table import joint_spec
 from cpgblocks.blocks.neurons import RSCell
 from cpgblocks.blocks.output import JointCommand
-from cpgblocks.controllers.joint_cpg import joint_cpg
+from cpgblocks.controllers.joint_cpg import close_joint_loop, joint_cpg
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.robot.servo import servo_for
 
@@ -85,12 +85,9 @@ def loop_diagram(joint: str = "LShoulderRoll", open_at_servo: bool = False, weig
     d.add("cmd", JointCommand(), rest=rest, lower=lo, upper=hi)
     d.add("servo", servo_for(joint, q0=rest))
     d.expose_input("F", "cpg.F", description="normalised input")
-    d.connect("cpg.offset", "cmd.offset")
+    close_joint_loop(d, "cpg", "cmd", None if open_at_servo else "servo.cmd", "servo.pos")
     if open_at_servo:
         d.expose_input("cmd_in", "servo.cmd", unit="rad")
-    else:
-        d.connect("cmd.cmd", "servo.cmd")
-    d.connect("servo.pos", "cpg.pos_mes")
     d.expose_output("offset", "cpg.offset")
     d.expose_output("pos", "servo.pos")
     d.expose_output("cmd_out", "cmd.cmd")

@@ -155,6 +155,18 @@ def joint_cpg(
     return d
 
 
+def close_joint_loop(d: Diagram, cpg: str, cmd: str, command_to: str | None,
+                     position_from: str) -> None:
+    """Wire one joint of Fig. 2 in ``d``: the CPG's ``offset`` into the joint command ``cmd``
+    (a :class:`~cpgblocks.blocks.output.JointCommand`), its ``cmd`` into ``command_to`` (a servo
+    or robot input; None leaves the loop open there) and the measured position
+    ``position_from`` back into the CPG's SN (``pos_mes``, eq. 4)."""
+    d.connect(f"{cpg}.offset", f"{cmd}.offset")
+    if command_to is not None:
+        d.connect(f"{cmd}.cmd", command_to)
+    d.connect(position_from, f"{cpg}.pos_mes")
+
+
 def omega_for(values: dict) -> float:
     """The cell's linearised angular frequency (rad/s) at the start value σs0 of ``values``."""
     q = 1.0 + values["sigma_s0"] - values["sigma_f"]

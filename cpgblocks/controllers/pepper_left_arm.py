@@ -45,7 +45,7 @@ from cpgblocks.blocks.conditioning import InputNormalizer, LowPass, SampleHold, 
 from cpgblocks.blocks.joint_table import REST_POSTURE, joint_spec
 from cpgblocks.blocks.output import JointCommand
 from cpgblocks.blocks.servo_simple import simple_servo_for
-from cpgblocks.controllers.joint_cpg import joint_cpg
+from cpgblocks.controllers.joint_cpg import close_joint_loop, joint_cpg
 from cpgblocks.core.declaration import Block
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import ParameterError
@@ -155,15 +155,12 @@ def pepper_left_arm(
         spec = joint_spec(joint)
         d.add(f"cmd{i}", JointCommand(), rest=REST_POSTURE[joint], lower=spec.lower,
               upper=spec.upper)
-        d.connect(f"{cpg}.offset", f"cmd{i}.offset")
         if arm is not None:
-            d.connect(f"cmd{i}.cmd", f"arm.cmd_{joint}")
-            pos = f"arm.pos_{joint}"
+            drive, pos = f"arm.cmd_{joint}", f"arm.pos_{joint}"
         else:
             d.add(f"servo{i}", servo_factory(joint))
-            d.connect(f"cmd{i}.cmd", f"servo{i}.cmd")
-            pos = f"servo{i}.pos"
-        d.connect(pos, f"{cpg}.pos_mes")
+            drive, pos = f"servo{i}.cmd", f"servo{i}.pos"
+        close_joint_loop(d, cpg, f"cmd{i}", drive, pos)
         d.expose_output(f"cmd_{joint}", f"cmd{i}.cmd")
         d.expose_output(f"pos_{joint}", pos)
         d.expose_output(f"offset_{joint}", f"{cpg}.offset")

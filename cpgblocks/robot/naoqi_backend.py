@@ -202,13 +202,18 @@ def connect_service(opts: NaoqiOptions, service: str):
     return session, fut.value(), relay
 
 
+def connect_motion(opts: NaoqiOptions):
+    """``(session, ALMotion proxy, relay)``: :func:`connect_service` for ALMotion."""
+    return connect_service(opts, "ALMotion")
+
+
 class NaoqiState:
     """Live connection, safety layer and watchdog of one :class:`NaoqiArm` run."""
 
     def __init__(self, opts: NaoqiOptions, limits: SafetyLimits | None, period: float):
         self.opts = opts
         self.names = list(DRIVEN_JOINTS)
-        self.session, self.motion, self.relay = connect_service(opts, "ALMotion")
+        self.session, self.motion, self.relay = connect_motion(opts)
         self.events: list[tuple[str, float]] = []
         self.stopped = False
         self.stop_reason = ""

@@ -10,7 +10,7 @@ import pytest
 from cpgblocks.blocks.basic import Gain, SineSource
 from cpgblocks.blocks.output import JointCommand
 from cpgblocks.blocks.servo_simple import simple_servo_for
-from cpgblocks.controllers.joint_cpg import joint_cpg
+from cpgblocks.controllers.joint_cpg import close_joint_loop, joint_cpg
 from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.cosim.per_block import DEFAULT_DIR, leaf_fmus
@@ -30,9 +30,7 @@ def cpg_loop() -> Diagram:
     d.add("servo", simple_servo_for("LShoulderPitch"))
     d.connect("src.y", "gain.u")
     d.connect("gain.y", "cpg.F")
-    d.connect("cpg.offset", "cmd.offset")
-    d.connect("cmd.cmd", "servo.cmd")
-    d.connect("servo.pos", "cpg.pos_mes")
+    close_joint_loop(d, "cpg", "cmd", "servo.cmd", "servo.pos")
     d.expose_output("pos", "servo.pos")
     d.expose_output("offset", "cpg.offset")
     return d

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cpgblocks.core.errors import ParameterError, SimulationError
+from cpgblocks.core.errors import Interrupted, ParameterError, SimulationError
 from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE, load_joint_table
 from cpgblocks.robot.safety import EmergencyStop, SafetyLayer, SafetyLimits, Watchdog
 
@@ -125,6 +125,23 @@ def test_sigint_triggers_emergency_stop():
         signal.raise_signal(signal.SIGINT)
     assert stopped == ["SIGINT emergency stop"]
     assert signal.getsignal(signal.SIGINT) is previous
+
+
+def test_a_second_signal_cannot_cut_the_emergency_stop_short():
+    steps = []
+
+    def stop(reason):  # hold, then a second Ctrl-C (or SIGTERM) in the middle, then rest
+        steps.append(("hold", reason))
+        signal.raise_signal(signal.SIGINT)
+        signal.raise_signal(signal.SIGTERM)
+        steps.append(("rest", reason))
+
+    previous = {s: signal.getsignal(s) for s in EmergencyStop.SIGNALS}
+    with pytest.raises(Interrupted) as info, EmergencyStop(stop):
+        signal.raise_signal(signal.SIGTERM)
+    assert info.value.signum == signal.SIGTERM
+    assert steps == [("hold", "SIGTERM emergency stop"), ("rest", "SIGTERM emergency stop")]
+    assert {s: signal.getsignal(s) for s in previous} == previous
 
 
 def test_emergency_stop_outside_main_thread_is_not_installed():

@@ -140,7 +140,10 @@ def scenario_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
     fh, fv = hand_trajectories(names, t, options)
     if len(points) == 1:
         return {"F_H": (t, fh[:, 0]), "F_V": (t, fv[:, 0])}
-    return {"F_H": (t, fh), "F_V": (t, fv)}
+    h = (t, fh)
+    if all(n == "frequency" for n in names):  # F_V = F_H: one input, gridded and stored once
+        return {"F_H": h, "F_V": h}
+    return {"F_H": h, "F_V": (t, fv)}
 
 
 def forcing_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:

@@ -419,8 +419,13 @@ def prepare_run(compiled: CompiledDiagram, t_end: float, dt: float, *,
             raise SimulationError(unknown_name("external input", name, compiled.flat.ext_inputs))
     t_half = np.arange(2 * n_steps + 1 + half_steps_past_end) * (0.5 * dt)
     columns: list[np.ndarray] = []
+    gridded: dict[tuple[int, int], list[np.ndarray]] = {}  # one value given for several inputs
     for name, port in compiled.flat.ext_inputs.items():
-        columns.extend(input_grid(name, port.size, inputs.get(name), t_half, members))
+        value = inputs.get(name)
+        same = (id(value), port.size)
+        if value is None or same not in gridded:
+            gridded[same] = input_grid(name, port.size, value, t_half, members)
+        columns.extend(gridded[same])
     return RunSetup(compiled, dt, method, n_steps, members, record_every, progress,
                     param_values, [starts[s.name] for s in compiled.system.states], columns,
                     record_names(compiled.system, record))

@@ -147,10 +147,16 @@ class _InputArrays:
 
     @classmethod
     def of(cls, columns: list[np.ndarray]) -> _InputArrays:
+        """Pack ``columns``; a column given twice (the same array) is stored once."""
         offsets, strides, batched, chunks, off = [], [], [], [], 0
+        stored: dict[int, int] = {}
         for e in columns:
             strides.append(e.shape[1] if e.ndim == 2 else 1)
             batched.append(1 if e.ndim == 2 else 0)
+            if id(e) in stored:
+                offsets.append(stored[id(e)])
+                continue
+            stored[id(e)] = off
             offsets.append(off)
             off += e.size
             chunks.append(e.reshape(-1))

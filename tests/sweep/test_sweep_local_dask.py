@@ -86,3 +86,28 @@ def test_bad_arguments():
     with pytest.raises(UsageError, match="no module named 'nowhere'"):
         run_sweep("nowhere.module:f", [{}], t_end=1.0, dt=1e-3, inputs={}, workers=1,
                   progress=False)
+
+
+def test_scenario_points_equal_single_runs_on_their_own_inputs():
+    """A chunk's inputs are built at once (one array for F_H and F_V of the frequency scenario,
+    every column gridded together); each point still equals its single run on inputs built
+    point by point from ``hand_trajectory``."""
+    from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+    from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+
+    spec = ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm", {})
+    pts = random_points(6, {"cpg1.E.tau_m": (0.3, 0.4), "scenario.frequency_hz": (0.3, 0.6)},
+                        seed=4, fixed={"scenario": "frequency"})
+    pts[5]["scenario"] = "infinity"  # a chunk of two scenarios: F_V is not F_H
+    res = run_sweep(spec, pts, t_end=3.0, dt=0.01, record=["pos_LShoulderRoll"],
+                    record_every=10, workers=1, chunk_size=3, progress=False)
+    c = pepper_left_arm().compile(dt=0.01)
+    t = np.arange(302) * 0.01
+    for b in (0, 4, 5):
+        opts = ScenarioOptions(frequency_hz=pts[b]["scenario.frequency_hz"], duration=3.0)
+        fh, fv = hand_trajectory(pts[b]["scenario"], t, opts)
+        one = c.simulate(3.0, 0.01, inputs={"F_H": (t, fh), "F_V": (t, fv)},
+                         params={"cpg1.E.tau_m": pts[b]["cpg1.E.tau_m"]},
+                         record=["pos_LShoulderRoll"], record_every=10, progress=False)
+        np.testing.assert_allclose(res["pos_LShoulderRoll"][b], one["pos_LShoulderRoll"],
+                                   rtol=0, atol=1e-12)

@@ -32,7 +32,6 @@ import contextlib
 import hashlib
 import logging
 import os
-import tempfile
 import weakref
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -45,6 +44,7 @@ from cpgblocks.core.atomic import atomic_path
 from cpgblocks.core.declaration import Port, SampledBlock
 from cpgblocks.core.errors import CpgBlocksError, ParameterError, SimulationError
 from cpgblocks.extras import require
+from cpgblocks.paths import cache_root
 from cpgblocks.robot.joints import (
     DRIVEN_JOINTS,
     REST_POSTURE,
@@ -103,7 +103,9 @@ def strip_urdf(src: Path, dst: Path, driven: tuple[str, ...],
 
 
 def stripped_urdf(cache_dir: Path | None = None, frozen: dict[str, float] | None = None) -> Path:
-    """Path of the stripped URDF in ``cache_dir`` (default: a temp dir), written if missing."""
+    """Path of the stripped URDF in ``cache_dir`` (default: ``urdf/`` in the user's cache,
+    :func:`cpgblocks.paths.cache_root`; not a shared temp folder another user could fill),
+    written if missing."""
     src = qibullet_urdf_path()
     if src is None:
         raise CpgBlocksError(
@@ -115,7 +117,7 @@ def stripped_urdf(cache_dir: Path | None = None, frozen: dict[str, float] | None
     key = hashlib.sha256(
         src.read_bytes() + repr(sorted(frozen.items())).encode() + b"v1"
     ).hexdigest()[:16]
-    cache_dir = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "cpgblocks"
+    cache_dir = Path(cache_dir) if cache_dir else cache_root() / "urdf"
     cache_dir.mkdir(parents=True, exist_ok=True)
     dst = cache_dir / f"pepper_stripped_{key}.urdf"
     if not dst.is_file():  # written whole or not at all: runs in parallel may share the cache

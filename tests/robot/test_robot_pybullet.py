@@ -63,6 +63,12 @@ def test_stripped_urdf_interrupted_while_written_leaves_no_file(tmp_path, monkey
     assert ET.parse(path).getroot().tag == "robot" and list(tmp_path.iterdir()) == [path]
 
 
+def test_stripped_urdf_goes_to_the_user_cache_by_default(tmp_path, monkeypatch):
+    monkeypatch.setenv("CPGBLOCKS_CACHE", str(tmp_path / "cache"))
+    path = stripped_urdf()
+    assert path.parent == tmp_path / "cache" / "urdf" and path.is_file()
+
+
 def test_arm_holds_rest_against_gravity_and_tracks_steps():
     arm = PyBulletArm()
     with arm:

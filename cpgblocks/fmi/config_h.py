@@ -44,11 +44,6 @@ def _list(values: list[str]) -> str:
     return "{" + ", ".join(values or ["0"]) + "}"
 
 
-def _contiguous(spec: FmuSpec, names: list[str]) -> bool:
-    vrs = [spec.vr(n) for n in names]
-    return vrs == list(range(vrs[0], vrs[0] + len(vrs))) if vrs else True
-
-
 def config_h(spec: FmuSpec) -> str:
     """The text of ``config.h`` for ``spec``."""
     states = spec.states
@@ -102,9 +97,6 @@ def config_h(spec: FmuSpec) -> str:
         "}",
         f"#define STATE_VRS {_list([str(spec.vr(n)) for n in states])}",
         f"#define DERIVATIVE_VRS {_list([str(spec.vr(n)) for n in derivs])}",
-        f"#define STATES_CONTIGUOUS {int(_contiguous(spec, states) and _contiguous(spec, derivs))}",
-        f"#define STATE_VR0 {spec.vr(states[0]) if states else 0}",
-        f"#define DERIVATIVE_VR0 {spec.vr(derivs[0]) if derivs else 0}",
         f"#define JAC_ROW_VRS {_list(rows)}",
         f"#define JAC_COL_VRS {_list(cols)}",
         f"#define SAMPLE_PERIODS {_list([c_double(p) for p in spec.sample_periods])}",

@@ -32,7 +32,13 @@ static inline double cpg_tanh(double x) {
 /* y[i] = exp(x[i]): libmvec's vector exp (two lanes, four with AVX2; within 4 ulp of glibc's
  * exp) when built with CPG_LIBMVEC (and -lmvec), else scalar exp. */
 #if defined(CPG_LIBMVEC) && defined(__x86_64__)
+/* <immintrin.h> (every intrinsic up to AVX-512) costs ~0.3 s of compile time per file;
+ * without AVX2 only the SSE2 types and loads are used. */
+#ifdef __AVX2__
 #include <immintrin.h>
+#else
+#include <emmintrin.h>
+#endif
 __m128d _ZGVbN2v_exp(__m128d x);
 #ifdef __AVX2__
 __m256d _ZGVdN4v_exp(__m256d x);

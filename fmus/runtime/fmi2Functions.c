@@ -65,14 +65,14 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
         inst_log(inst, ST_ERROR, "logStatusError", "fmi2SetupExperiment: startTime %g", startTime);
         return fmi2Error;
     }
-    inst->m.t0 = startTime;
-    inst->m.v[VR_TIME] = startTime;
+    *inst->t0 = startTime;
+    inst->v[VR_TIME] = startTime;
     return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     BEGIN("fmi2EnterInitializationMode", MODE_INSTANTIATED);
-    return (fmi2Status)inst_enter_init(inst, "fmi2EnterInitializationMode", inst->m.t0);
+    return (fmi2Status)inst_enter_init(inst, "fmi2EnterInitializationMode", *inst->t0);
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
@@ -334,7 +334,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     BEGIN("fmi2GetRealStatus", MODE_STEP);
     if (s == fmi2LastSuccessfulTime && value) {
-        *value = inst->m.v[VR_TIME];
+        *value = inst->v[VR_TIME];
         return fmi2OK;
     }
     return no_status(c, "fmi2GetRealStatus");

@@ -522,7 +522,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
     BEGIN("fmi3GetNumberOfContinuousStates", MODES_ANY);
     if (!nContinuousStates) return fmi3Error;
-    *nContinuousStates = NX;
+    *nContinuousStates = (size_t)model_info.nx;
     return fmi3OK;
 }
 
@@ -547,7 +547,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
     if (terminateSimulation) *terminateSimulation = fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
-    if (lastSuccessfulTime) *lastSuccessfulTime = inst->m.v[VR_TIME];
+    if (lastSuccessfulTime) *lastSuccessfulTime = inst->v[VR_TIME];
     return (fmi3Status)status;
 }
 

@@ -20,14 +20,11 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* The model's tables, written by cpgblocks into config.h. */
-const ModelVariable model_variables[NV] = MODEL_VARIABLES;
-const unsigned int model_state_vrs[NX_ALLOC] = STATE_VRS;
-const unsigned int model_derivative_vrs[NX_ALLOC] = DERIVATIVE_VRS;
-const unsigned int model_jac_row_vrs[NJR_ALLOC] = JAC_ROW_VRS;
-const unsigned int model_jac_col_vrs[NJC_ALLOC] = JAC_COL_VRS;
-const double model_sample_periods[NS_ALLOC] = SAMPLE_PERIODS;
-const unsigned int model_guard_vrs[NG_ALLOC] = GUARD_VRS;
+/* The model, as data (model_info.h). */
+#define MI model_info
+
+/* A field of a ModelData at its offset in model_info. */
+#define FIELD(m, type, offset) ((type *)(void *)((char *)(m) + MI.offset))
 
 /* ---- registry of live instances: lets every call reject a freed or foreign pointer ---- */
 
@@ -114,10 +111,35 @@ int inst_allowed(const Instance *inst, const char *fn, int allowed) {
 /* ---- life cycle ---- */
 
 static void set_defaults(Instance *inst) {
-    memset(&inst->m, 0, sizeof inst->m);
-    for (int i = 0; i < NV; i++) inst->m.v[i] = model_variables[i].start;
+    memset(inst->m, 0, MI.size);
+    for (int i = 0; i < MI.nv; i++) inst->v[i] = MI.variables[i].start;
     inst->mode = MODE_INSTANTIATED;
     inst->dirty = DIRTY_ALL;
+}
+
+static size_t at_least_1(int n) { return n > 0 ? (size_t)n : 1; }
+
+/* The model's data and the scratch arrays, with the pointers to their fields. */
+static int allocate(Instance *inst) {
+    const size_t njac = at_least_1(MI.nj_rows) * at_least_1(MI.nj_cols);
+    inst->m = calloc(1, MI.size);
+    inst->jac = calloc(njac + 2 * at_least_1(MI.nx), sizeof(double));
+    if (!inst->m || !inst->jac) return 0;
+    inst->x0 = inst->jac + njac;
+    inst->acc = inst->x0 + at_least_1(MI.nx);
+    inst->v = FIELD(inst->m, double, v);
+    inst->t0 = FIELD(inst->m, double, t0);
+    inst->sample_k = FIELD(inst->m, uint64_t, sample_k);
+    inst->g = FIELD(inst->m, double, g);
+    inst->prepared = FIELD(inst->m, int, prepared);
+    return 1;
+}
+
+static void release(Instance *inst) {
+    free(inst->m);
+    free(inst->jac);
+    free(inst->name);
+    free(inst);
 }
 
 Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
@@ -133,14 +155,14 @@ Instance *inst_new(const char *name, const char *token, Interface iface, int log
         LOG_ERROR(&probe, "instantiate: missing instance name");
         return NULL;
     }
-    if (!token || strcmp(token, INSTANTIATION_TOKEN) != 0) {
+    if (!token || strcmp(token, MI.token) != 0) {
         LOG_ERROR(&probe, "instantiate: token \"%s\" does not match this FMU's \"%s\"",
-                  token ? token : "(null)", INSTANTIATION_TOKEN);
+                  token ? token : "(null)", MI.token);
         return NULL;
     }
     inst = calloc(1, sizeof *inst);
-    if (!inst || !(inst->name = malloc(strlen(name) + 1))) {
-        free(inst);
+    if (!inst || !(inst->name = malloc(strlen(name) + 1)) || !allocate(inst)) {
+        if (inst) release(inst);
         LOG_ERROR(&probe, "instantiate: out of memory");
         return NULL;
     }
@@ -162,8 +184,7 @@ void inst_free(Instance *inst) {
         free(inst->states);
         inst->states = next;
     }
-    free(inst->name);
-    free(inst);
+    release(inst);
 }
 
 void inst_reset(Instance *inst) { set_defaults(inst); }
@@ -171,16 +192,16 @@ void inst_reset(Instance *inst) { set_defaults(inst); }
 /* ---- variables ---- */
 
 static void prepare(Instance *inst) {
-    if (!inst->m.prepared) {
-        model_prepare(&inst->m);
-        inst->m.prepared = 1;
+    if (!*inst->prepared) {
+        model_prepare(inst->m);
+        *inst->prepared = 1;
     }
 }
 
 static void evaluate(Instance *inst) {
     prepare(inst);
     if (inst->dirty & DIRTY_LOCALS) {
-        model_evaluate(&inst->m);
+        model_evaluate(inst->m);
         inst->dirty = 0;
     }
 }
@@ -189,22 +210,22 @@ static void evaluate(Instance *inst) {
 static void evaluate_outputs(Instance *inst) {
     prepare(inst);
     if (inst->dirty & DIRTY_OUTPUTS) {
-        model_outputs(&inst->m);
+        model_outputs(inst->m);
         inst->dirty &= ~DIRTY_OUTPUTS;
     }
 }
 
 /* Variables whose value in v is always current, or current after evaluate_outputs. */
 static int cheap(unsigned int vr) {
-    const ModelVariable *var = &model_variables[vr];
+    const ModelVariable *var = &MI.variables[vr];
     return var->causality != CAUSALITY_LOCAL || var->variability == VARIABILITY_DISCRETE ||
            var->settable_start; /* states */
 }
 
 static int bad_vr(Instance *inst, const char *fn, unsigned int vr) {
-    if (vr < NV) return 0;
+    if (vr < (unsigned int)MI.nv) return 0;
     LOG_ERROR(inst, "%s: value reference %u is not a Float64 variable (valid: 0..%d)", fn, vr,
-              NV - 1);
+              MI.nv - 1);
     return 1;
 }
 
@@ -224,7 +245,7 @@ Status inst_get(Instance *inst, const char *fn, const unsigned int vr[], size_t 
         evaluate_outputs(inst);
     else
         evaluate(inst);
-    for (size_t i = 0; i < nvr; i++) values[i] = inst->m.v[vr[i]];
+    for (size_t i = 0; i < nvr; i++) values[i] = inst->v[vr[i]];
     return ST_OK;
 }
 
@@ -267,7 +288,7 @@ Status inst_set(Instance *inst, const char *fn, const unsigned int vr[], size_t 
         const ModelVariable *var;
         int modes;
         if (bad_vr(inst, fn, vr[i])) return ST_ERROR;
-        var = &model_variables[vr[i]];
+        var = &MI.variables[vr[i]];
         modes = settable_modes(var);
         if (!modes) {
             LOG_ERROR(inst, "%s: %s \"%s\" (vr %u) cannot be set", fn,
@@ -292,8 +313,8 @@ Status inst_set(Instance *inst, const char *fn, const unsigned int vr[], size_t 
         }
     }
     for (size_t i = 0; i < nvr; i++) {
-        inst->m.v[vr[i]] = values[i];
-        if (model_variables[vr[i]].causality == CAUSALITY_PARAMETER) inst->m.prepared = 0;
+        inst->v[vr[i]] = values[i];
+        if (MI.variables[vr[i]].causality == CAUSALITY_PARAMETER) *inst->prepared = 0;
     }
     if (nvr > 0) inst->dirty = DIRTY_ALL;
     return ST_OK;
@@ -311,8 +332,8 @@ Status inst_no_such_type(Instance *inst, const char *fn, const unsigned int vr[]
 /* Sample indices stay exact in a double below 2^53. */
 #define MAX_SAMPLE_INDEX 9007199254740992.0
 
-static double next_hit(const ModelData *m, int i) {
-    return m->t0 + (double)m->sample_k[i] * model_sample_periods[i];
+static double next_hit(double t0, const uint64_t sample_k[], int i) {
+    return t0 + (double)sample_k[i] * MI.sample_periods[i];
 }
 
 /* Tolerance for "the time has reached a sample hit". */
@@ -320,26 +341,28 @@ static double hit_tolerance(double t) { return 1e-9 * (fabs(t) > 1.0 ? fabs(t) :
 
 /* Perform every sample hit due at the current time, samplers in declaration order. */
 static void do_samples(Instance *inst) {
-    ModelData *m = &inst->m;
-    for (int i = 0; i < N_SAMPLERS; i++) {
-        if (m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]) >= next_hit(m, i)) {
+    const double t = inst->v[VR_TIME];
+    for (int i = 0; i < MI.n_samplers; i++) {
+        if (t + hit_tolerance(t) >= next_hit(*inst->t0, inst->sample_k, i)) {
             /* the first hit after now: k = floor((t - t0) / period) + 1 */
-            const double k = floor((m->v[VR_TIME] + hit_tolerance(m->v[VR_TIME]) - m->t0) /
-                                   model_sample_periods[i]) + 1.0;
+            const double k =
+                floor((t + hit_tolerance(t) - *inst->t0) / MI.sample_periods[i]) + 1.0;
             evaluate(inst);
-            model_sample(m, i);
+            model_sample(inst->m, i);
             inst->dirty = DIRTY_ALL;
-            m->sample_k[i] = k > (double)m->sample_k[i] && k < MAX_SAMPLE_INDEX
-                                 ? (uint64_t)k
-                                 : m->sample_k[i] + 1;
+            inst->sample_k[i] = k > (double)inst->sample_k[i] && k < MAX_SAMPLE_INDEX
+                                    ? (uint64_t)k
+                                    : inst->sample_k[i] + 1;
         }
     }
 }
 
-static double next_sample_time(const ModelData *m) {
+static double next_sample_time(const Instance *inst) {
     double t = INFINITY;
-    for (int i = 0; i < N_SAMPLERS; i++)
-        if (next_hit(m, i) < t) t = next_hit(m, i);
+    for (int i = 0; i < MI.n_samplers; i++) {
+        const double hit = next_hit(*inst->t0, inst->sample_k, i);
+        if (hit < t) t = hit;
+    }
     return t;
 }
 
@@ -351,8 +374,8 @@ Status inst_enter_init(Instance *inst, const char *fn, double start_time) {
         LOG_ERROR(inst, "%s: start time %g is not finite", fn, start_time);
         return ST_ERROR;
     }
-    inst->m.v[VR_TIME] = start_time;
-    inst->m.t0 = start_time;
+    inst->v[VR_TIME] = start_time;
+    *inst->t0 = start_time;
     inst->mode = MODE_INIT;
     inst->dirty = DIRTY_ALL;
     return ST_OK;
@@ -362,12 +385,12 @@ Status inst_exit_init(Instance *inst, const char *fn) {
     char msg[512];
     if (!inst_allowed(inst, fn, MODE_INIT)) return ST_ERROR;
     msg[0] = '\0';
-    if (model_check(&inst->m, msg, sizeof msg)) {
+    if (model_check(inst->m, msg, sizeof msg)) {
         LOG_ERROR(inst, "%s: %s", fn, msg);
         return ST_ERROR;
     }
-    model_init_discrete(&inst->m);
-    for (int i = 0; i < N_SAMPLERS; i++) inst->m.sample_k[i] = 0;
+    model_init_discrete(inst->m);
+    for (int i = 0; i < MI.n_samplers; i++) inst->sample_k[i] = 0;
     inst->dirty = DIRTY_ALL;
     do_samples(inst);
     inst->mode = inst->iface == IFACE_CS ? MODE_STEP : MODE_EVENT;
@@ -376,67 +399,62 @@ Status inst_exit_init(Instance *inst, const char *fn) {
 
 /* ---- co-simulation ---- */
 
-/* State i and its derivative in v: with contiguous blocks (as the generator lays them out) the
- * RK4 loops below are plain vector loops; any other layout goes through the tables. */
-#if STATES_CONTIGUOUS
-#define X_AT(m, i) ((m)->v[STATE_VR0 + (i)])
-#define DX_AT(m, i) ((m)->v[DERIVATIVE_VR0 + (i)])
-#else
-#define X_AT(m, i) ((m)->v[model_state_vrs[i]])
-#define DX_AT(m, i) ((m)->v[model_derivative_vrs[i]])
-#endif
+/* State i and its derivative in v. */
+#define X_AT(inst, i) ((inst)->v[MI.state_vrs[i]])
+#define DX_AT(inst, i) ((inst)->v[MI.derivative_vrs[i]])
 
 /* Counts the guards engaged at the start of a step on the internal grid (the flags of the
  * step's first derivative evaluation), as the project's scheduler counts them per step; the
  * first engagement of each guard is logged as a warning. */
-static void count_guards(const Instance *inst, ModelData *m) {
-    for (int i = 0; i < NG; i++) {
-        double *count = &m->v[model_guard_vrs[i]];
-        if (m->g[i] == 0.0) continue;
+static void count_guards(Instance *inst) {
+    for (int i = 0; i < MI.ng; i++) {
+        double *count = &inst->v[MI.guard_vrs[i]];
+        if (inst->g[i] == 0.0) continue;
         if (*count == 0.0)
             inst_log(inst, ST_WARNING, "logStatusWarning",
                      "%s: engaged for the first time at t = %.17g",
-                     model_variables[model_guard_vrs[i]].name, m->v[VR_TIME]);
+                     MI.variables[MI.guard_vrs[i]].name, inst->v[VR_TIME]);
         *count += 1.0;
     }
 }
 
 /* One classical Runge-Kutta step of length h from the current time and states, in place:
- * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right. With inst, the step starts on the
- * internal grid and its guards are counted. */
-static void rk4(const Instance *inst, ModelData *m, double h) {
-    double x0[NX_ALLOC], acc[NX_ALLOC];
-    const double t = m->v[VR_TIME];
+ * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right. With on_grid, the step starts on
+ * the internal grid and its guards are counted. */
+static void rk4(Instance *inst, int on_grid, double h) {
+    double *x0 = inst->x0, *acc = inst->acc;
+    const double t = inst->v[VR_TIME];
+    const int nx = MI.nx;
     int i;
-    for (i = 0; i < NX; i++) x0[i] = X_AT(m, i);
-    model_derivatives(m);
-    if (NG > 0 && inst) count_guards(inst, m);
-    for (i = 0; i < NX; i++) {
-        acc[i] = DX_AT(m, i);
-        X_AT(m, i) = x0[i] + 0.5 * h * DX_AT(m, i);
+    for (i = 0; i < nx; i++) x0[i] = X_AT(inst, i);
+    model_derivatives(inst->m);
+    if (on_grid) count_guards(inst);
+    for (i = 0; i < nx; i++) {
+        acc[i] = DX_AT(inst, i);
+        X_AT(inst, i) = x0[i] + 0.5 * h * DX_AT(inst, i);
     }
-    m->v[VR_TIME] = t + 0.5 * h;
-    model_derivatives(m);
-    for (i = 0; i < NX; i++) {
-        acc[i] += 2.0 * DX_AT(m, i);
-        X_AT(m, i) = x0[i] + 0.5 * h * DX_AT(m, i);
+    inst->v[VR_TIME] = t + 0.5 * h;
+    model_derivatives(inst->m);
+    for (i = 0; i < nx; i++) {
+        acc[i] += 2.0 * DX_AT(inst, i);
+        X_AT(inst, i) = x0[i] + 0.5 * h * DX_AT(inst, i);
     }
-    model_derivatives(m);
-    for (i = 0; i < NX; i++) {
-        acc[i] += 2.0 * DX_AT(m, i);
-        X_AT(m, i) = x0[i] + h * DX_AT(m, i);
+    model_derivatives(inst->m);
+    for (i = 0; i < nx; i++) {
+        acc[i] += 2.0 * DX_AT(inst, i);
+        X_AT(inst, i) = x0[i] + h * DX_AT(inst, i);
     }
-    m->v[VR_TIME] = t + h;
-    model_derivatives(m);
-    for (i = 0; i < NX; i++) X_AT(m, i) = x0[i] + h / 6.0 * (acc[i] + DX_AT(m, i));
+    inst->v[VR_TIME] = t + h;
+    model_derivatives(inst->m);
+    for (i = 0; i < nx; i++) X_AT(inst, i) = x0[i] + h / 6.0 * (acc[i] + DX_AT(inst, i));
 }
 
 static int states_finite(Instance *inst, const char *fn) {
-    for (int i = 0; i < NX; i++) {
-        double x = X_AT(&inst->m, i);
+    for (int i = 0; i < MI.nx; i++) {
+        double x = X_AT(inst, i);
         if (!isfinite(x)) {
             LOG_ERROR(inst, "%s: state \"%s\" became %g at t = %.17g", fn,
-                      model_variables[model_state_vrs[i]].name, x, inst->m.v[VR_TIME]);
+                      MI.variables[MI.state_vrs[i]].name, x, inst->v[VR_TIME]);
             return 0;
         }
     }
@@ -444,8 +462,8 @@ static int states_finite(Instance *inst, const char *fn) {
 }
 
 Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
-    ModelData *m = &inst->m;
-    const double step = m->v[VR_STEP];
+    double *v = inst->v;
+    const double step = v[VR_STEP];
     double t_end;
     long n = 0;
     int on_grid;
@@ -454,28 +472,28 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
         LOG_ERROR(inst, "%s: communicationStepSize = %g must be a finite number > 0", fn, h);
         return ST_ERROR;
     }
-    if (!isfinite(t) || fabs(t - m->v[VR_TIME]) > 1e-6 * h + hit_tolerance(t)) {
+    if (!isfinite(t) || fabs(t - v[VR_TIME]) > 1e-6 * h + hit_tolerance(t)) {
         LOG_ERROR(inst, "%s: currentCommunicationPoint = %.17g but the FMU is at t = %.17g", fn, t,
-                  m->v[VR_TIME]);
+                  v[VR_TIME]);
         return ST_ERROR;
     }
     prepare(inst);
     t_end = t + h;
     /* Internal grid t + n*step, shortened to land on sample hits and on t_end. */
-    while (t_end - m->v[VR_TIME] > hit_tolerance(t_end)) {
+    while (t_end - v[VR_TIME] > hit_tolerance(t_end)) {
         double t_next = t + (double)(n + 1) * step;
-        double t_hit = next_sample_time(m);
+        double t_hit = next_sample_time(inst);
         if (t_next > t_end - hit_tolerance(t_end)) t_next = t_end;
-        if (t_hit < t_next - hit_tolerance(t_hit) && t_hit > m->v[VR_TIME]) t_next = t_hit;
-        on_grid = fabs(m->v[VR_TIME] - (t + (double)n * step)) <= hit_tolerance(t_next);
+        if (t_hit < t_next - hit_tolerance(t_hit) && t_hit > v[VR_TIME]) t_next = t_hit;
+        on_grid = fabs(v[VR_TIME] - (t + (double)n * step)) <= hit_tolerance(t_next);
         if (t_next >= t + (double)(n + 1) * step - hit_tolerance(t_next)) n++;
-        rk4(on_grid ? inst : NULL, m, t_next - m->v[VR_TIME]);
-        m->v[VR_TIME] = t_next;
+        rk4(inst, on_grid, t_next - v[VR_TIME]);
+        v[VR_TIME] = t_next;
         inst->dirty = DIRTY_ALL;
         if (!states_finite(inst, fn)) return ST_ERROR;
         do_samples(inst);
     }
-    m->v[VR_TIME] = t_end;
+    v[VR_TIME] = t_end;
     return ST_OK;
 }
 
@@ -483,16 +501,16 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
 
 Status inst_update_discrete(Instance *inst, const char *fn, int *next_defined, double *next,
                             int *states_changed) {
-    double t, x0[NX_ALLOC];
+    double t, *x0 = inst->x0;
     int i, changed = 0;
     if (!inst_allowed(inst, fn, MODE_EVENT)) return ST_ERROR;
-    for (i = 0; i < NX; i++) x0[i] = X_AT(&inst->m, i);
+    for (i = 0; i < MI.nx; i++) x0[i] = X_AT(inst, i);
     do_samples(inst);
     /* A hit that changes a held value the derivatives read also steps the model's jumps
      * state (docs/fmus.md), so the importer is told to restart its integrator here. */
-    for (i = 0; i < NX; i++) changed |= X_AT(&inst->m, i) != x0[i];
+    for (i = 0; i < MI.nx; i++) changed |= X_AT(inst, i) != x0[i];
     if (states_changed) *states_changed = changed;
-    t = next_sample_time(&inst->m);
+    t = next_sample_time(inst);
     if (next_defined) *next_defined = isfinite(t);
     if (next) *next = isfinite(t) ? t : 0.0;
     return ST_OK;
@@ -504,7 +522,7 @@ Status inst_set_time(Instance *inst, const char *fn, double t) {
         LOG_ERROR(inst, "%s: time %g is not finite", fn, t);
         return ST_ERROR;
     }
-    inst->m.v[VR_TIME] = t;
+    inst->v[VR_TIME] = t;
     inst->dirty = DIRTY_ALL;
     return ST_OK;
 }
@@ -518,39 +536,38 @@ Status inst_check_count(Instance *inst, const char *fn, const char *what, size_t
 
 Status inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx) {
     if (!inst_allowed(inst, fn, MODE_EVENT | MODE_CONTINUOUS)) return ST_ERROR;
-    if (inst_check_count(inst, fn, "states", nx, NX) != ST_OK) return ST_ERROR;
+    if (inst_check_count(inst, fn, "states", nx, (size_t)MI.nx) != ST_OK) return ST_ERROR;
     if (nx > 0 && !x) return ST_ERROR;
     for (size_t i = 0; i < nx; i++) {
         if (!isfinite(x[i])) {
             LOG_ERROR(inst, "%s: state \"%s\" = %g is not a finite number", fn,
-                      model_variables[model_state_vrs[i]].name, x[i]);
+                      MI.variables[MI.state_vrs[i]].name, x[i]);
             return ST_ERROR;
         }
     }
-    for (size_t i = 0; i < nx; i++) inst->m.v[model_state_vrs[i]] = x[i];
+    for (size_t i = 0; i < nx; i++) X_AT(inst, i) = x[i];
     inst->dirty = DIRTY_ALL;
     return ST_OK;
 }
 
 Status inst_get_states(Instance *inst, const char *fn, double x[], size_t nx) {
     if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
-    if (inst_check_count(inst, fn, "states", nx, NX) != ST_OK) return ST_ERROR;
+    if (inst_check_count(inst, fn, "states", nx, (size_t)MI.nx) != ST_OK) return ST_ERROR;
     if (nx > 0 && !x) return ST_ERROR;
-    for (size_t i = 0; i < nx; i++) x[i] = inst->m.v[model_state_vrs[i]];
+    for (size_t i = 0; i < nx; i++) x[i] = X_AT(inst, i);
     return ST_OK;
 }
 
 Status inst_get_derivatives(Instance *inst, const char *fn, double dx[], size_t nx) {
     if (!inst_allowed(inst, fn, MODES_AFTER_INSTANTIATED)) return ST_ERROR;
-    if (inst_check_count(inst, fn, "derivatives", nx, NX) != ST_OK) return ST_ERROR;
+    if (inst_check_count(inst, fn, "derivatives", nx, (size_t)MI.nx) != ST_OK) return ST_ERROR;
     if (nx > 0 && !dx) return ST_ERROR;
     evaluate(inst);
     for (size_t i = 0; i < nx; i++) {
-        dx[i] = inst->m.v[model_derivative_vrs[i]];
+        dx[i] = DX_AT(inst, i);
         if (!isfinite(dx[i])) {
             LOG_ERROR(inst, "%s: derivative \"%s\" = %g at t = %.17g", fn,
-                      model_variables[model_derivative_vrs[i]].name, dx[i],
-                      inst->m.v[VR_TIME]);
+                      MI.variables[MI.derivative_vrs[i]].name, dx[i], inst->v[VR_TIME]);
             return ST_ERROR;
         }
     }
@@ -558,8 +575,7 @@ Status inst_get_derivatives(Instance *inst, const char *fn, double dx[], size_t 
 }
 
 Status inst_get_nominals(Instance *inst, const char *fn, double x[], size_t nx) {
-    (void)fn;
-    if (inst_check_count(inst, fn, "nominals", nx, NX) != ST_OK) return ST_ERROR;
+    if (inst_check_count(inst, fn, "nominals", nx, (size_t)MI.nx) != ST_OK) return ST_ERROR;
     if (nx > 0 && !x) return ST_ERROR;
     for (size_t i = 0; i < nx; i++) x[i] = 1.0;
     return ST_OK;
@@ -573,6 +589,21 @@ static int find_index(const unsigned int vrs[], int n, unsigned int vr) {
     return -1;
 }
 
+/* Index of vrs[k] in model_info's table, after checking that each one is there. */
+static int jac_indices(Instance *inst, const char *fn, const unsigned int vrs[], size_t n,
+                       const unsigned int table[], int size, const char *role,
+                       const char *allowed) {
+    for (size_t k = 0; k < n; k++) {
+        if (bad_vr(inst, fn, vrs[k])) return 0;
+        if (find_index(table, size, vrs[k]) < 0) {
+            LOG_ERROR(inst, "%s: %s \"%s\" (vr %u) is not %s", fn, role,
+                      MI.variables[vrs[k]].name, vrs[k], allowed);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 Status inst_partials(Instance *inst, const char *fn, const unsigned int unknowns[], size_t nu,
                      const unsigned int knowns[], size_t nk, const double seed[],
                      double sensitivity[], int adjoint) {
@@ -583,48 +614,33 @@ Status inst_partials(Instance *inst, const char *fn, const unsigned int unknowns
         LOG_ERROR(inst, "%s: NULL array", fn);
         return ST_ERROR;
     }
-    for (size_t j = 0; j < nk; j++) {
-        if (bad_vr(inst, fn, knowns[j])) return ST_ERROR;
-        if (find_index(model_jac_col_vrs, NJ_COLS, knowns[j]) < 0) {
-            LOG_ERROR(inst, "%s: known \"%s\" (vr %u) is not a continuous state or an input", fn,
-                      model_variables[knowns[j]].name, knowns[j]);
-            return ST_ERROR;
-        }
-    }
+    if (!jac_indices(inst, fn, knowns, nk, MI.jac_col_vrs, MI.nj_cols, "known",
+                     "a continuous state or an input"))
+        return ST_ERROR;
     for (size_t j = 0; j < nseed; j++) {
         if (!isfinite(seed[j])) {
             LOG_ERROR(inst, "%s: seed[%zu] = %g is not finite", fn, j, seed[j]);
             return ST_ERROR;
         }
     }
-    for (size_t i = 0; i < nu; i++) {
-        if (bad_vr(inst, fn, unknowns[i])) return ST_ERROR;
-        if (find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]) < 0) {
-            LOG_ERROR(inst, "%s: unknown \"%s\" (vr %u) is not a derivative or an output", fn,
-                      model_variables[unknowns[i]].name, unknowns[i]);
-            return ST_ERROR;
-        }
-    }
+    if (!jac_indices(inst, fn, unknowns, nu, MI.jac_row_vrs, MI.nj_rows, "unknown",
+                     "a derivative or an output"))
+        return ST_ERROR;
     evaluate(inst);
-    model_jacobian(&inst->m, inst->jac);
-    if (adjoint) { /* sensitivity = J[unknowns, knowns]^T * seed */
-        for (size_t j = 0; j < nk; j++) {
-            const int c = find_index(model_jac_col_vrs, NJ_COLS, knowns[j]);
-            double s = 0.0;
-            for (size_t i = 0; i < nu; i++)
-                s += inst->jac[find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]) * NJ_COLS + c] *
-                     seed[i];
-            sensitivity[j] = s;
-        }
-        return ST_OK;
-    }
+    model_jacobian(inst->m, inst->jac);
+    /* forward: sensitivity[i] = sum_j J[i, j] seed[j]; adjoint: sensitivity[j] = sum_i J[i, j]
+     * seed[i] (i over the unknowns, j over the knowns) */
+    for (size_t o = 0; o < (adjoint ? nk : nu); o++) sensitivity[o] = 0.0;
     for (size_t i = 0; i < nu; i++) {
-        const int r = find_index(model_jac_row_vrs, NJ_ROWS, unknowns[i]);
-        double s = 0.0;
-        for (size_t j = 0; j < nk; j++)
-            s += inst->jac[r * NJ_COLS + find_index(model_jac_col_vrs, NJ_COLS, knowns[j])] *
-                 seed[j];
-        sensitivity[i] = s;
+        const double *row = inst->jac + find_index(MI.jac_row_vrs, MI.nj_rows, unknowns[i]) *
+                                            MI.nj_cols;
+        for (size_t j = 0; j < nk; j++) {
+            const double d = row[find_index(MI.jac_col_vrs, MI.nj_cols, knowns[j])];
+            if (adjoint)
+                sensitivity[j] += d * seed[i];
+            else
+                sensitivity[i] += d * seed[j];
+        }
     }
     return ST_OK;
 }
@@ -634,8 +650,6 @@ Status inst_directional(Instance *inst, const char *fn, const unsigned int unkno
                         double sensitivity[]) {
     return inst_partials(inst, fn, unknowns, nu, knowns, nk, seed, sensitivity, 0);
 }
-
-
 
 /* ---- FMU state ---- */
 
@@ -663,7 +677,7 @@ static FmuStateNode *new_state(Instance *inst, const char *fn, void **state) {
         if (!node) LOG_ERROR(inst, "%s: *FMUState is not a state of this instance", fn);
         return node;
     }
-    node = calloc(1, sizeof *node);
+    node = calloc(1, sizeof *node + MI.size);
     if (!node) {
         LOG_ERROR(inst, "%s: out of memory", fn);
         return NULL;
@@ -677,7 +691,7 @@ static FmuStateNode *new_state(Instance *inst, const char *fn, void **state) {
 Status inst_get_state(Instance *inst, const char *fn, void **state) {
     FmuStateNode *node = new_state(inst, fn, state);
     if (!node) return ST_ERROR;
-    node->m = inst->m;
+    memcpy(node->data, inst->m, MI.size);
     node->dirty = inst->dirty;
     return ST_OK;
 }
@@ -688,7 +702,7 @@ Status inst_set_state(Instance *inst, const char *fn, void *state) {
         LOG_ERROR(inst, "%s: not a state of this instance (freed or foreign)", fn);
         return ST_ERROR;
     }
-    inst->m = node->m;
+    memcpy(inst->m, node->data, MI.size);
     inst->dirty = node->dirty;
     return ST_OK;
 }
@@ -711,41 +725,43 @@ Status inst_free_state(Instance *inst, const char *fn, void **state) {
 /* The one validation point for a state the runtime did not compute itself (deserialized
  * bytes): it must be what a live instance could hold, since the sampled parts index their
  * buffers with it. Returns 0 if valid, else writes what is wrong into msg. */
-static int invalid_state(const ModelData *m, char *msg, size_t size) {
-    if (!isfinite(m->t0)) {
-        snprintf(msg, size, "start time = %g is not finite", m->t0);
+static int invalid_state(ModelData *m, char *msg, size_t size) {
+    const double *v = FIELD(m, double, v);
+    const double t0 = *FIELD(m, double, t0);
+    const uint64_t *sample_k = FIELD(m, uint64_t, sample_k);
+    if (!isfinite(t0)) {
+        snprintf(msg, size, "start time = %g is not finite", t0);
         return 1;
     }
-    for (int i = 0; i < NV; i++) {
-        const ModelVariable *var = &model_variables[i];
-        if (!isfinite(m->v[i])) {
-            snprintf(msg, size, "\"%s\" = %g is not finite", var->name, m->v[i]);
+    for (int i = 0; i < MI.nv; i++) {
+        const ModelVariable *var = &MI.variables[i];
+        if (!isfinite(v[i])) {
+            snprintf(msg, size, "\"%s\" = %g is not finite", var->name, v[i]);
             return 1;
         }
-        if (var->causality == CAUSALITY_PARAMETER &&
-            (m->v[i] < var->min || m->v[i] > var->max)) {
+        if (var->causality == CAUSALITY_PARAMETER && (v[i] < var->min || v[i] > var->max)) {
             snprintf(msg, size, "parameter \"%s\" = %.17g is outside [%.17g, %.17g]", var->name,
-                     m->v[i], var->min, var->max);
+                     v[i], var->min, var->max);
             return 1;
         }
     }
-    for (int i = 0; i < N_SAMPLERS; i++) {
-        if ((double)m->sample_k[i] >= MAX_SAMPLE_INDEX || !isfinite(next_hit(m, i))) {
+    for (int i = 0; i < MI.n_samplers; i++) {
+        if ((double)sample_k[i] >= MAX_SAMPLE_INDEX || !isfinite(next_hit(t0, sample_k, i))) {
             snprintf(msg, size, "sample index %llu of sampler %d is out of range",
-                     (unsigned long long)m->sample_k[i], i);
+                     (unsigned long long)sample_k[i], i);
             return 1;
         }
     }
     return model_check(m, msg, size) || model_check_discrete(m, msg, size);
 }
 
-size_t inst_serialized_size(void) { return sizeof(StateHeader) + sizeof(ModelData); }
+size_t inst_serialized_size(void) { return sizeof(StateHeader) + MI.size; }
 
 static void make_header(StateHeader *h) {
     memset(h, 0, sizeof *h);
     strncpy(h->magic, STATE_MAGIC, sizeof h->magic - 1);
-    strncpy(h->token, INSTANTIATION_TOKEN, sizeof h->token - 1);
-    h->size = sizeof(ModelData);
+    strncpy(h->token, MI.token, sizeof h->token - 1);
+    h->size = MI.size;
 }
 
 Status inst_serialize(Instance *inst, const char *fn, void *state, unsigned char buf[],
@@ -762,7 +778,7 @@ Status inst_serialize(Instance *inst, const char *fn, void *state, unsigned char
     }
     make_header(&h);
     memcpy(buf, &h, sizeof h);
-    memcpy(buf + sizeof h, &node->m, sizeof node->m);
+    memcpy(buf + sizeof h, node->data, MI.size);
     return ST_OK;
 }
 
@@ -770,7 +786,7 @@ Status inst_deserialize(Instance *inst, const char *fn, const unsigned char buf[
                         void **state) {
     StateHeader h, expected;
     FmuStateNode *node;
-    ModelData m;
+    ModelData *m;
     char msg[512];
     if (!buf || size != inst_serialized_size()) {
         LOG_ERROR(inst, "%s: %zu bytes given, a state of this FMU has %zu", fn, size,
@@ -783,16 +799,24 @@ Status inst_deserialize(Instance *inst, const char *fn, const unsigned char buf[
         LOG_ERROR(inst, "%s: the bytes are not a serialized state of this FMU", fn);
         return ST_ERROR;
     }
-    memcpy(&m, buf + sizeof h, sizeof m); /* the buffer need not be aligned */
+    m = malloc(MI.size);
+    if (!m) {
+        LOG_ERROR(inst, "%s: out of memory", fn);
+        return ST_ERROR;
+    }
+    memcpy(m, buf + sizeof h, MI.size); /* the buffer need not be aligned */
     msg[0] = '\0';
-    if (invalid_state(&m, msg, sizeof msg)) {
+    if (invalid_state(m, msg, sizeof msg)) {
         LOG_ERROR(inst, "%s: the serialized state is corrupt or forged, refused: %s", fn, msg);
+        free(m);
         return ST_ERROR;
     }
     node = new_state(inst, fn, state);
-    if (!node) return ST_ERROR;
-    node->m = m; /* the copy that was checked, not the importer's bytes again */
-    node->m.prepared = 0; /* recomputed from the parameters, never trusted from bytes */
-    node->dirty = DIRTY_ALL;
-    return ST_OK;
+    if (node) {
+        memcpy(node->data, m, MI.size); /* the copy that was checked, not the importer's bytes */
+        *FIELD(node->data, int, prepared) = 0; /* recomputed from the parameters, never trusted */
+        node->dirty = DIRTY_ALL;
+    }
+    free(m);
+    return node ? ST_OK : ST_ERROR;
 }

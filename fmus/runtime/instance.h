@@ -1,12 +1,15 @@
 /* The FMI-version-independent part of an FMU instance: the state machine, get/set with
  * checks, fixed-step RK4 co-simulation, model exchange, sampled parts, FMU state and
- * directional derivatives. fmi2Functions.c and fmi3Functions.c are thin glue over this. */
+ * directional derivatives. fmi2Functions.c and fmi3Functions.c are thin glue over this. The
+ * model is reached through model_info (model_info.h), so this code is the same for every
+ * model and compiled once. */
 #ifndef CPG_INSTANCE_H
 #define CPG_INSTANCE_H
 
 #include <stddef.h>
+#include <stdint.h>
 
-#include "model.h"
+#include "model_info.h"
 
 /* Status values shared by FMI 2 and FMI 3 (same numbers in both standards). */
 typedef enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 } Status;
@@ -41,14 +44,23 @@ struct Instance;
 typedef void (*LogFunction)(const struct Instance *inst, Status status, const char *category,
                             const char *message);
 
+/* An FMU state: a copy of the model's data (model_info.size bytes, in data). */
 typedef struct FmuStateNode {
     struct FmuStateNode *next;
-    ModelData m;
     int dirty;
+    double data[]; /* the ModelData; double keeps it aligned */
 } FmuStateNode;
 
 typedef struct Instance {
-    ModelData m;
+    ModelData *m;      /* the model's data, model_info.size bytes */
+    /* The fields of *m the runtime uses (model_info's offsets), set once by inst_new. */
+    double *v;         /* every variable, by value reference */
+    double *t0;        /* start time */
+    uint64_t *sample_k; /* index of the next hit of each sampler */
+    double *g;         /* guard flags */
+    int *prepared;     /* m's parameter-only subexpressions are current */
+    double *jac;       /* nj_rows x nj_cols scratch for the Jacobian */
+    double *x0, *acc;  /* nx scratch each for the RK4 step */
     Mode mode;
     Interface iface;
     int dirty;      /* DIRTY_* bits: what must be recomputed before it is read */
@@ -59,7 +71,6 @@ typedef struct Instance {
     Callback logger; /* the importer's logger callback */
     FmuStateNode *states; /* FMU states allocated by this instance */
     struct Instance *next_live; /* registry of live instances, see inst_alive */
-    double jac[NJR_ALLOC * NJC_ALLOC];
 } Instance;
 
 /* Life cycle. inst_new returns NULL (after logging through log) on a bad token or no memory. */

@@ -1,6 +1,6 @@
 """The byte layout of a serialized FMU state, read from the FMU's own C sources.
 
-A serialized state is a 96-byte header followed by the runtime's ``ModelData`` (model.h),
+A serialized state is a 96-byte header followed by the model's ``ModelData`` (model.h),
 whose ``DiscreteState`` member is the model's (config.h). This module parses those two structs
 from an FMU's ``sources/`` into :mod:`ctypes` structures (same alignment rules as the C
 compiler), so tests can forge exactly one field of a state. Callers check that the mirror's
@@ -22,8 +22,9 @@ _FIELD = re.compile(r"^\s*(?P<type>[A-Za-z_][\w ]*?)\s+(?P<name>\w+)\s*(?:\[(?P<
 
 
 def _struct_body(text: str, name: str) -> str:
-    m = re.search(r"typedef struct(?:\s+\w+)?\s*\{(?P<body>[^{}]*)\}\s*" + name + r"\s*;", text,
-                  re.S)
+    m = (re.search(r"typedef struct(?:\s+\w+)?\s*\{(?P<body>[^{}]*)\}\s*" + name + r"\s*;",
+                   text, re.S)
+         or re.search(r"^struct " + name + r"\s*\{(?P<body>[^{}]*)\}\s*;", text, re.S | re.M))
     if m is None:
         raise ValueError(f"struct {name} not found")
     return re.sub(r"/\*.*?\*/", "", m.group("body"), flags=re.S)

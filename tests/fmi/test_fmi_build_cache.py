@@ -16,10 +16,11 @@ def test_runtime_objects_are_shared_and_fmus_run(tmp_path):
     cache = tmp_path / "cache"
     built = export_catalog(["Gain", "Sum"], (2, 3), tmp_path / "out", cache_dir=cache, jobs=2)
     assert sorted(built) == [("Gain", 2), ("Gain", 3), ("Sum", 2), ("Sum", 3)]
-    # per model one instance.c and one model.c object for both FMI versions (same config.h),
-    # one fmiNFunctions.c per version; sampled.c reads no config.h: one object for all
-    assert _objects(cache) == sorted(["fmi2Functions.c"] * 2 + ["fmi3Functions.c"] * 2
-                                     + ["instance.c"] * 2 + ["model.c"] * 2 + ["sampled.c"])
+    # per model one model.c and one model_info.c object for both FMI versions (same
+    # config.h); the runtime reads no config.h: one instance.c and sampled.c object for all,
+    # one fmiNFunctions.c per version
+    assert _objects(cache) == sorted(["fmi2Functions.c", "fmi3Functions.c", "instance.c",
+                                      "sampled.c"] + ["model.c", "model_info.c"] * 2)
     for (_name, v), path in built.items():
         with zipfile.ZipFile(path) as zf:
             assert any(n.startswith("binaries/") and n.endswith(".so") for n in zf.namelist())

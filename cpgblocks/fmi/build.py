@@ -43,7 +43,7 @@ def runtime_files(fmi_version: int) -> list[Path]:
     rt, inc = FMUS_DIR / "runtime", fmi_headers_dir(fmi_version)
     headers = sorted(inc.glob(f"fmi{fmi_version}*.h"))
     return [rt / "model.h", rt / "model_info.h", rt / "model_info.c", rt / "instance.h",
-            rt / "instance.c", rt / "cpg_math.h", rt / "cpg_prefix.h",
+            rt / "instance.c", rt / "cpg_math.h", rt / "cpg_prefix.h", rt / "fmi_glue.h",
             rt / f"fmi{fmi_version}Functions.c", *headers]
 
 

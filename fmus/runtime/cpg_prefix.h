@@ -21,6 +21,7 @@
 #define hold_update CPG_NAME(hold_update)
 #define inst_alive CPG_NAME(inst_alive)
 #define inst_allowed CPG_NAME(inst_allowed)
+#define inst_begin CPG_NAME(inst_begin)
 #define inst_check_count CPG_NAME(inst_check_count)
 #define inst_deserialize CPG_NAME(inst_deserialize)
 #define inst_directional CPG_NAME(inst_directional)

@@ -108,6 +108,16 @@ int inst_allowed(const Instance *inst, const char *fn, int allowed) {
     return 0;
 }
 
+Instance *inst_begin(void *p, const char *fn, int allowed, int me_only) {
+    Instance *inst = p;
+    if (!inst_alive(inst) || !inst_allowed(inst, fn, allowed)) return NULL;
+    if (me_only && inst->iface != IFACE_ME) {
+        LOG_ERROR(inst, "%s: not available for co-simulation", fn);
+        return NULL;
+    }
+    return inst;
+}
+
 /* ---- life cycle ---- */
 
 static void set_defaults(Instance *inst) {

@@ -90,6 +90,10 @@ void inst_log(const Instance *inst, Status status, const char *category, const c
     ;
 /* Returns 0 (after logging "fn: illegal call ...") if inst->mode is not in allowed. */
 int inst_allowed(const Instance *inst, const char *fn, int allowed);
+/* The start of every FMI function: the instance behind the importer's pointer p, or NULL if
+ * p is not a live instance, or (after logging) the call is in a mode outside allowed, or
+ * me_only and the instance is not for model exchange. */
+Instance *inst_begin(void *p, const char *fn, int allowed, int me_only);
 
 /* Variables. */
 Status inst_get(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr,

@@ -11,15 +11,20 @@ void hold_update(double *state, int n, const double *u) {
     for (int i = 0; i < n; i++) state[i] = u[i];
 }
 
-int hold_check(const double *state, int n, const char *path, char *msg, size_t size) {
+/* 0 if every x[i] is finite, else a message naming the first that is not (what [i] = x). */
+static int check_finite(const double *x, int n, const char *path, const char *what, char *msg,
+                        size_t size) {
     for (int i = 0; i < n; i++) {
-        if (!isfinite(state[i])) {
-            snprintf(msg, size, "%s: held value [%d] = %g is not finite", path, i,
-                     state[i]);
+        if (!isfinite(x[i])) {
+            snprintf(msg, size, "%s: %s [%d] = %g is not finite", path, what, i, x[i]);
             return 1;
         }
     }
     return 0;
+}
+
+int hold_check(const double *state, int n, const char *path, char *msg, size_t size) {
+    return check_finite(state, n, path, "held value", msg, size);
 }
 
 void window_range_init(double *buf, int n, int *count, int *head) {
@@ -81,12 +86,5 @@ int window_range_check(const double *buf, int n, int count, int head, const char
                  path, head, count, n);
         return 1;
     }
-    for (int i = 0; i < n; i++) {
-        if (!isfinite(buf[i])) {
-            snprintf(msg, size, "%s: sample [%d] = %g is not finite", path, i,
-                     buf[i]);
-            return 1;
-        }
-    }
-    return 0;
+    return check_finite(buf, n, path, "sample", msg, size);
 }

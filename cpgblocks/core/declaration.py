@@ -68,7 +68,9 @@ class Param:
 
 @dataclass(frozen=True)
 class State:
-    """A continuous state with its start value."""
+    """A continuous state. ``start`` is its value at t = 0 unless the diagram
+    (:meth:`~cpgblocks.core.diagram.Diagram.set_start`) or a run (``x0``) gives another;
+    ``unit`` and ``description`` document it, in an FMU's modelDescription.xml too."""
 
     name: str
     start: float = 0.0
@@ -78,7 +80,9 @@ class State:
 
 @dataclass(frozen=True)
 class Port:
-    """An input or output port: scalar (size 1) or a fixed-size vector."""
+    """An input or output port: scalar (``size`` 1) or a fixed-size vector. A vector input of
+    size n is the symbols ``name_0 … name_{n-1}`` in :meth:`SymbolicBlock.equations`, a vector
+    output a list of n expressions."""
 
     name: str
     size: int = 1

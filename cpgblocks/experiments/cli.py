@@ -1,7 +1,9 @@
-"""``cpgblocks experiment NAME --out DIR``: the paper's four interactions, end to end.
+"""Run an interaction of Jouaiti & Hénaff 2019 (section IV) through the Fig. 2 controller of
+Pepper's left arm: writes DIR/NAME/metrics.json, traces.csv and PNG figures.
 
-Writes ``DIR/NAME/metrics.json``, ``traces.csv`` and the PNGs (see
-:mod:`cpgblocks.experiments.runner`) and prints one summary line per interaction.
+``cpgblocks experiment NAME --out DIR``; the paragraph above is its ``--help`` description. The
+files are those of :mod:`cpgblocks.experiments.runner`; one summary line per interaction is
+printed.
 """
 
 from __future__ import annotations
@@ -28,12 +30,8 @@ NAMES = ("frequency", "amplitude", "movement", "infinity", "all")
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "experiment",
-        help="run one of the paper's interactions (or all) and write metrics, traces, figures",
-        description="Run an interaction of Jouaiti & Hénaff 2019 (section IV) through the "
-        "Fig. 2 controller of Pepper's left arm: writes DIR/NAME/metrics.json, traces.csv and "
-        "PNG figures.",
-    )
+        "experiment", description=__doc__.split("\n\n", 1)[0],
+        help="run one of the paper's interactions (or all) and write metrics, traces, figures")
     p.add_argument("name", choices=NAMES, metavar="NAME",
                    help="frequency, amplitude, movement, infinity or all")
     p.add_argument("--out", default="out", metavar="DIR", help="output directory")

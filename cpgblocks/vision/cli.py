@@ -1,4 +1,9 @@
-"""``cpgblocks track VIDEO``: track the hand in a video file or image folder."""
+"""Track the human hand in a video file or an image folder with the background-subtraction
+pipeline of Jouaiti & Hénaff 2019 (section IV.A). Writes one CSV row per frame:
+frame,time_s,x,y,px_x,px_y,detected (x right, y up, in [-1, 1]).
+
+``cpgblocks track VIDEO``; the paragraph above is its ``--help`` description.
+"""
 
 from __future__ import annotations
 
@@ -18,12 +23,8 @@ __all__ = ["register"]
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "track",
-        help="track the hand in a video (CSV to stdout or --csv, optional plot)",
-        description="Track the human hand in a video file or an image folder with the "
-        "background-subtraction pipeline of Jouaiti & Hénaff 2019 (section IV.A). Writes one "
-        "CSV row per frame: frame,time_s,x,y,px_x,px_y,detected (x right, y up, in [-1, 1]).",
-    )
+        "track", description=__doc__.split("\n\n", 1)[0],
+        help="track the hand in a video (CSV to stdout or --csv, optional plot)")
     p.add_argument("video", metavar="VIDEO", help="video file (e.g. MJPG .avi) or image folder")
     p.add_argument("--csv", metavar="FILE", help="write the track here (default: stdout)")
     p.add_argument("--config", metavar="TOML", help="tracker options ([tracker] table or flat)")

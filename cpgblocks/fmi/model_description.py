@@ -142,7 +142,7 @@ def fmi2(spec: FmuSpec, source_files: list[str]) -> str:
     caps = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
             "providesDirectionalDerivative": "true"}
     me = ET.SubElement(root, "ModelExchange", {"modelIdentifier": spec.name,
-                                                "completedIntegratorStepNotNeeded": "true",
+                                                "completedIntegratorStepNotNeeded": "false",
                                                 **caps})
     cs = ET.SubElement(root, "CoSimulation", {"modelIdentifier": spec.name,
                                                "canHandleVariableCommunicationStepSize": "true",
@@ -186,7 +186,7 @@ def fmi3(spec: FmuSpec) -> str:
     caps = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
             "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "true"}
     ET.SubElement(root, "ModelExchange", {"modelIdentifier": spec.name,
-                                           "needsCompletedIntegratorStep": "false", **caps})
+                                           "needsCompletedIntegratorStep": "true", **caps})
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": spec.name,
         "canHandleVariableCommunicationStepSize": "true",

@@ -130,7 +130,7 @@ FMI_STATUS FMI_NAME(fmi2CompletedIntegratorStep, fmi3CompletedIntegratorStep)(
     (void)noSetFMUStatePriorToCurrentPoint;
     if (enterEventMode) *enterEventMode = FMI_FALSE;
     if (terminateSimulation) *terminateSimulation = FMI_FALSE;
-    return (FMI_STATUS)ST_OK;
+    return (FMI_STATUS)inst_completed_step(inst, __func__);
 }
 
 FMI_STATUS FMI_NAME(fmi2SetTime, fmi3SetTime)(FMI_INSTANCE instance, FMI_FLOAT64 time) {

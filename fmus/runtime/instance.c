@@ -125,6 +125,7 @@ static void set_defaults(Instance *inst) {
     for (int i = 0; i < MI.nv; i++) inst->v[i] = MI.variables[i].start;
     inst->mode = MODE_INSTANTIATED;
     inst->dirty = DIRTY_ALL;
+    inst->guards_armed = 0;
 }
 
 static size_t at_least_1(int n) { return n > 0 ? (size_t)n : 1; }
@@ -404,6 +405,7 @@ Status inst_exit_init(Instance *inst, const char *fn) {
     inst->dirty = DIRTY_ALL;
     do_samples(inst);
     inst->mode = inst->iface == IFACE_CS ? MODE_STEP : MODE_EVENT;
+    inst->guards_armed = inst->iface == IFACE_ME;
     return ST_OK;
 }
 
@@ -516,6 +518,7 @@ Status inst_update_discrete(Instance *inst, const char *fn, int *next_defined, d
     if (!inst_allowed(inst, fn, MODE_EVENT)) return ST_ERROR;
     for (i = 0; i < MI.nx; i++) x0[i] = X_AT(inst, i);
     do_samples(inst);
+    inst->guards_armed = 1;
     /* A hit that changes a held value the derivatives read also steps the model's jumps
      * state (docs/fmus.md), so the importer is told to restart its integrator here. */
     for (i = 0; i < MI.nx; i++) changed |= X_AT(inst, i) != x0[i];
@@ -523,6 +526,15 @@ Status inst_update_discrete(Instance *inst, const char *fn, int *next_defined, d
     t = next_sample_time(inst);
     if (next_defined) *next_defined = isfinite(t);
     if (next) *next = isfinite(t) ? t : 0.0;
+    return ST_OK;
+}
+
+/* Model exchange counts the guards as the scheduler does, once per step at its first stage: at
+ * the first derivative evaluation after initialisation, an event or a completed integrator
+ * step (docs/fmus.md, "Guards"). */
+Status inst_completed_step(Instance *inst, const char *fn) {
+    if (!inst_allowed(inst, fn, MODE_CONTINUOUS)) return ST_ERROR;
+    inst->guards_armed = 1;
     return ST_OK;
 }
 
@@ -573,6 +585,10 @@ Status inst_get_derivatives(Instance *inst, const char *fn, double dx[], size_t 
     if (inst_check_count(inst, fn, "derivatives", nx, (size_t)MI.nx) != ST_OK) return ST_ERROR;
     if (nx > 0 && !dx) return ST_ERROR;
     evaluate(inst);
+    if (inst->guards_armed) {
+        inst->guards_armed = 0;
+        count_guards(inst);
+    }
     for (size_t i = 0; i < nx; i++) {
         dx[i] = DX_AT(inst, i);
         if (!isfinite(dx[i])) {

@@ -65,6 +65,7 @@ typedef struct Instance {
     Interface iface;
     int dirty;      /* DIRTY_* bits: what must be recomputed before it is read */
     int logging_on; /* debug logging of events; errors are always logged */
+    int guards_armed; /* ME: the next derivative evaluation starts a step (guards counted) */
     char *name;
     LogFunction log;
     void *env;      /* the importer's environment pointer */
@@ -115,6 +116,7 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h);
 Status inst_update_discrete(Instance *inst, const char *fn, int *next_defined, double *next,
                             int *states_changed);
 Status inst_set_time(Instance *inst, const char *fn, double t);
+Status inst_completed_step(Instance *inst, const char *fn);
 Status inst_set_states(Instance *inst, const char *fn, const double x[], size_t nx);
 Status inst_get_states(Instance *inst, const char *fn, double x[], size_t nx);
 Status inst_get_derivatives(Instance *inst, const char *fn, double dx[], size_t nx);

@@ -237,12 +237,16 @@ def lane_run(method: str, stages, weights) -> list[str]:
                   f"        stage_x({cst}xs, {cst}P, {cst}Q, {cst}e, {cst}H, (k + {c!r}) * dt, "
                   f"d[{si}]);"]
     acc = " + ".join(f"b{st} * d[{st}][i][l]" for st in range(len(weights)))
-    L += ["        int ok = 1;",
+    # z[l]: NaN once a state of lane l is not finite (x * 0.0 is NaN for inf and NaN); summed
+    # per lane, so the check is vector arithmetic, one comparison per lane
+    L += ["        double z[LANES] = {0.0};",
           "        for (int i = 0; i < NX; i++)",
           "            for (int l = 0; l < LANES; l++) {",
           f"                X[i][l] = X[i][l] + {acc};",
-          "                ok &= X[i][l] * 0.0 == 0.0;",
+          "                z[l] += X[i][l] * 0.0;",
           "            }",
+          "        int ok = 1;",
+          "        for (int l = 0; l < LANES; l++) ok &= z[l] == z[l];",
           "        if (!ok) { k++; break; }",
           "    }",
           "    for (int j = 0; j < NG; j++)",

@@ -5,7 +5,8 @@ inhibition terms and every ``tanh`` (computed from one exp, ``cpg_tanh_e``). Eac
 libm costs a call, spilled registers and a scalar exp. Here every ``exp(a)`` becomes a symbol
 whose value comes from an array filled in waves: wave L holds the exps whose arguments need only
 values of waves < L, computed by one ``cpg_exp_n`` call (libmvec's two-lane exp where the build
-allows it, else a loop of scalar ``exp``). The statements are then emitted level by level, in
+allows it, else a loop of scalar ``exp``; the native path prints the same waves as ``cpg_exp_v``
+calls, one vector width for every value). The statements are then emitted level by level, in
 their original order within a level.
 """
 

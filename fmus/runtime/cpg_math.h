@@ -57,18 +57,14 @@ static inline void cpg_exp_n(const double *x, double *y, int n) {
 }
 #endif
 
-/* y[i] = exp(x[i]), every value from one vector exp, the build's widest (libmvec: eight lanes
- * with AVX-512, four with AVX2, else two; a tail shorter than a vector padded with zeros), so a
- * value never depends on its place in x or on n: the native path's SIMD lanes and its single
- * runs use it and agree to the bit. Scalar exp without CPG_LIBMVEC. The FMUs keep cpg_exp_n. */
+/* y[i] = exp(x[i]), every value from a vector exp of the build (libmvec: eight lanes with
+ * AVX-512 for whole eights, else four with AVX2, else two; a tail shorter than a vector padded
+ * with zeros), so a value never depends on its place in x or on n: the native path's SIMD lanes
+ * and its single runs use it and agree to the bit. Eight lanes give the four-lane exp's values
+ * (glibc 2.36; tests/native/test_native_vector_exp.py), and a short wave keeps the four-lane
+ * call's lower latency. Scalar exp without CPG_LIBMVEC. The FMUs keep cpg_exp_n. */
 #if defined(CPG_LIBMVEC) && defined(__x86_64__)
-#if defined(__AVX512F__)
-#define CPG_EXP_W 8
-__m512d _ZGVeN8v_exp(__m512d x);
-static inline void cpg_exp_w(const double *x, double *y) {
-    _mm512_storeu_pd(y, _ZGVeN8v_exp(_mm512_loadu_pd(x)));
-}
-#elif defined(__AVX2__)
+#ifdef __AVX2__
 #define CPG_EXP_W 4
 static inline void cpg_exp_w(const double *x, double *y) {
     _mm256_storeu_pd(y, _ZGVdN4v_exp(_mm256_loadu_pd(x)));
@@ -79,10 +75,16 @@ static inline void cpg_exp_w(const double *x, double *y) {
     _mm_storeu_pd(y, _ZGVbN2v_exp(_mm_loadu_pd(x)));
 }
 #endif
+#ifdef __AVX512F__
+__m512d _ZGVeN8v_exp(__m512d x);
+#endif
 static inline void cpg_exp_v(const double *x, double *y, int n) {
     double a[CPG_EXP_W] = {0.0}, b[CPG_EXP_W];
     int i = 0, j;
-    for (; i + CPG_EXP_W <= n; i += CPG_EXP_W) cpg_exp_w(x + i, y + i);
+#ifdef __AVX512F__
+    for (; n - i >= 8; i += 8) _mm512_storeu_pd(y + i, _ZGVeN8v_exp(_mm512_loadu_pd(x + i)));
+#endif
+    for (; n - i >= CPG_EXP_W; i += CPG_EXP_W) cpg_exp_w(x + i, y + i);
     if (i == n) return;
     for (j = 0; i + j < n; j++) a[j] = x[i + j];
     cpg_exp_w(a, b);

@@ -385,6 +385,11 @@ def samples_of(t_end: float, dt: float, record_every: int) -> int:
 
 # -- the driver --------------------------------------------------------------------------------
 
+#: Default chunk bounds: at most MAX_CHUNK points (a chunk's inputs and traces are in memory at
+#: once), at least MIN_CHUNK (below that a task's fixed costs, a process or a Dask round trip,
+#: outweigh its simulations).
+MAX_CHUNK, MIN_CHUNK = 250, 16
+
 def run_sweep(
     model: ModelSpec | str,
     points: Sequence[dict],
@@ -423,9 +428,9 @@ def run_sweep(
     nproc = workers if workers is not None else (os.cpu_count() or 1)
     if not (isinstance(nproc, int) and nproc >= 1):
         raise ParameterError(f"sweep: workers = {workers!r} must be a positive integer")
-    if chunk_size is None:
+    if chunk_size is None:  # two chunks per worker (a Dask cluster counts as 8), bounded
         lanes = nproc if scheduler is None else 8
-        chunk_size = max(1, min(250, math.ceil(n / (2 * lanes))))
+        chunk_size = min(MAX_CHUNK, max(MIN_CHUNK, math.ceil(n / (2 * lanes))))
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ParameterError(f"sweep: chunk_size = {chunk_size!r} must be a positive integer")
     builder = inputs if isinstance(inputs, str) else None

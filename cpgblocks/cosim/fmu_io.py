@@ -92,6 +92,30 @@ def to_fmu(port: TypedPort, values: np.ndarray, unit: str, t: float) -> list:
     return out
 
 
+def enumeration_value(var, value: Any, unit: str) -> int:
+    """The integer of an Enumeration ``var`` given as an integer or as one of its item names
+    (SSP parameter sets give item names)."""
+    items = getattr(getattr(var, "declaredType", None), "items", None) or []
+    if isinstance(value, str):
+        for item in items:
+            if item.name == value:
+                return int(item.value)
+        try:
+            return int(value)
+        except ValueError:
+            raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} is not an item of its "
+                           f"enumeration; allowed: {', '.join(i.name for i in items)}") from None
+    return int(value)
+
+
+def enumeration_item(var, value: Any) -> str:
+    """The item name of Enumeration ``var``'s integer ``value`` (the integer's text if it has
+    no such item)."""
+    items = getattr(getattr(var, "declaredType", None), "items", None) or []
+    n = enumeration_value(var, value, "")
+    return next((i.name for i in items if int(i.value) == n), str(n))
+
+
 def setter(slave, fmi_version: int, type_name: str):
     if fmi_version == 2:
         return {"Real": slave.setReal, "Boolean": slave.setBoolean}.get(type_name,

@@ -56,8 +56,10 @@ from cpgblocks.core.errors import FmuError
 from cpgblocks.cosim.fmu_io import (
     TypedPort,
     check_type,
+    enumeration_value,
     is_plain_real,
     read,
+    setter,
     to_fmu,
     variable_size,
     write,
@@ -141,7 +143,8 @@ def _float(x: Any, default: float) -> float:
 class FmuUnit(SampledBlock):
     """An FMU stepped at its communication step ``period`` (s) as a sampled unit.
 
-    ``start_values`` (FMU variable names) are set in every instance before initialisation;
+    ``start_values`` (FMU variable names; an Enumeration's value as its integer or item name)
+    are set in every instance before initialisation;
     ``name`` labels the unit in messages (default: the model name). ``interface`` picks
     ``"co-simulation"`` or ``"model-exchange"`` (default: co-simulation where the FMU has it).
     Inputs and outputs may be real, integer, Boolean or (FMI 3) Float32 and arrays. An FMI 3
@@ -455,15 +458,17 @@ class _Instance:
         vr = [v.valueReference]
         try:
             if v.type in _REAL:
-                setter = self.slave.setReal if self.unit.fmi_version == 2 \
+                set_real = self.slave.setReal if self.unit.fmi_version == 2 \
                     else self.slave.setFloat64
-                setter(vr, [float(value)])
+                set_real(vr, [float(value)])
             elif v.type == "Boolean":
                 self.slave.setBoolean(vr, [bool(value)])
-            elif self.unit.fmi_version == 2:
-                self.slave.setInteger(vr, [int(value)])
             else:
-                getattr(self.slave, f"set{v.type}")(vr, [int(value)])
+                number = (enumeration_value(v, value, self.unit.name)
+                          if v.type == "Enumeration" else int(value))
+                setter(self.slave, self.unit.fmi_version, v.type)(vr, [number])
+        except FmuError:
+            raise
         except Exception as exc:
             raise self._fail(f"setting {vname} = {value!r}", exc) from None
 

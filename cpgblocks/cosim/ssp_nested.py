@@ -32,6 +32,7 @@ import fmpy
 from cpgblocks.core.declaration import Block
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError
+from cpgblocks.cosim.fmu_io import enumeration_item
 from cpgblocks.cosim.fmu_unit import FmuUnit
 from cpgblocks.cosim.per_block import leaf_fmus
 from cpgblocks.fmi.model_description import base_unit
@@ -119,7 +120,8 @@ def _fmu_unit_leaf(path: str, leaf, source: str) -> _Leaf:
         if kind is None or getattr(v, "dimensions", None):
             raise FmuError(f"SSP export: {path}: start value of {vname} has type {v.type}; "
                            "allowed: scalar Real, Integer, Boolean or Enumeration")
-        bound.append((vname, value, kind, v.unit or ""))
+        bound.append((vname, enumeration_item(v, value) if kind == "Enumeration" else value,
+                      kind, v.unit or ""))
 
     enumerations: dict[str, list[tuple[str, int]]] = {}
 
@@ -187,6 +189,8 @@ def parameter_set(name: str, values: list[tuple[str, Any, str, str]]) -> str:
                 units.add(unit)
         elif kind == "Boolean":
             attrs = {"value": "true" if value else "false"}
+        elif kind == "Enumeration":  # SSP 1.0: the item name
+            attrs = {"value": str(value)}
         else:
             attrs = {"value": str(int(value))}
         ET.SubElement(p, q("ssv", kind), attrs)

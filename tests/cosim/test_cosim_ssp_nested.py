@@ -235,7 +235,8 @@ def test_system_connectors_take_the_fmu_variables_types(square_wave_fmu, tmp_pat
 
     enum_fmu = _with_enumeration(square_wave_fmu, tmp_path / "enum_wave.fmu")
     inner = Diagram("inner")
-    inner.add("sq", FmuUnit(enum_fmu, period=0.01, start_values={"half_period": 0.25}))
+    inner.add("sq", FmuUnit(enum_fmu, period=0.01,
+                            start_values={"half_period": 0.25, "amplitude": 2}))
     for port in ("amplitude", "enable"):
         inner.expose_input(port, f"sq.{port}")
     for port in ("level", "positive", "y"):
@@ -256,14 +257,24 @@ def test_system_connectors_take_the_fmu_variables_types(square_wave_fmu, tmp_pat
         "inner/level": "Integer", "inner/positive": "Boolean", "inner/y": "Real"}
     with zipfile.ZipFile(path) as zf:
         assert b'<ssc:Item name="high" value="2" />' in zf.read("SystemStructure.ssd")
+        # an Enumeration value is bound by its item name (SSP 1.0)
+        assert b'<ssv:Enumeration value="high" />' in zf.read(
+            "resources/parameters/inner.sq.ssv")
     # the round trip: import, simulate as the original, export again with the same types
     back = import_ssp(path)
     direct = cosimulate(d, 1.0, 0.01, inputs={"amp": 2.0, "on": 1.0})
     again = cosimulate(back, 1.0, 0.01, inputs={"amp": 2.0, "on": 1.0})
     assert np.array_equal(direct["level"], again["level"]) and set(again["level"][1:]) == {-2, 2}
+    assert again["level"][0] == 2  # the bound start value "high", before the first step
     assert main(["ssp", "import", str(path), "--export", str(tmp_path / "again.ssp")]) == 0
     assert validate_ssp(tmp_path / "again.ssp") == []
     assert _connector_types(tmp_path / "again.ssp") == types
+    wrong = Diagram("wrong")
+    wrong.add("sq", FmuUnit(enum_fmu, period=0.01, start_values={"amplitude": "medium"}))
+    wrong.expose_input("on", "sq.enable", "sq.amplitude")
+    with pytest.raises(FmuError, match="amplitude = 'medium' is not an item of its enumeration; "
+                                       "allowed: low, high"):
+        cosimulate(wrong, 0.1, 0.01, inputs={"on": 1.0})
     # one input into an Integer and a Boolean connector: no single type to give it
     mixed = Diagram("mixed")
     mixed.add("sq", FmuUnit(square_wave_fmu, period=0.01))

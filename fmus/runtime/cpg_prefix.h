@@ -23,6 +23,7 @@
 #define inst_allowed CPG_NAME(inst_allowed)
 #define inst_begin CPG_NAME(inst_begin)
 #define inst_check_count CPG_NAME(inst_check_count)
+#define inst_completed_step CPG_NAME(inst_completed_step)
 #define inst_deserialize CPG_NAME(inst_deserialize)
 #define inst_directional CPG_NAME(inst_directional)
 #define inst_do_step CPG_NAME(inst_do_step)

@@ -207,7 +207,17 @@ def run_chunk(job: _Job, points: list[dict]) -> dict[str, np.ndarray]:
     return out
 
 
-def _chunk_task(job: _Job, points: list[dict], index: int) -> tuple[int, dict]:
+@dataclass(frozen=True)
+class _Points:
+    """A chunk's points as one opaque task argument (Dask would walk every point's dict
+    looking for futures)."""
+
+    points: list[dict]
+
+
+def _chunk_task(job: _Job, points: list[dict] | _Points, index: int) -> tuple[int, dict]:
+    if isinstance(points, _Points):
+        points = points.points
     return index, run_chunk(job, points)
 
 
@@ -532,7 +542,7 @@ def _run_dask(scheduler, job, points, chunks, todo, finished, key: str) -> None:
     own = not hasattr(scheduler, "submit")
     client = Client(scheduler) if own else scheduler
     try:
-        futures = [client.submit(_chunk_task, job, points[chunks[i][0]:chunks[i][1]], i,
+        futures = [client.submit(_chunk_task, job, _Points(points[chunks[i][0]:chunks[i][1]]), i,
                                  key=f"cpgblocks-sweep-{key}-{i}",
                                  pure=False)
                    for i in todo]

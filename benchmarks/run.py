@@ -34,6 +34,8 @@ import rs_pair_reference as m1  # noqa: E402
 
 from cpgblocks import extras  # noqa: E402
 from cpgblocks.controllers.reference import forced_rs_pair  # noqa: E402
+from cpgblocks.core.errors import SimulationError  # noqa: E402
+from cpgblocks.native import native_model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BATCH_N = {1: 1000, 2: 100}
@@ -46,14 +48,16 @@ def _labelled(make, note: str):
 
     def factory():
         r = make()
-        r.note = note
+        lanes = getattr(r, "lanes", None)
+        r.note = note + (f", {lanes} members per SIMD lane group" if lanes else "")
         return r
 
     return factory
 
 
-def _timed(simulate, out: str, batch: int | None):
-    """The timed callable: one full ``simulate()``, its output ``out`` (member 0 of a batch)."""
+def _timed(simulate, out: str, batch: int | None, compiled=None):
+    """The timed callable: one full ``simulate()``, its output ``out`` (member 0 of a batch).
+    A native batch of ``compiled`` also tells its SIMD lane count (``run.lanes``)."""
 
     def run():
         y = simulate()[out]
@@ -61,6 +65,10 @@ def _timed(simulate, out: str, batch: int | None):
 
     if batch:
         run.per_simulation = batch
+        try:  # the library the batch ran with (cached); none: the numpy path ran
+            run.lanes = native_model(compiled).lib.cpg_lanes() if compiled else None
+        except SimulationError:
+            run.lanes = None
     return run
 
 
@@ -81,7 +89,8 @@ def _m1_sim(backend, batch=None):
     if batch:
         kw["params"]["E.tau_m"] = np.full(batch, m1.PARAMS["tau_m"])
     c.simulate(0.01, m1.DT, backend=backend, **kw)  # generate/build once, outside the timing
-    return _timed(lambda: c.simulate(m1.T_END, m1.DT, backend=backend, **kw), "E.V", batch)
+    return _timed(lambda: c.simulate(m1.T_END, m1.DT, backend=backend, **kw), "E.V", batch,
+                  c if backend != "python" else None)
 
 
 m1_compiled = _labelled(lambda: _m1_sim("python"),
@@ -172,7 +181,7 @@ def _m2_sim(backend, batch=None, sampled=None):
         return c.simulate(t_end, M2_DT, backend=backend, **kw)
 
     sim(0.1)
-    return _timed(lambda: sim(M2_T_END), M2_OUT, batch)
+    return _timed(lambda: sim(M2_T_END), M2_OUT, batch, c if backend != "python" else None)
 
 
 m2_compiled = _labelled(lambda: _m2_sim("python"),
@@ -272,6 +281,8 @@ def measure(repeat: int, only: list[str] | None, models: list[int], budget: floa
             row.update(seconds_median=wall / per, cpu_seconds_median=cpu / per,
                        ns_per_step=wall / per / STEPS[model] * 1e9,
                        max_abs_diff=diff, runs=runs, note=getattr(run, "note", ""))
+            if getattr(run, "lanes", None):
+                row["lanes"] = run.lanes
             if name == REFERENCE[model] and only and name not in only:
                 row["reference_only"] = True
             rows.append(row)

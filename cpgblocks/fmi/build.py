@@ -38,6 +38,13 @@ MINGW_CFLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-Wall", "-Wextra", "-Wped
 DEFAULT_CACHE = build_dir("fmus/build/cache", "fmus")
 
 
+#: The C twins of the sampled blocks, in every generated FMU's sources (one object for all).
+SAMPLED_SOURCES = (FMUS_DIR / "sampled" / "sampled.h", FMUS_DIR / "sampled" / "sampled.c")
+#: The C files compiled once and linked into every FMU of an FMI version: the runtime reads the
+#: model only through ``model_info`` (``fmus/runtime/model_info.h``).
+SHARED_C = ("instance.c", "sampled.c")
+
+
 def runtime_files(fmi_version: int) -> list[Path]:
     """The hand-written runtime and the standard's headers for one FMI version."""
     rt, inc = FMUS_DIR / "runtime", fmi_headers_dir(fmi_version)
@@ -96,15 +103,18 @@ def write_sources(spec: FmuSpec, fmi_version: int, folder: Path | str) -> list[s
     return sorted(n for n in files if n.endswith(".c"))
 
 
-def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[str], so: Path,
-             strict: bool, files: dict[str, bytes], cache_dir: Path | None) -> None:
-    """Compile every C file not in the object cache in parallel (one process each), then link
-    ``so``."""
-    vec_flags, vec_libs = vector_exp_flags(cc)
-    flags = [f for f in CFLAGS if f != "-shared"] + list(vec_flags)
+def _compile_flags(cc: str) -> list[str]:
+    return [f for f in CFLAGS if f != "-shared"] + list(vector_exp_flags(cc)[0])
+
+
+def _compile_objects(what: str, cc: str, src: Path, c_files: list[str], obj_dir: Path,
+                     strict: bool, files: dict[str, bytes], cache_dir: Path | None) -> None:
+    """``obj_dir/C.o`` for every C file in ``src``: from the object cache, or compiled in
+    parallel (one process each) and, if clean, published to the cache."""
+    flags = _compile_flags(cc)
     procs, cached = [], {}
     for c in c_files:
-        obj = so.with_name(c + ".o")
+        obj = obj_dir / f"{c}.o"
         if cache_dir is not None:
             cached[c] = cache_dir / "objects" / f"{c}-{_object_key(c, files, flags, cc)}.o"
             if cached[c].exists():
@@ -120,16 +130,40 @@ def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[
         (errors if proc.returncode else warnings).append(err.strip())
         if not proc.returncode and not err.strip() and c in cached:  # only clean objects
             cached[c].parent.mkdir(parents=True, exist_ok=True)
-            publish(so.with_name(c + ".o"), cached[c])
+            publish(obj_dir / f"{c}.o", cached[c])
     if any(errors):
-        raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compilation failed:\n"
-                       + "\n".join(e for e in errors if e))
+        raise FmuError(f"{what}: compilation failed:\n" + "\n".join(e for e in errors if e))
     if strict and any(warnings):
-        raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): compiler warnings:\n"
-                       + "\n".join(w for w in warnings if w))
+        raise FmuError(f"{what}: compiler warnings:\n" + "\n".join(w for w in warnings if w))
+
+
+def shared_objects(fmi_versions, *, cc: str = "gcc",
+                   cache_dir: Path | str | None = DEFAULT_CACHE) -> None:
+    """Compile into the object cache the objects that every FMU of ``fmi_versions`` links and
+    that the cache lacks (the runtime, the FMI glue, the sampled parts), in parallel: a
+    catalog build then compiles only each model's own ``model.c`` and ``model_info.c``."""
+    if cache_dir is None:
+        return
+    with tempfile.TemporaryDirectory(prefix="fmu-runtime-") as tmp:
+        for v in fmi_versions:
+            src = Path(tmp) / f"fmi{v}"
+            src.mkdir()
+            files = {p.name: p.read_bytes() for p in runtime_files(v) + list(SAMPLED_SOURCES)}
+            for name, data in files.items():
+                (src / name).write_bytes(data)
+            _compile_objects(f"FMU runtime (FMI {v})", cc, src,
+                             [*SHARED_C, f"fmi{v}Functions.c"], src, True, files,
+                             Path(cache_dir))
+
+
+def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[str], so: Path,
+             strict: bool, files: dict[str, bytes], cache_dir: Path | None) -> None:
+    """Compile every C file not in the object cache, then link ``so``."""
+    _compile_objects(f"FMU {spec.name} (FMI {fmi_version})", cc, src, c_files, so.parent,
+                     strict, files, cache_dir)
     res = subprocess.run([cc, "-shared", "-o", str(so),
                           *(str(so.with_name(c + ".o")) for c in c_files),
-                          *(f"-l{lib}" for lib in LIBRARIES + vec_libs)],
+                          *(f"-l{lib}" for lib in LIBRARIES + vector_exp_flags(cc)[1])],
                          capture_output=True, text=True)
     if res.returncode != 0:
         raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): linking failed:\n"

@@ -19,7 +19,8 @@ import sympy as sp
 
 from cpgblocks.core.compile import CompiledDiagram, SampledInfo
 from cpgblocks.core.errors import FmuError
-from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec, Variable
+from cpgblocks.fmi.build import SAMPLED_SOURCES
+from cpgblocks.fmi.spec import FmuSpec, Variable
 from cpgblocks.lowering.c_printer import CPrinter
 from cpgblocks.lowering.exp_batch import ExpBatch
 from cpgblocks.lowering.hoisting import ParameterHoist
@@ -442,7 +443,7 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
                   "    return 0;", "}", "",
                   "void model_jacobian(const ModelData *m, double *jac) {",
                   "    const double *v = m->v;", "    (void)v;", *jac_lines, "}", ""]
-    sources = [FMUS_DIR / "sampled" / "sampled.h", FMUS_DIR / "sampled" / "sampled.c"]
+    sources = list(SAMPLED_SOURCES)
     outputs = [o for o, _ in b.outputs]
     return FmuSpec.make(
         name, description or compiled.diagram.description or name, b.variables,

@@ -6,6 +6,7 @@ import hashlib
 import multiprocessing as mp
 import os
 import pickle
+import shutil
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -16,10 +17,12 @@ from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.fmi import codegen_c, config_h
 from cpgblocks.fmi import spec as fmi_spec
-from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu
-from cpgblocks.fmi.catalog import entry
+from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu, shared_objects
+from cpgblocks.fmi.catalog import Entry, catalog, entry
 from cpgblocks.fmi.codegen_c import fmu_spec
+from cpgblocks.fmi.prebuilt import prebuilt_path
 from cpgblocks.fmi.spec import FmuSpec
+from cpgblocks.lowering.c_compiler import publish
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 
 #: The modules that write an FmuSpec (the lowering layer whole): their code is part of a cached
@@ -100,16 +103,21 @@ def _export_versions(name: str, versions: tuple[int, ...], out_dir: str, step: f
             for v in versions]
 
 
-def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFAULT_OUT, *,
-                   step: float | None = None, cache_dir: Path | str | None = DEFAULT_CACHE,
-                   jobs: int | None = None, windows: bool = False
+def _largest_first(entries: dict[str, Entry]) -> list[str]:
+    """The entries' names by the size of their diagrams, largest first: on a pool of workers
+    the longest builds start first and the short ones fill in behind them."""
+    return sorted(entries, key=lambda n: -len(entries[n].make().blocks))
+
+
+def _build_catalog(names: list[str], versions: tuple[int, ...], out_dir: Path | str,
+                   step: float | None, cache_dir, jobs: int, windows: bool
                    ) -> dict[tuple[str, int], Path]:
-    """Build catalog entries ``names`` for each FMI version, ``jobs`` models at a time in
-    worker processes (default: the CPU count), with the Windows binary too if ``windows``, at
-    internal step ``step`` (default: each entry's own); ``{(name, version): path}``."""
-    versions = tuple(versions)
-    jobs = jobs or os.cpu_count() or 1
     out: dict[tuple[str, int], Path] = {}
+    if not names:
+        return out
+    # the objects every FMU links, and the generator's digest: once here, before any worker
+    shared_objects(versions, cache_dir=cache_dir)
+    generator_digest(*_GENERATOR)
     if jobs == 1 or len(names) == 1 or "fork" not in mp.get_all_start_methods():
         for name in names:
             out.update(zip([(name, v) for v in versions],
@@ -124,3 +132,40 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
         for name, fut in futures.items():
             out.update(zip([(name, v) for v in versions], fut.result(), strict=True))
     return out
+
+
+def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFAULT_OUT, *,
+                   step: float | None = None, cache_dir: Path | str | None = DEFAULT_CACHE,
+                   jobs: int | None = None, windows: bool = False
+                   ) -> dict[tuple[str, int], Path]:
+    """Build catalog entries ``names`` for each FMI version, ``jobs`` models at a time in
+    worker processes (default: the CPU count), with the Windows binary too if ``windows``, at
+    internal step ``step`` (default: each entry's own); ``{(name, version): path}``.
+
+    An entry built before from the same files is copied without compiling its diagram
+    (:mod:`cpgblocks.fmi.prebuilt`); the others are built largest first."""
+    versions = tuple(versions)
+    jobs = jobs or os.cpu_count() or 1
+    cat = catalog()
+    entries = {n: cat[n] if n in cat else entry(n) for n in names}  # entry(): the error
+    targets = {(n, v): Path(out_dir) / f"fmi{v}" / f"{n}.fmu" for n in names for v in versions}
+    kept = {(n, v): prebuilt_path(cache_dir, n, v, step or entries[n].step, windows)
+            for n, v in targets} if cache_dir is not None else {}
+    out: dict[tuple[str, int], Path] = {}
+    todo = {}
+    for name in names:
+        if not kept or not all(kept[(name, v)].exists() for v in versions):
+            todo[name] = entries[name]
+            continue
+        for v in versions:
+            targets[(name, v)].parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(kept[(name, v)], targets[(name, v)])
+            out[(name, v)] = targets[(name, v)]
+    built = _build_catalog(_largest_first(todo), versions, out_dir, step, cache_dir, jobs,
+                           windows)
+    for key, path in built.items():
+        if kept:
+            kept[key].parent.mkdir(parents=True, exist_ok=True)
+            publish(path, kept[key])
+    out.update(built)
+    return {key: out[key] for key in targets}

@@ -143,6 +143,10 @@ static int allocate(Instance *inst) {
     inst->sample_k = FIELD(inst->m, uint64_t, sample_k);
     inst->g = FIELD(inst->m, double, g);
     inst->prepared = FIELD(inst->m, int, prepared);
+    inst->blocks = 1;
+    for (int i = 0; i < MI.nx; i++)
+        inst->blocks &= MI.state_vrs[i] == MI.state_vrs[0] + (unsigned int)i &&
+                        MI.derivative_vrs[i] == MI.derivative_vrs[0] + (unsigned int)i;
     return 1;
 }
 
@@ -431,34 +435,54 @@ static void count_guards(Instance *inst) {
 }
 
 /* One classical Runge-Kutta step of length h from the current time and states, in place:
- * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right. With on_grid, the step starts on
- * the internal grid and its guards are counted. */
-static void rk4(Instance *inst, int on_grid, double h) {
-    double *x0 = inst->x0, *acc = inst->acc;
-    const double t = inst->v[VR_TIME];
-    const int nx = MI.nx;
-    int i;
-    for (i = 0; i < nx; i++) x0[i] = X_AT(inst, i);
-    model_derivatives(inst->m);
-    if (on_grid) count_guards(inst);
-    for (i = 0; i < nx; i++) {
-        acc[i] = DX_AT(inst, i);
-        X_AT(inst, i) = x0[i] + 0.5 * h * DX_AT(inst, i);
-    }
-    inst->v[VR_TIME] = t + 0.5 * h;
-    model_derivatives(inst->m);
-    for (i = 0; i < nx; i++) {
-        acc[i] += 2.0 * DX_AT(inst, i);
-        X_AT(inst, i) = x0[i] + 0.5 * h * DX_AT(inst, i);
-    }
-    model_derivatives(inst->m);
-    for (i = 0; i < nx; i++) {
-        acc[i] += 2.0 * DX_AT(inst, i);
-        X_AT(inst, i) = x0[i] + h * DX_AT(inst, i);
-    }
-    inst->v[VR_TIME] = t + h;
-    model_derivatives(inst->m);
-    for (i = 0; i < nx; i++) X_AT(inst, i) = x0[i] + h / 6.0 * (acc[i] + DX_AT(inst, i));
+ * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right, with state i at X(i) and its
+ * derivative at DX(i). With on_grid, the step starts on the internal grid and its guards are
+ * counted. */
+#define RK4(X, DX)                                                                         \
+    do {                                                                                   \
+        double *x0 = inst->x0, *acc = inst->acc;                                           \
+        const double t = v[VR_TIME];                                                       \
+        const int nx = MI.nx;                                                              \
+        int i;                                                                             \
+        for (i = 0; i < nx; i++) x0[i] = X(i);                                             \
+        model_derivatives(inst->m);                                                        \
+        if (on_grid && MI.ng > 0) count_guards(inst);                                      \
+        for (i = 0; i < nx; i++) {                                                         \
+            acc[i] = DX(i);                                                                \
+            X(i) = x0[i] + 0.5 * h * DX(i);                                                \
+        }                                                                                  \
+        v[VR_TIME] = t + 0.5 * h;                                                          \
+        model_derivatives(inst->m);                                                        \
+        for (i = 0; i < nx; i++) {                                                         \
+            acc[i] += 2.0 * DX(i);                                                         \
+            X(i) = x0[i] + 0.5 * h * DX(i);                                                \
+        }                                                                                  \
+        model_derivatives(inst->m);                                                        \
+        for (i = 0; i < nx; i++) {                                                         \
+            acc[i] += 2.0 * DX(i);                                                         \
+            X(i) = x0[i] + h * DX(i);                                                      \
+        }                                                                                  \
+        v[VR_TIME] = t + h;                                                                \
+        model_derivatives(inst->m);                                                        \
+        for (i = 0; i < nx; i++) X(i) = x0[i] + h / 6.0 * (acc[i] + DX(i));                \
+    } while (0)
+
+/* States and derivatives in two blocks of v (as the generator lays them out): plain vector
+ * loops. */
+static void rk4_blocks(Instance *inst, int on_grid, double h) {
+    double *v = inst->v, *x = v + MI.state_vrs[0], *dx = v + MI.derivative_vrs[0];
+#define X_BLOCK(i) x[i]
+#define DX_BLOCK(i) dx[i]
+    RK4(X_BLOCK, DX_BLOCK);
+}
+
+/* Any other layout, through the tables. */
+static void rk4_tables(Instance *inst, int on_grid, double h) {
+    double *v = inst->v;
+    const unsigned int *xs = MI.state_vrs, *dxs = MI.derivative_vrs;
+#define X_TABLE(i) v[xs[i]]
+#define DX_TABLE(i) v[dxs[i]]
+    RK4(X_TABLE, DX_TABLE);
 }
 
 static int states_finite(Instance *inst, const char *fn) {
@@ -499,7 +523,10 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
         if (t_hit < t_next - hit_tolerance(t_hit) && t_hit > v[VR_TIME]) t_next = t_hit;
         on_grid = fabs(v[VR_TIME] - (t + (double)n * step)) <= hit_tolerance(t_next);
         if (t_next >= t + (double)(n + 1) * step - hit_tolerance(t_next)) n++;
-        rk4(inst, on_grid, t_next - v[VR_TIME]);
+        if (inst->blocks)
+            rk4_blocks(inst, on_grid, t_next - v[VR_TIME]);
+        else
+            rk4_tables(inst, on_grid, t_next - v[VR_TIME]);
         v[VR_TIME] = t_next;
         inst->dirty = DIRTY_ALL;
         if (!states_finite(inst, fn)) return ST_ERROR;

@@ -4,7 +4,9 @@ import zipfile
 
 import fmpy
 import numpy as np
+import pytest
 
+from cpgblocks.fmi import export, prebuilt
 from cpgblocks.fmi.export import export_catalog
 
 
@@ -26,7 +28,7 @@ def test_runtime_objects_are_shared_and_fmus_run(tmp_path):
             assert any(n.startswith("binaries/") and n.endswith(".so") for n in zf.namelist())
         assert path.parent.name == f"fmi{v}"
     # an FMU linked from cached objects only (the packed FMUs dropped from the cache) behaves
-    for fmu in cache.glob("*.fmu"):
+    for fmu in [*cache.glob("*.fmu"), *cache.glob("catalog/*.fmu")]:
         fmu.unlink()
     before = {p: p.stat().st_mtime_ns for p in (cache / "objects").glob("*.o")}
     fresh = export_catalog(["Gain"], (3,), tmp_path / "again", cache_dir=cache, jobs=1)
@@ -35,3 +37,37 @@ def test_runtime_objects_are_shared_and_fmus_run(tmp_path):
     res = fmpy.simulate_fmu(str(fresh[("Gain", 3)]), stop_time=1.0, input=sig,
                             output=["y"], start_values={"Gain.k": 3.0})
     np.testing.assert_allclose(res["y"], 6.0)
+
+
+def test_a_catalog_fmu_built_from_the_same_files_is_copied_without_compiling(tmp_path,
+                                                                              monkeypatch):
+    cache = tmp_path / "cache"
+    first = export_catalog(["Gain"], (2, 3), tmp_path / "a", cache_dir=cache, jobs=1)
+
+    def no_spec(*args, **kwargs):
+        raise AssertionError("the diagram was compiled")
+
+    monkeypatch.setattr(export, "diagram_spec", no_spec)
+    again = export_catalog(["Gain"], (2, 3), tmp_path / "b", cache_dir=cache, jobs=1)
+    for key, path in again.items():
+        assert path.read_bytes() == first[key].read_bytes()
+    # without the kept copy the build needs the diagram again
+    for kept in cache.glob("catalog/*.fmu"):
+        kept.unlink()
+    with pytest.raises(AssertionError, match="compiled"):
+        export_catalog(["Gain"], (3,), tmp_path / "c", cache_dir=cache, jobs=1)
+
+
+def test_the_prebuilt_key_follows_every_byte_of_the_files(tmp_path, monkeypatch):
+    src = tmp_path / "module.py"
+    monkeypatch.setattr(prebuilt, "_files", lambda: [src])
+    keys = []
+    for text in ("x = 1\n", "x = 1  # a comment\n", "x = 1\n"):
+        src.write_text(text)
+        prebuilt.source_digest.cache_clear()
+        keys.append(prebuilt.prebuilt_path(tmp_path, "Gain", 3, 1e-3))
+    prebuilt.source_digest.cache_clear()
+    assert keys[0] != keys[1] and keys[0] == keys[2]
+    assert prebuilt.prebuilt_path(tmp_path, "Gain", 3, 1e-3) != \
+        prebuilt.prebuilt_path(tmp_path, "Gain", 3, 5e-4) != \
+        prebuilt.prebuilt_path(tmp_path, "Gain", 2, 5e-4)

@@ -170,18 +170,27 @@ class _InputArrays:
         return self.values[start: start + (members if self.batched[j] else 1)]
 
 
+def _member_rows(values: list[Any], members: int) -> np.ndarray:
+    """``values`` (a number, or one per member) as columns of a (members, len) array: the
+    numbers in one row assignment, the per-member arrays one column each."""
+    out = np.empty((members, max(len(values), 1)))
+    single = [j for j, v in enumerate(values) if np.ndim(v) == 0]
+    if single:
+        out[:, single] = np.array([values[j] for j in single], dtype=float)
+    for j, v in enumerate(values):
+        if np.ndim(v) != 0:
+            out[:, j] = np.broadcast_to(np.asarray(v, float), (members,))
+    return out
+
+
 class _NativeRun:
     """The arrays of one run and the calls into the library that step them."""
 
     def __init__(self, model: NativeModel, setup: RunSetup):
         self.model, self.setup = model, setup
         system, nb = setup.system, setup.members
-        self.params = np.empty((nb, max(len(system.params), 1)))
-        for j, p in enumerate(setup.param_values):
-            self.params[:, j] = np.broadcast_to(np.asarray(p, float), (nb,))
-        self.states = np.empty((nb, max(len(system.states), 1)))
-        for i, x in enumerate(setup.start_values):
-            self.states[:, i] = np.broadcast_to(np.asarray(x, float), (nb,))
+        self.params = _member_rows(setup.param_values, nb)
+        self.states = _member_rows(setup.start_values, nb)
         self.inputs = _InputArrays.of(setup.input_columns)
         # The C record() layout of one point: states, signals, external inputs, held values.
         layout = [s.name for s in system.states + system.signals + system.inputs + system.held]

@@ -266,18 +266,31 @@ def test_lanes_follow_the_compiler_target(rs_pair):
     assert lanes_of(rs_pair) in (2, 4, 8)
 
 
-def test_members_in_lanes_match_single_runs(rs_pair):
+@pytest.mark.parametrize("method", ["rk4", "heun", "euler"])
+def test_members_in_lanes_match_single_runs(rs_pair, method):
     # one group of SIMD lanes, a lockstep pair, one alone
     tau = np.linspace(0.3, 0.5, lanes_of(rs_pair) + 3)
-    nat = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing},
+    nat = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing}, method=method,
                            params={"E.tau_m": tau}, record=["E.V", "Fl.y"], progress=False)
+    assert nat.guards == rs_pair.simulate(2.0, 1e-3, backend="python", inputs={"F": forcing},
+                                          method=method, params={"E.tau_m": tau},
+                                          record=["E.V"], progress=False).guards
     for i, v in enumerate(tau):
         one = rs_pair.simulate(2.0, 1e-3, backend="native", inputs={"F": forcing},
-                               params={"E.tau_m": float(v)}, record=["E.V", "Fl.y"],
-                               progress=False)
+                               method=method, params={"E.tau_m": float(v)},
+                               record=["E.V", "Fl.y"], progress=False)
         # the same operations per lane, every exp from the same vector exp: equal to the bit
         np.testing.assert_array_equal(one["E.V"], nat["E.V"][:, i])
         np.testing.assert_array_equal(one["Fl.y"], nat["Fl.y"][:, i])
+
+
+def test_guards_are_counted_in_lanes():
+    # A_f below A_min engages the floor guard on every step of every member, lanes included
+    c = forced_rs_pair().compile()
+    n = lanes_of(c) + 3
+    py, nat = both(c, 1.0, 1e-3, inputs={"F": 0.0}, params={"A_f.value": np.full(n, 1e-7)})
+    assert py.guards["E.A_f_floor"] == 1000 * n
+    assert nat.guards == py.guards
 
 
 def test_a_failing_lane_leaves_the_other_lanes_intact(rs_pair):

@@ -7,6 +7,7 @@ import logging
 import numpy as np
 import pytest
 
+import cpgblocks.native.build as native_build
 from cpgblocks.blocks.basic import Constant, Gain
 from cpgblocks.blocks.conditioning import SampleHold, WindowRange
 from cpgblocks.blocks.neurons import RSCell
@@ -282,6 +283,23 @@ def test_members_in_lanes_match_single_runs(rs_pair, method):
         # the same operations per lane, every exp from the same vector exp: equal to the bit
         np.testing.assert_array_equal(one["E.V"], nat["E.V"][:, i])
         np.testing.assert_array_equal(one["Fl.y"], nat["Fl.y"][:, i])
+
+
+@pytest.mark.parametrize("lanes", [2, 4])
+def test_narrower_lane_groups_match_single_runs(lanes, tmp_path, monkeypatch):
+    # the groups of an AVX2 or SSE2 build (chosen here by the flags): members still equal their
+    # single runs, lockstep pairs and lone members included
+    monkeypatch.setenv("CPGBLOCKS_CACHE", str(tmp_path))
+    monkeypatch.setattr(native_build, "lane_flags", lambda cc: (f"-DCPG_LANES={lanes}",))
+    c = _sampled_diagram()
+    assert lanes_of(c) == lanes
+    tau = np.linspace(0.3, 0.45, 2 * lanes + 3)
+    kw = dict(inputs={"F": forcing}, record=["E.V", "win.range"], progress=False)
+    nat = c.simulate(1.0, 1e-3, backend="native", params={"E.tau_m": tau}, **kw)
+    for i, v in enumerate(tau):
+        one = c.simulate(1.0, 1e-3, backend="native", params={"E.tau_m": float(v)}, **kw)
+        for name in ("E.V", "win.range"):
+            np.testing.assert_array_equal(one[name], nat[name][:, i], err_msg=f"{name} {i}")
 
 
 def test_guards_are_counted_in_lanes():

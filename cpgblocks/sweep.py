@@ -125,10 +125,9 @@ def scenario_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
     """``F_H``/``F_V`` of each point's scenario (default ``"frequency"``) on the step grid.
 
     Options come from ``"scenario.<field>"`` keys (:class:`ScenarioOptions`); the duration is
-    ``t_end``. Returns ``(t, values)`` inputs with a batch axis when there is more than one point;
+    ``t_end``. Returns ``(t, values)`` inputs with a batch axis when the points' motions differ;
     a column is :func:`~cpgblocks.scenarios.hand_trajectory` of its point, built for the whole
-    chunk at once
-    (:func:`hand_trajectories`).
+    chunk at once (:func:`~cpgblocks.scenarios.hand_trajectories`).
     """
     t = np.arange(int(round(t_end / dt)) + 2) * dt
     names, options = [], []
@@ -137,9 +136,11 @@ def scenario_inputs(points: Sequence[dict], t_end: float, dt: float) -> dict:
         opts.setdefault("duration", float(t_end))
         names.append(pt.get("scenario", "frequency"))
         options.append(ScenarioOptions(**opts))
-    fh, fv = hand_trajectories(names, t, options)
-    if len(points) == 1:
+    if all(n == names[0] and o == options[0] for n, o in zip(names, options, strict=True)):
+        # one motion for every point (a grid of model parameters): no batch axis
+        fh, fv = hand_trajectories(names[:1], t, options[:1])
         return {"F_H": (t, fh[:, 0]), "F_V": (t, fv[:, 0])}
+    fh, fv = hand_trajectories(names, t, options)
     h = (t, fh)
     if all(n == "frequency" for n in names):  # F_V = F_H: one input, gridded and stored once
         return {"F_H": h, "F_V": h}

@@ -111,3 +111,22 @@ def test_scenario_points_equal_single_runs_on_their_own_inputs():
                          record=["pos_LShoulderRoll"], record_every=10, progress=False)
         np.testing.assert_allclose(res["pos_LShoulderRoll"][b], one["pos_LShoulderRoll"],
                                    rtol=0, atol=1e-12)
+
+
+def test_points_of_one_motion_share_one_input_and_equal_single_runs():
+    from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
+    from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+    from cpgblocks.sweep import scenario_inputs
+
+    spec = ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm", {})
+    pts = grid({"cpg1.E.tau_m": [0.3, 0.35, 0.4], "scenario": ["amplitude"]})
+    assert scenario_inputs(pts, 3.0, 0.01)["F_H"][1].ndim == 1  # no batch axis
+    res = run_sweep(spec, pts, t_end=3.0, dt=0.01, record=["pos_LShoulderRoll"],
+                    record_every=10, workers=1, progress=False)
+    t = np.arange(302) * 0.01
+    fh, fv = hand_trajectory("amplitude", t, ScenarioOptions(duration=3.0))
+    one = pepper_left_arm().compile(dt=0.01).simulate(
+        3.0, 0.01, inputs={"F_H": (t, fh), "F_V": (t, fv)}, params={"cpg1.E.tau_m": 0.35},
+        record=["pos_LShoulderRoll"], record_every=10, progress=False)
+    np.testing.assert_allclose(res["pos_LShoulderRoll"][1], one["pos_LShoulderRoll"], rtol=0,
+                               atol=1e-12)

@@ -204,12 +204,8 @@ def hand_trajectories(
         cols = [b for b, n in enumerate(names) if n == name]
         opts = [options[b] for b in cols]
         freqs = np.array([input_frequencies(name, o) for o in opts]).reshape(-1, 2)
-
-        def row(values):
-            return np.array(values, dtype=float)[None, :]
-
-        rows = (row(freqs[:, 0]), row(freqs[:, 1]), row([o.t_change for o in opts]),
-                row([o.asymmetry for o in opts]), row([o.amplitude for o in opts]))
+        rows = (_row(freqs[:, 0]), _row(freqs[:, 1]), _row([o.t_change for o in opts]),
+                _row([o.asymmetry for o in opts]), _row([o.amplitude for o in opts]))
         whole = len(cols) == len(names)
         step = max(1, BLOCK_ELEMENTS // len(cols))  # temporaries stay in the cache
         for r in range(0, t.shape[0], step):
@@ -219,6 +215,11 @@ def hand_trajectories(
             else:
                 f_h[r:r + step, cols], f_v[r:r + step, cols] = h, v
     return f_h, f_v
+
+
+def _row(values) -> np.ndarray:
+    """Per-run numbers as a (1, runs) row, broadcast against a time column."""
+    return np.array(values, dtype=float)[None, :]
 
 
 def _check_times(t) -> np.ndarray:

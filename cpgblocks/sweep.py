@@ -401,6 +401,7 @@ def samples_of(t_end: float, dt: float, record_every: int) -> int:
 #: outweigh its simulations).
 MAX_CHUNK, MIN_CHUNK = 250, 16
 
+
 def run_sweep(
     model: ModelSpec | str,
     points: Sequence[dict],

@@ -76,15 +76,25 @@ def diverged_state(result: SimResult, states: list[str]) -> tuple[str, float] | 
         v = result.columns.get(name)
         if v is None or len(v) == 0:
             continue
-        with np.errstate(invalid="ignore"):
-            over = np.abs(v) > DIVERGED * (1.0 + np.abs(v[0]))
-        if over.ndim > 1:
-            over = over.any(axis=tuple(range(1, over.ndim)))
-        if over.any():
-            k = int(np.argmax(over))
-            if first is None or k < first[2]:
-                first = (name, float(result.time[k]), k)
+        k = _first_row_over(v, DIVERGED * (1.0 + np.abs(v[0])))
+        if k is not None and (first is None or k < first[2]):
+            first = (name, float(result.time[k]), k)
     return None if first is None else first[:2]
+
+
+def _first_row_over(v: np.ndarray, limit) -> int | None:
+    """The first row of ``v`` with a value beyond ``±limit`` (NaN is not), scanned in blocks of
+    about a million values: a batch's trace can be hundreds of MB, and a temporary of its size
+    costs more than the scan."""
+    rows = max(1, (1 << 20) // max(1, v[0].size))
+    for start in range(0, len(v), rows):
+        block = v[start:start + rows]
+        over = (block > limit) | (block < -limit)
+        if over.ndim > 1:
+            over = over.reshape(len(block), -1).any(axis=1)
+        if over.any():
+            return start + int(np.argmax(over))
+    return None
 
 
 def _simulate(compiled, t_end, dt, *, inputs, params, x0, method, batch, record, record_every,

@@ -80,4 +80,12 @@ def python_namespace(flavour: str) -> dict:
     ns = {n: getattr(np, n) for n in _NUMPY_NAMES}
     ns["abs"] = np.abs
     ns["np"] = np
+    ns["count_engaged"] = count_engaged
     return ns
+
+
+def count_engaged(flags, members: int) -> int:
+    """How many of a batch's ``members`` a guard engages: ``flags`` is one flag per member, or
+    one flag for all of them where the guard reads nothing batched (unbatched parameters,
+    shared inputs)."""
+    return int(np.count_nonzero(flags)) if np.ndim(flags) else members * bool(flags)

@@ -85,7 +85,7 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
                 if flavour == "scalar":
                     body += [f"{ind}if {name}:", f"{ind}    G[{i}] += 1"]
                 else:
-                    body.append(f"{ind}G[{i}] += count_nonzero({name})")
+                    body.append(f"{ind}G[{i}] += count_engaged({name}, members)")
         else:
             for i, x in enumerate(xs):
                 inc = " + ".join(f"w{s}_{si} * d{s}_{i}" for s, w in incs)
@@ -106,12 +106,15 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     src += unpack(ps, "P", "    ")
     src += unpack([f"E{i}" for i in range(len(es))], "E", "    ")
     src += unpack(hs, "H", "    ")
+    if flavour != "scalar":  # the batch size, for guards that read nothing batched
+        src.append(f"    members = {'len(X[0])' if n else '1'}")
     src += ["    " + ln for ln in dict.fromkeys(hoist.statements(printer) + hoisted)]
     src.append("    for k in range(k0, k1):")
     src += body if body else ["        pass"]
     for i, ge in invariant_guards:  # parameter-only guards: engaged on every step or none
-        cnt = "bool" if flavour == "scalar" else "count_nonzero"
-        src.append(f"    G[{i}] += (k1 - k0) * int({cnt}({printer.doprint(ge)}))")
+        flags = printer.doprint(ge)
+        cnt = f"bool({flags})" if flavour == "scalar" else f"count_engaged({flags}, members)"
+        src.append(f"    G[{i}] += (k1 - k0) * int({cnt})")
     src.append(f"    return [{', '.join(f'X{i}' for i in range(n))}]")
 
     code = "\n".join(src) + "\n"

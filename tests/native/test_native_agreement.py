@@ -311,6 +311,16 @@ def test_guards_are_counted_in_lanes():
     assert nat.guards == py.guards
 
 
+def test_a_guard_reading_nothing_batched_is_counted_for_every_member():
+    # A_f = 1e-7 shared by every member (only tau_m is batched) engages the floor guard on every
+    # step of each of them: 1000 steps times n members on both paths
+    c = forced_rs_pair(A_f=1e-7).compile()
+    n = lanes_of(c) + 3
+    py, nat = both(c, 1.0, 1e-3, inputs={"F": 0.0}, params={"E.tau_m": np.linspace(0.3, 0.4, n)})
+    assert py.guards["E.A_f_floor"] == 1000 * n
+    assert nat.guards == py.guards
+
+
 def test_a_failing_lane_leaves_the_other_lanes_intact(rs_pair):
     # member 2 of the first lane group blows up; the others go on to their single runs
     n = lanes_of(rs_pair) + 1

@@ -14,6 +14,8 @@ from cpgblocks.controllers.reference import forced_rs_pair
 from cpgblocks.core.atomic import atomic_path, write_text
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import SimulationError
+from cpgblocks.core.results import SimResult
+from cpgblocks.simulation import diverged_state
 
 
 @pytest.mark.parametrize("line,expected", [
@@ -120,3 +122,16 @@ def test_atomic_path_keeps_the_old_file_on_error(tmp_path):
         assert tmp.suffix == ".json" and tmp.parent == target.parent
         tmp.write_text("new")
     assert target.read_text() == "new"
+
+
+def test_divergence_is_found_in_one_member_of_a_long_batch_trace():
+    # a trace longer than one scan block: member 3 passes 10⁶ (1 + |x0|) at row 300,000 and
+    # member 1 is NaN from row 5 (NaN is not divergence); the first such row is reported
+    rows, members = 400_000, 5
+    x = np.ones((rows, members))
+    x[5:, 1] = np.nan
+    x[300_000:, 3] = -2.1e6
+    res = SimResult(np.arange(rows) * 1e-3, {"x": x})
+    assert diverged_state(res, ["x"]) == ("x", pytest.approx(300.0))
+    x[300_000:, 3] = -1.9e6  # within 10⁶ (1 + 1)
+    assert diverged_state(res, ["x"]) is None

@@ -239,11 +239,8 @@ def test_members_run_in_pairs_match_single_runs(rs_pair):
         np.testing.assert_array_equal(one["Fl.V"], nat["Fl.V"][:, i])
 
 
-def test_a_failing_member_leaves_its_partner_intact(rs_pair):
-    # member 1 (paired with 0) blows up; 0 and 2 agree with their single runs up to the failure
-    tau = np.array([0.35, 1e-4, 0.4])
-    tau_s = np.array([0.3, 1e-4, 0.3])
-    y0 = np.array([0.0, 1e200, 0.0])
+def _partial_of_failing_batch(rs_pair, tau, tau_s, y0):
+    """The partial result (and its rows) of a 1 s batch in which a member becomes non-finite."""
     with pytest.raises(SimulationError, match="became non-finite") as info:
         rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
                          params={"E.tau_m": tau, "E.tau_s": tau_s},
@@ -251,6 +248,15 @@ def test_a_failing_member_leaves_its_partner_intact(rs_pair):
     part = info.value.partial
     rows = part.time.shape[0]
     assert 0 < rows < 1001
+    return part, rows
+
+
+def test_a_failing_member_leaves_its_partner_intact(rs_pair):
+    # member 1 (paired with 0) blows up; 0 and 2 agree with their single runs up to the failure
+    tau = np.array([0.35, 1e-4, 0.4])
+    tau_s = np.array([0.3, 1e-4, 0.3])
+    y0 = np.array([0.0, 1e200, 0.0])
+    part, rows = _partial_of_failing_batch(rs_pair, tau, tau_s, y0)
     for i in (0, 2):
         one = rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
                                params={"E.tau_m": float(tau[i]), "E.tau_s": float(tau_s[i])},
@@ -326,13 +332,7 @@ def test_a_failing_lane_leaves_the_other_lanes_intact(rs_pair):
     n = lanes_of(rs_pair) + 1
     tau, tau_s, y0 = np.full(n, 0.35), np.full(n, 0.3), np.zeros(n)
     tau[2], tau_s[2], y0[2] = 1e-4, 1e-4, 1e200
-    with pytest.raises(SimulationError, match="became non-finite") as info:
-        rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
-                         params={"E.tau_m": tau, "E.tau_s": tau_s},
-                         x0={"E.y": y0}, record=["E.V"], progress=False)
-    part = info.value.partial
-    rows = part.time.shape[0]
-    assert 0 < rows < 1001
+    part, rows = _partial_of_failing_batch(rs_pair, tau, tau_s, y0)
     one = rs_pair.simulate(1.0, 1e-3, backend="native", inputs={"F": forcing},
                            params={"E.tau_m": 0.35, "E.tau_s": 0.3}, x0={"E.y": 0.0},
                            record=["E.V"], progress=False)

@@ -103,10 +103,16 @@ def _export_versions(name: str, versions: tuple[int, ...], out_dir: str, step: f
             for v in versions]
 
 
+def _leaf_blocks(diagram: Diagram) -> int:
+    """The blocks of ``diagram``, those of its subsystems counted one by one."""
+    return sum(_leaf_blocks(b) if isinstance(b, Diagram) else 1
+               for b in diagram.blocks.values())
+
+
 def _largest_first(entries: dict[str, Entry]) -> list[str]:
     """The entries' names by the size of their diagrams, largest first: on a pool of workers
     the longest builds start first and the short ones fill in behind them."""
-    return sorted(entries, key=lambda n: -len(entries[n].make().blocks))
+    return sorted(entries, key=lambda n: -_leaf_blocks(entries[n].make()))
 
 
 def _build_catalog(names: list[str], versions: tuple[int, ...], out_dir: Path | str,

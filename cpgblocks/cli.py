@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import logging
 import signal
 import sys
@@ -16,21 +17,25 @@ import threading
 import tomllib
 from pathlib import Path
 
-from cpgblocks import demo_cli, simulate_cli, sweep_cli
-from cpgblocks.analysis import cli as analysis_cli
-
 # UsageError is defined with the other errors; scripts that import it from here keep working.
 from cpgblocks.core.errors import CpgBlocksError, Interrupted, UsageError
-from cpgblocks.cosim import cli as cosim_cli
-from cpgblocks.experiments import cli as experiments_cli
-from cpgblocks.fmi import cli as fmi_cli
-from cpgblocks.robot import cli as robot_cli
-from cpgblocks.robot.naoqi_cli import RefuseToken
-from cpgblocks.vision import cli as vision_cli
 
-#: The ``cli`` modules that contribute subcommands, in ``--help`` order.
-COMMAND_MODULES = (demo_cli, experiments_cli, simulate_cli, fmi_cli, analysis_cli, vision_cli,
-                   robot_cli, cosim_cli, sweep_cli)
+#: Each command and the ``cli`` module whose ``register(subparsers)`` declares it, in ``--help``
+#: order. Only the module of the command being run is imported: all of them together pull in
+#: python-control, scipy.stats and matplotlib, seconds before any work starts.
+#: tests/test_layers.py counts these names as imports of this module.
+COMMANDS = {
+    "demo": "cpgblocks.demo_cli",
+    "experiment": "cpgblocks.experiments.cli",
+    "simulate": "cpgblocks.simulate_cli",
+    "fmu": "cpgblocks.fmi.cli",
+    "analyze": "cpgblocks.analysis.cli",
+    "track": "cpgblocks.vision.cli",
+    "robot": "cpgblocks.robot.cli",
+    "cosim": "cpgblocks.cosim.cli",
+    "ssp": "cpgblocks.cosim.cli",
+    "sweep": "cpgblocks.sweep_cli",
+}
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -56,7 +61,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n  fix: see '{self.prog} --help'\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or, for an ``argv`` that names a command, one with only that command
+    (its module alone imported)."""
     parser = _Parser(
         prog="cpgblocks",
         description="Plastic CPG controller for Pepper (Jouaiti & Hénaff 2019): "
@@ -71,9 +78,26 @@ def build_parser() -> argparse.ArgumentParser:
         "[experiment] dt = 0.01 (keys are the long option names, '-' or '_')",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for module in COMMAND_MODULES:
-        module.register(sub)
+    chosen = _command_of(argv or [])
+    for name in dict.fromkeys([COMMANDS[chosen]] if chosen else COMMANDS.values()):
+        importlib.import_module(name).register(sub)
     return parser
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The command ``argv`` runs, or None where the whole parser is needed: no command, an
+    unknown one (its error lists them all), or help asked before the command."""
+    skip = False
+    for token in argv:
+        if skip:
+            skip = False
+        elif token == "--config":
+            skip = True
+        elif token in ("-h", "--help", "--"):
+            return None
+        elif not token.startswith("-"):
+            return token if token in COMMANDS else None
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,7 +143,7 @@ def _signals_interrupt():
 
 def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
+    parser = build_parser(argv)
     debug = "--debug" in argv
     try:
         args = parser.parse_args(argv)
@@ -178,11 +202,11 @@ def _apply_config(parser, argv, args):
         raise UsageError(f"config file {path} is not valid TOML: {exc}") from None
     if not args.command:
         return args
-    unknown_tables = sorted(set(data) - set(_subparsers(parser)))
+    unknown_tables = sorted(set(data) - set(COMMANDS))
     if unknown_tables:
         raise UsageError(
             f"config file {path}: unknown table(s) {unknown_tables}; "
-            f"tables are command names: {', '.join(_subparsers(parser))}"
+            f"tables are command names: {', '.join(COMMANDS)}"
         )
     table = data.get(args.command, {})
     sub = _subparser(parser, args.command)
@@ -190,9 +214,9 @@ def _apply_config(parser, argv, args):
     defaults = {}
     for key, value in table.items():
         dest = key.replace("-", "_")
-        if isinstance(dests.get(dest), RefuseToken):  # never echo the value
-            raise UsageError(f"config file {path}: [{args.command}] {key} "
-                             f"{RefuseToken.config_refusal}")
+        refusal = getattr(dests.get(dest), "config_refusal", None)
+        if refusal:  # a credential's option (robot.naoqi_cli.RefuseToken): never echo the value
+            raise UsageError(f"config file {path}: [{args.command}] {key} {refusal}")
         if dest not in dests or not dests[dest].option_strings:
             allowed = ", ".join(sorted(d for d, a in dests.items()
                                        if a.option_strings and a.help != argparse.SUPPRESS))
@@ -254,13 +278,6 @@ class _Single:
 def _toml_type(value) -> str:
     return {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
             dict: "table"}.get(type(value), type(value).__name__)
-
-
-def _subparsers(parser) -> list[str]:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return list(action.choices)
-    return []
 
 
 if __name__ == "__main__":

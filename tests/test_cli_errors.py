@@ -104,3 +104,24 @@ def test_help_runs_as_a_command():
     out = subprocess.run([sys.executable, "-m", "cpgblocks.cli", "experiment", "--help"],
                          capture_output=True, text=True, check=True).stdout
     assert "usage: cpgblocks experiment" in out and "(default: 0.01)" in out
+
+
+def test_a_command_imports_only_its_own_module(tmp_path):
+    # `fmu list` needs neither the analyses (python-control) nor the demo and its report; a
+    # config file's tables for other commands are still accepted
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[demo]\nno-progress = true\n[experiment]\ndt = 0.01\n')
+    code = ("import sys; from cpgblocks.cli import main; "
+            f"rc = main(['--config', {str(cfg)!r}, 'fmu', 'list']); "
+            "print(rc, sorted(m for m in ('control', 'cpgblocks.demo', 'cpgblocks.analysis', "
+            "'cpgblocks.experiments') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.splitlines()[-1] == "0 []"
+    assert "JointCPG" in out
+
+
+def test_help_before_the_command_lists_every_command(capsys):
+    assert main(["--help", "fmu"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in ("demo", "experiment", "fmu", "ssp", "sweep"))

@@ -92,6 +92,18 @@ def imports(root: Path) -> list[Import]:
                     found.append(Import(module, sub, (), **common))
                 else:
                     found.append(Import(module, target, (a.name,), **common))
+        found += command_table(module, tree, path)
+    return found
+
+
+def command_table(module: str, tree: ast.Module, path: Path) -> list[Import]:
+    """The modules a module-level ``COMMANDS`` table names (the CLI imports them on demand)."""
+    found = []
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(
+                isinstance(t, ast.Name) and t.id == "COMMANDS" for t in node.targets):
+            for target in ast.literal_eval(node.value).values():
+                found.append(Import(module, target, (), node.lineno, False, True, path))
     return found
 
 
@@ -208,6 +220,8 @@ def tree(tmp_path) -> Path:
      "import cycle between packages native -> python_backend"),
     ("newpackage/__init__.py", "",
      "package newpackage is in no layer"),
+    ("fmi/planted.py", 'COMMANDS = {"demo": "cpgblocks.demo_cli"}\n',
+     "fmi (back ends) imports cpgblocks.demo_cli from a higher layer (front ends)"),
 ])
 def test_a_planted_violation_fails(tree, path, text, expected):
     assert violations(tree) == []  # the copy holds, as the package does

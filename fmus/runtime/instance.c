@@ -133,11 +133,14 @@ static size_t at_least_1(int n) { return n > 0 ? (size_t)n : 1; }
 /* The model's data and the scratch arrays, with the pointers to their fields. */
 static int allocate(Instance *inst) {
     const size_t njac = at_least_1(MI.nj_rows) * at_least_1(MI.nj_cols);
+    const size_t nx = at_least_1(MI.nx);
     inst->m = calloc(1, MI.size);
-    inst->jac = calloc(njac + 2 * at_least_1(MI.nx), sizeof(double));
+    inst->jac = calloc(njac + 4 * nx, sizeof(double));
     if (!inst->m || !inst->jac) return 0;
     inst->x0 = inst->jac + njac;
-    inst->acc = inst->x0 + at_least_1(MI.nx);
+    inst->acc = inst->x0 + nx;
+    inst->xs = inst->acc + nx;
+    inst->dxs = inst->xs + nx;
     inst->v = FIELD(inst->m, double, v);
     inst->t0 = FIELD(inst->m, double, t0);
     inst->sample_k = FIELD(inst->m, uint64_t, sample_k);
@@ -434,55 +437,88 @@ static void count_guards(Instance *inst) {
     }
 }
 
-/* One classical Runge-Kutta step of length h from the current time and states, in place:
- * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right, with state i at X(i) and its
- * derivative at DX(i). With on_grid, the step starts on the internal grid and its guards are
- * counted. */
-#define RK4(X, DX)                                                                         \
-    do {                                                                                   \
-        double *x0 = inst->x0, *acc = inst->acc;                                           \
-        const double t = v[VR_TIME];                                                       \
-        const int nx = MI.nx;                                                              \
-        int i;                                                                             \
-        for (i = 0; i < nx; i++) x0[i] = X(i);                                             \
-        model_derivatives(inst->m);                                                        \
-        if (on_grid && MI.ng > 0) count_guards(inst);                                      \
-        for (i = 0; i < nx; i++) {                                                         \
-            acc[i] = DX(i);                                                                \
-            X(i) = x0[i] + 0.5 * h * DX(i);                                                \
-        }                                                                                  \
-        v[VR_TIME] = t + 0.5 * h;                                                          \
-        model_derivatives(inst->m);                                                        \
-        for (i = 0; i < nx; i++) {                                                         \
-            acc[i] += 2.0 * DX(i);                                                         \
-            X(i) = x0[i] + 0.5 * h * DX(i);                                                \
-        }                                                                                  \
-        model_derivatives(inst->m);                                                        \
-        for (i = 0; i < nx; i++) {                                                         \
-            acc[i] += 2.0 * DX(i);                                                         \
-            X(i) = x0[i] + h * DX(i);                                                      \
-        }                                                                                  \
-        v[VR_TIME] = t + h;                                                                \
-        model_derivatives(inst->m);                                                        \
-        for (i = 0; i < nx; i++) X(i) = x0[i] + h / 6.0 * (acc[i] + DX(i));                \
-    } while (0)
-
-/* States and derivatives in two blocks of v (as the generator lays them out): plain vector
- * loops. */
-static void rk4_blocks(Instance *inst, int on_grid, double h) {
-    double *v = inst->v, *x = v + MI.state_vrs[0], *dx = v + MI.derivative_vrs[0];
-#define X_BLOCK(i) x[i]
-#define DX_BLOCK(i) dx[i]
-    RK4(X_BLOCK, DX_BLOCK);
+/* The arithmetic of the RK4 stages on contiguous arrays (restrict: the states x, their
+ * derivatives dx and the scratch x0, acc never overlap), so gcc vectorises it at -O2 pairwise:
+ * a loop of n unknown at compile time is not vectorised at -O2, a pair of statements is. */
+static void stage_first(double *restrict x, const double *restrict dx,
+                        const double *restrict x0, double *restrict acc, double a, int n) {
+    int i;
+    for (i = 0; i + 1 < n; i += 2) {
+        acc[i] = dx[i];
+        acc[i + 1] = dx[i + 1];
+        x[i] = x0[i] + a * dx[i];
+        x[i + 1] = x0[i + 1] + a * dx[i + 1];
+    }
+    for (; i < n; i++) {
+        acc[i] = dx[i];
+        x[i] = x0[i] + a * dx[i];
+    }
 }
 
-/* Any other layout, through the tables. */
-static void rk4_tables(Instance *inst, int on_grid, double h) {
-    double *v = inst->v;
-    const unsigned int *xs = MI.state_vrs, *dxs = MI.derivative_vrs;
-#define X_TABLE(i) v[xs[i]]
-#define DX_TABLE(i) v[dxs[i]]
-    RK4(X_TABLE, DX_TABLE);
+static void stage_middle(double *restrict x, const double *restrict dx,
+                         const double *restrict x0, double *restrict acc, double a, int n) {
+    int i;
+    for (i = 0; i + 1 < n; i += 2) {
+        acc[i] += 2.0 * dx[i];
+        acc[i + 1] += 2.0 * dx[i + 1];
+        x[i] = x0[i] + a * dx[i];
+        x[i + 1] = x0[i + 1] + a * dx[i + 1];
+    }
+    for (; i < n; i++) {
+        acc[i] += 2.0 * dx[i];
+        x[i] = x0[i] + a * dx[i];
+    }
+}
+
+static void stage_last(double *restrict x, const double *restrict dx,
+                       const double *restrict x0, const double *restrict acc, double a, int n) {
+    int i;
+    for (i = 0; i + 1 < n; i += 2) {
+        x[i] = x0[i] + a * (acc[i] + dx[i]);
+        x[i + 1] = x0[i + 1] + a * (acc[i + 1] + dx[i + 1]);
+    }
+    for (; i < n; i++) x[i] = x0[i] + a * (acc[i] + dx[i]);
+}
+
+/* The states and derivatives as contiguous arrays: two blocks of v (as the generator lays
+ * them out), else copies (xs, dxs) kept in step with v through the tables. */
+static void put_states(Instance *inst) {
+    if (!inst->blocks)
+        for (int i = 0; i < MI.nx; i++) inst->v[MI.state_vrs[i]] = inst->xs[i];
+}
+
+static void derivatives(Instance *inst) {
+    model_derivatives(inst->m);
+    if (!inst->blocks)
+        for (int i = 0; i < MI.nx; i++) inst->dxs[i] = inst->v[MI.derivative_vrs[i]];
+}
+
+/* One classical Runge-Kutta step of length h from the current time and states, in place:
+ * x0 + h/6 (k1 + 2 k2 + 2 k3 + k4), summed left to right. With on_grid, the step starts on
+ * the internal grid and its guards are counted. */
+static void rk4(Instance *inst, int on_grid, double h) {
+    double *v = inst->v, *x0 = inst->x0, *acc = inst->acc;
+    double *x = inst->blocks ? v + MI.state_vrs[0] : inst->xs;
+    const double *dx = inst->blocks ? v + MI.derivative_vrs[0] : inst->dxs;
+    const double t = v[VR_TIME];
+    const int nx = MI.nx;
+    for (int i = 0; i < nx; i++) x0[i] = X_AT(inst, i);
+    if (!inst->blocks) memcpy(inst->xs, x0, (size_t)nx * sizeof *x0);
+    derivatives(inst);
+    if (on_grid && MI.ng > 0) count_guards(inst);
+    stage_first(x, dx, x0, acc, 0.5 * h, nx);
+    put_states(inst);
+    v[VR_TIME] = t + 0.5 * h;
+    derivatives(inst);
+    stage_middle(x, dx, x0, acc, 0.5 * h, nx);
+    put_states(inst);
+    derivatives(inst);
+    stage_middle(x, dx, x0, acc, h, nx);
+    put_states(inst);
+    v[VR_TIME] = t + h;
+    derivatives(inst);
+    stage_last(x, dx, x0, acc, h / 6.0, nx);
+    put_states(inst);
 }
 
 static int states_finite(Instance *inst, const char *fn) {
@@ -523,10 +559,7 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
         if (t_hit < t_next - hit_tolerance(t_hit) && t_hit > v[VR_TIME]) t_next = t_hit;
         on_grid = fabs(v[VR_TIME] - (t + (double)n * step)) <= hit_tolerance(t_next);
         if (t_next >= t + (double)(n + 1) * step - hit_tolerance(t_next)) n++;
-        if (inst->blocks)
-            rk4_blocks(inst, on_grid, t_next - v[VR_TIME]);
-        else
-            rk4_tables(inst, on_grid, t_next - v[VR_TIME]);
+        rk4(inst, on_grid, t_next - v[VR_TIME]);
         v[VR_TIME] = t_next;
         inst->dirty = DIRTY_ALL;
         if (!states_finite(inst, fn)) return ST_ERROR;

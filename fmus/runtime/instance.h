@@ -61,7 +61,8 @@ typedef struct Instance {
     int *prepared;     /* m's parameter-only subexpressions are current */
     double *jac;       /* nj_rows x nj_cols scratch for the Jacobian */
     double *x0, *acc;  /* nx scratch each for the RK4 step */
-    int blocks;        /* states and derivatives are two contiguous blocks of v */
+    int blocks;        /* states and derivatives are two contiguous blocks of v; if not, */
+    double *xs, *dxs;  /* nx each: their contiguous copies */
     Mode mode;
     Interface iface;
     int dirty;      /* DIRTY_* bits: what must be recomputed before it is read */

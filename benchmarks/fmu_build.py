@@ -3,8 +3,9 @@
     .venv/bin/python benchmarks/fmu_build.py [--jobs 2] [--repeat 1]
 
 Each run is a fresh process doing what ``cpgblocks fmu build --jobs N --out DIR`` does (the
-command-line module imported, then every catalog entry exported), with the FMU caches in a
-temporary folder: cold with that folder empty, warm with it as the cold run left it. Printed:
+command-line modules of ``fmu`` imported, then every catalog entry exported), with the FMU
+caches in a temporary folder: cold with that folder empty, warm with it as the cold run left
+it. Printed:
 wall seconds and CPU seconds (the process and its children: workers and compilers), with the
 load average before and after, since on a shared machine only the CPU seconds compare.
 """
@@ -22,7 +23,7 @@ from pathlib import Path
 
 _RUN = """
 import sys
-import cpgblocks.cli  # the command's own import cost
+import cpgblocks.cli, cpgblocks.fmi.cli  # what `cpgblocks fmu build` imports
 from cpgblocks.fmi.catalog import catalog
 from cpgblocks.fmi.export import export_catalog
 built = export_catalog(list(catalog()), (2, 3), sys.argv[1], cache_dir=sys.argv[2],

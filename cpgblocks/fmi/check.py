@@ -4,7 +4,8 @@ Agreement is measured for the same step and method: co-simulation (the FMU's RK4
 step h, communication step h) against :meth:`CompiledDiagram.simulate` with ``method="rk4"``,
 and model exchange (fmpy's fixed-step Euler at step h) against ``method="euler"``. Co-simulation
 uses constant inputs, because it holds an input over a communication step while the project's
-RK4 reads it at every stage; model exchange is also run with sine inputs.
+RK4 reads it at every stage; model exchange is also run with sine inputs. The project's side is
+its Python/numpy path by default (:data:`REFERENCE_BACKEND`).
 """
 
 from __future__ import annotations
@@ -71,15 +72,22 @@ def sine_input(k: int, t):
     return INPUT_VALUE + 0.3 * np.sin(2 * np.pi * 0.7 * np.asarray(t) + k)
 
 
+#: The project's simulation the FMUs are compared with: the Python/numpy path, whose printer is
+#: not the C printer the FMUs share with the native path, and which needs no C build per model
+#: (a whole catalog checked cold would otherwise compile every model's native library too).
+REFERENCE_BACKEND = "python"
+
+
 def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: float = 1.0,
               h: float = 1e-3, input_value: float = INPUT_VALUE,
-              params: dict[str, float] | None = None, varying: bool = False) -> float:
+              params: dict[str, float] | None = None, varying: bool = False,
+              backend: str = REFERENCE_BACKEND) -> float:
     """Max absolute difference over every output and recorded instant.
 
     ``params`` override parameters (``"block.param"``) in both runs. ``varying`` (model
     exchange only) drives input element k with :func:`sine_input` instead of a constant: fmpy
     sets it at each Euler step from a table on the step grid, the project's Euler reads it at the
-    same instants.
+    same instants. ``backend``: the project's back end the FMU is compared with.
     """
     if varying and mode != "me":
         raise FmuError("time-varying inputs agree exactly in model exchange only")
@@ -108,7 +116,7 @@ def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: flo
         start["internalStepSize"] = h
     fres = simulate_fmu(path, mode, t_end, h, start, signals)
     pres = compiled.simulate(t_end, h, inputs=inputs, params=params,
-                             method="rk4" if mode == "cs" else "euler")
+                             method="rk4" if mode == "cs" else "euler", backend=backend)
     n = min(len(fres), len(pres.time))
     if n < 2 or not np.allclose(fres["time"][:n], pres.time[:n], atol=1e-9):
         raise FmuError(f"FMU {path}: time grids differ ({len(fres)} vs {len(pres.time)} rows)")
@@ -120,7 +128,8 @@ def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: flo
 
 
 def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: float = 1.0,
-              h: float = 1e-3, tol: float = 1e-9) -> CheckResult:
+              h: float = 1e-3, tol: float = 1e-9,
+              backend: str = REFERENCE_BACKEND) -> CheckResult:
     """Validate ``path``, simulate it in CS and ME, and (given ``compiled``) compare."""
     path = Path(path)
     try:
@@ -135,9 +144,10 @@ def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: 
             if compiled is None:
                 simulate_fmu(path, mode, t_end, h)
                 continue
-            err = agreement(path, compiled, mode, t_end, h)
+            err = agreement(path, compiled, mode, t_end, h, backend=backend)
             if mode == "me" and compiled.system.inputs:
-                err = max(err, agreement(path, compiled, mode, t_end, h, varying=True))
+                err = max(err, agreement(path, compiled, mode, t_end, h, varying=True,
+                                         backend=backend))
         except Exception as exc:  # fmpy raises plain Exceptions on FMU errors
             res.problems.append(f"{mode}: {exc}")
             continue

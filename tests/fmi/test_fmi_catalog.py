@@ -36,6 +36,13 @@ def test_agrees_with_the_project_simulation(fmu, compiled, name, version, mode):
     assert agreement(fmu(name, version), compiled(name), mode, t_end=1.0) <= 1e-9
 
 
+@pytest.mark.parametrize("mode", ["cs", "me"])
+@pytest.mark.parametrize("name", [n for n in NAMES if catalog()[n].kind == "composite"])
+def test_composites_agree_with_the_native_path_too(fmu, compiled, name, mode):
+    # the FMUs are checked against the Python path; the composites also against native C
+    assert agreement(fmu(name, 3), compiled(name), mode, t_end=1.0, backend="native") <= 1e-9
+
+
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("name", [n for n in NAMES if catalog()[n].make().inputs])
 def test_agrees_with_time_varying_inputs_in_model_exchange(fmu, compiled, name, version):

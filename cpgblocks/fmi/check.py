@@ -20,6 +20,7 @@ import numpy as np
 
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.errors import FmuError
+from cpgblocks.core.run import BACKENDS
 
 log = logging.getLogger(__name__)
 
@@ -78,6 +79,11 @@ def sine_input(k: int, t):
 REFERENCE_BACKEND = "python"
 
 
+def check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise FmuError(f"backend = {backend!r} is not one of {', '.join(BACKENDS)}")
+
+
 def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: float = 1.0,
               h: float = 1e-3, input_value: float = INPUT_VALUE,
               params: dict[str, float] | None = None, varying: bool = False,
@@ -91,6 +97,7 @@ def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: flo
     """
     if varying and mode != "me":
         raise FmuError("time-varying inputs agree exactly in model exchange only")
+    check_backend(backend)
     names = [s.name for s in compiled.system.inputs]
     signals = None
     if varying and names:
@@ -131,6 +138,7 @@ def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: 
               h: float = 1e-3, tol: float = 1e-9,
               backend: str = REFERENCE_BACKEND) -> CheckResult:
     """Validate ``path``, simulate it in CS and ME, and (given ``compiled``) compare."""
+    check_backend(backend)  # a usage error, not a problem of the FMU
     path = Path(path)
     try:
         md = fmpy.read_model_description(str(path))

@@ -36,7 +36,9 @@ FMUS_INTRO = (
     "PepperJointServo, exported as FMI 2.0 and 3.0 FMUs (co-simulation and model "
     "exchange, x86_64-linux binary and sources). Each is validated with "
     "fmpy.validation.validate_fmu and simulated in fmpy in CS (RK4 at the internal "
-    "step) and ME (fmpy's Euler), against the project's own simulation. The "
+    "step) and ME (fmpy's Euler), against the project's own simulation (its Python/numpy "
+    "path, at the same step and method; the tests also compare the composites with the "
+    "native path). The "
     "fast-entrainment variants JointCPGFast and PepperLeftArmFast come from "
     "`cpgblocks fmu build` like the rest; the tests check them the same way."
 )
@@ -133,14 +135,7 @@ def interactions(out: Path, say) -> Section:
 
 # ------------------------------------------------------------------------ FMUs
 def fmus(out: Path, say) -> Section:
-    sec = Section("FMUs", "fmus")
-    sec.text("Every symbolic block and the composites JointCPG, PepperLeftArm and "
-             "PepperJointServo, exported as FMI 2.0 and 3.0 FMUs (co-simulation and model "
-             "exchange, x86_64-linux binary and sources). Each is validated with "
-             "fmpy.validation.validate_fmu and simulated in fmpy in CS (RK4 at the internal "
-             "step) and ME (fmpy's Euler), against the project's own simulation. The "
-             "fast-entrainment variants JointCPGFast and PepperLeftArmFast come from "
-             "`cpgblocks fmu build` like the rest; the tests check them the same way.")
+    sec = Section("FMUs", "fmus").text(FMUS_INTRO)
     fmu_dir = out / "fmus"
     rows, ok = [], True
     say(f"    building {2 * len(catalog())} FMUs")

@@ -10,8 +10,9 @@ import fmpy
 import fmpy.validation
 import pytest
 
+from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.catalog import COMPOSITES, catalog
-from cpgblocks.fmi.check import agreement
+from cpgblocks.fmi.check import agreement, check_fmu
 
 NAMES = list(catalog())
 
@@ -163,3 +164,10 @@ def test_rebuilds_from_its_sources(fmu, tmp_path, version):
     b = simulate_fmu(rebuilt, "cs", 0.5, 1e-3, {"F": 0.3})
     for name in a.dtype.names:
         np.testing.assert_array_equal(a[name], b[name])
+
+
+def test_an_unknown_reference_backend_is_a_usage_error(fmu, compiled):
+    with pytest.raises(FmuError, match=r"backend = 'c' is not one of auto, python, native"):
+        check_fmu(fmu("Gain", 3), compiled("Gain"), backend="c")
+    with pytest.raises(FmuError, match=r"backend = 'c' is not one of"):
+        agreement(fmu("Gain", 3), compiled("Gain"), "cs", backend="c")

@@ -6,7 +6,6 @@ import hashlib
 import multiprocessing as mp
 import os
 import pickle
-import shutil
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -165,7 +164,7 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
             continue
         for v in versions:
             targets[(name, v)].parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(kept[(name, v)], targets[(name, v)])
+            publish(kept[(name, v)], targets[(name, v)])  # whole or not at all
             out[(name, v)] = targets[(name, v)]
     built = _build_catalog(_largest_first(todo), versions, out_dir, step, cache_dir, jobs,
                            windows)

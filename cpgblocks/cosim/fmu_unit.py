@@ -332,8 +332,8 @@ class FmuUnit(SampledBlock):
         n = len(state.instances)
         cols = [np.asarray(u[p.name], dtype=float).reshape(n, -1) for p in self.inputs]
         y = np.empty((n, sum(p.size for p in self.outputs)))
-        known = [k for k in self.stage_inputs if along is not None
-                 and self.inputs[k].name in along(t)]
+        given = along(t) if along is not None and self.stage_inputs else {}
+        known = [k for k in self.stage_inputs if self.inputs[k].name in given]
         for b, inst in enumerate(state.instances):
             stage = self._stage_setter(inst, along, known, b, n) if known else None
             inst.step(t, self.period, [c[b] for c in cols], stage)

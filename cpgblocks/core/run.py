@@ -26,9 +26,9 @@ from cpgblocks.core.compile import CompiledDiagram, FusedSystem, SampledInfo
 from cpgblocks.core.errors import ParameterError, SimulationError
 from cpgblocks.core.results import SimResult
 
-#: Integration methods, in the order of the native loop's integer method code.
 log = logging.getLogger(__name__)
 
+#: Integration methods, in the order of the native loop's integer method code.
 METHODS = ("rk4", "heun", "euler")
 
 #: ``backend=`` of a simulation: native where it can run, else Python; or one of them.
@@ -106,6 +106,29 @@ def record_names(system: FusedSystem, record: list[str] | None) -> list[str]:
     return [n for n in all_names if n in wanted]
 
 
+#: Half-step grids up to this many points are kept (read-only) for the next run of the same
+#: length and step: repeated runs then skip the grid's allocation, whose fresh pages cost more
+#: than computing it (docs/performance.md).
+GRID_CACHE_POINTS = 1 << 20
+
+
+def half_step_grid(points: int, dt: float) -> np.ndarray:
+    """The times ``j·dt/2``, ``j = 0 … points - 1``, read-only (an input callable gets this
+    array; one that writes into it falls back to one call per instant)."""
+    key = (points, float(dt))
+    last_key, last_grid = _last_grid[0]
+    if last_key == key:
+        return last_grid
+    grid = np.arange(points) * (0.5 * dt)
+    grid.flags.writeable = False
+    if points <= GRID_CACHE_POINTS:
+        _last_grid[0] = (key, grid)  # one assignment: threads see a whole pair
+    return grid
+
+
+_last_grid: list[tuple[Any, np.ndarray | None]] = [(None, None)]
+
+
 def input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batch):
     """Sample an external input on the half-step grid: shape (2N+1,) or (2N+1, B) per element."""
     if value is None:
@@ -145,7 +168,7 @@ def input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batc
                 f"external input {name!r}: an array must come with its times, as (t, values); "
                 f"got shape {arr.shape}"
             )
-    if not np.all(np.isfinite(arr)):
+    if not math.isfinite(np.sum(arr)) and not np.all(np.isfinite(arr)):  # sum: no temporary
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise SimulationError(
             f"external input {name!r} is not finite at t = {t_half[bad[0]]:.6g} s"
@@ -417,7 +440,7 @@ def prepare_run(compiled: CompiledDiagram, t_end: float, dt: float, *,
     for name in inputs:
         if name not in compiled.flat.ext_inputs:
             raise SimulationError(unknown_name("external input", name, compiled.flat.ext_inputs))
-    t_half = np.arange(2 * n_steps + 1 + half_steps_past_end) * (0.5 * dt)
+    t_half = half_step_grid(2 * n_steps + 1 + half_steps_past_end, dt)
     columns: list[np.ndarray] = []
     gridded: dict[tuple[int, int], list[np.ndarray]] = {}  # one value given for several inputs
     for name, port in compiled.flat.ext_inputs.items():

@@ -160,7 +160,10 @@ class _InputArrays:
             offsets.append(off)
             off += e.size
             chunks.append(e.reshape(-1))
-        values = np.ascontiguousarray(np.concatenate(chunks)) if chunks else np.zeros(1)
+        if len(chunks) == 1:  # one input: read in place (a copy costs its fresh pages)
+            values = np.ascontiguousarray(chunks[0], dtype=float)
+        else:
+            values = np.concatenate(chunks) if chunks else np.zeros(1)
         return cls(values, *(np.array(v or [0], dtype=np.int_)
                              for v in (offsets, strides, batched)))
 
@@ -315,7 +318,8 @@ class _NativeRun:
     def columns(self, rows: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The first ``rows`` recorded rows: time and columns."""
         every = self.setup.record_every
-        time = (np.arange(rows) * every).astype(float) * self.setup.dt
+        time = np.arange(0, rows * every, every, dtype=float)  # k·every exactly, one array
+        time *= self.setup.dt
         single = self.setup.batch is None
         return time, {n: (self.recorded[i, :rows][:, 0] if single else self.recorded[i, :rows])
                       for i, n in enumerate(self.setup.recorded)}

@@ -33,3 +33,29 @@ def test_non_finite_values_follow_np_interp():
     x = np.array([0.5, 1.0, 1.5, 2.5, 3.0])
     want = np.stack([np.interp(x, xp, fp[:, c]) for c in range(2)], -1)
     np.testing.assert_array_equal(interp_columns(x, xp, fp), want)
+
+
+def test_repeated_runs_share_a_read_only_half_step_grid():
+    from cpgblocks.core.run import half_step_grid
+
+    a, b = half_step_grid(2001, 1e-3), half_step_grid(2001, 1e-3)
+    assert a is b and not a.flags.writeable
+    np.testing.assert_array_equal(a, np.arange(2001) * 5e-4)  # j·dt/2
+    assert half_step_grid(2001, 2e-3) is not a and half_step_grid(2001, 2e-3)[2] == 2e-3
+
+
+def test_a_callable_that_writes_into_its_times_still_gets_every_instant(backend):
+    from cpgblocks.controllers.reference import forced_rs_pair
+
+    c = forced_rs_pair().compile()
+
+    def in_place(t):
+        t *= 2 * np.pi * 0.5  # writes into its argument: the read-only grid refuses,
+        return np.sin(t)      # the run falls back to one call per instant
+
+    r_ref = c.simulate(1.0, 1e-3, inputs={"F": lambda t: np.sin(2 * np.pi * 0.5 * t)},
+                       backend=backend)
+    r = c.simulate(1.0, 1e-3, inputs={"F": in_place}, backend=backend)
+    np.testing.assert_allclose(r["E.V"], r_ref["E.V"], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(c.simulate(1.0, 1e-3, inputs={"F": in_place},
+                                             backend=backend).time, np.arange(1001) * 1e-3)

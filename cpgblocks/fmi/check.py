@@ -11,16 +11,19 @@ its Python/numpy path by default (:data:`REFERENCE_BACKEND`).
 from __future__ import annotations
 
 import logging
+import shutil
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import fmpy
-import fmpy.validation
 import numpy as np
+from fmpy.model_description import ValidationError
 
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.errors import FmuError
 from cpgblocks.core.run import BACKENDS
+from cpgblocks.fmi.names import name_problems
 
 log = logging.getLogger(__name__)
 
@@ -41,9 +44,32 @@ class CheckResult:
         return not self.problems
 
 
-def fmu_outputs(path: Path | str) -> list[str]:
-    md = fmpy.read_model_description(str(path))
+def fmu_outputs(path: Path | str, model_description=None) -> list[str]:
+    md = model_description or fmpy.read_model_description(str(path))
     return [v.name for v in md.modelVariables if v.causality == "output"]
+
+
+def validate(path: Path | str) -> list[str]:
+    """What fmpy's ``validate_fmu`` finds (file paths, the XML schema, the model structure,
+    start values, variabilities, units, variable names), the names checked by
+    :mod:`cpgblocks.fmi.names` instead of fmpy's parser (the same grammar, 10⁴ times faster).
+    Where the schema fails, the file paths and names are reported too (fmpy stops there)."""
+    path = str(path)
+    problems = []
+    if zipfile.is_zipfile(path):
+        with zipfile.ZipFile(path) as zf:
+            problems += [f'The file path "{f.orig_filename}" contains a backslash.'
+                         for f in zf.filelist if "\\" in f.orig_filename]
+    try:
+        fmpy.read_model_description(path, validate=True, validate_model_structure=True)
+    except ValidationError as exc:  # the schema, or the checks past it
+        problems += exc.problems
+    except Exception as exc:  # not a zip, no modelDescription.xml, invalid XML
+        return problems + [str(exc)]
+    try:
+        return problems + name_problems(fmpy.read_model_description(path, validate=False))
+    except Exception:  # a description fmpy cannot read past its schema errors
+        return problems
 
 
 def _project_column(res, name: str) -> np.ndarray:
@@ -54,12 +80,16 @@ def _project_column(res, name: str) -> np.ndarray:
 
 
 def simulate_fmu(path: Path | str, mode: str, t_end: float, h: float,
-                 inputs: dict[str, float] | None = None, signals: np.ndarray | None = None):
+                 inputs: dict[str, float] | None = None, signals: np.ndarray | None = None,
+                 model_description=None):
     """fmpy run: ``mode`` is ``"cs"`` (communication step h) or ``"me"`` (Euler step h).
 
-    ``signals`` is an fmpy input table (structured array with a ``time`` field)."""
+    ``path`` is the FMU or the folder it was extracted to (with its ``model_description``, the
+    run neither unzips nor reads it again). ``signals`` is an fmpy input table (structured array
+    with a ``time`` field)."""
     kw = dict(stop_time=t_end, output_interval=h, start_values=dict(inputs or {}),
-              output=fmu_outputs(path), validate=False, input=signals)
+              output=fmu_outputs(path, model_description), validate=False, input=signals,
+              model_description=model_description)
     if mode == "cs":
         return fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", **kw)
     if mode == "me":
@@ -87,13 +117,14 @@ def check_backend(backend: str) -> None:
 def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: float = 1.0,
               h: float = 1e-3, input_value: float = INPUT_VALUE,
               params: dict[str, float] | None = None, varying: bool = False,
-              backend: str = REFERENCE_BACKEND) -> float:
+              backend: str = REFERENCE_BACKEND, model_description=None) -> float:
     """Max absolute difference over every output and recorded instant.
 
     ``params`` override parameters (``"block.param"``) in both runs. ``varying`` (model
     exchange only) drives input element k with :func:`sine_input` instead of a constant: fmpy
     sets it at each Euler step from a table on the step grid, the project's Euler reads it at the
-    same instants. ``backend``: the project's back end the FMU is compared with.
+    same instants. ``backend``: the project's back end the FMU is compared with. ``path`` and
+    ``model_description`` as :func:`simulate_fmu`.
     """
     if varying and mode != "me":
         raise FmuError("time-varying inputs agree exactly in model exchange only")
@@ -121,7 +152,7 @@ def agreement(path: Path | str, compiled: CompiledDiagram, mode: str, t_end: flo
     start = {**fmu_inputs, **(params or {})}
     if mode == "cs":  # the same step as the project's, whatever the FMU's default
         start["internalStepSize"] = h
-    fres = simulate_fmu(path, mode, t_end, h, start, signals)
+    fres = simulate_fmu(path, mode, t_end, h, start, signals, model_description)
     pres = compiled.simulate(t_end, h, inputs=inputs, params=params,
                              method="rk4" if mode == "cs" else "euler", backend=backend)
     n = min(len(fres), len(pres.time))
@@ -141,25 +172,36 @@ def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: 
     check_backend(backend)  # a usage error, not a problem of the FMU
     path = Path(path)
     try:
-        md = fmpy.read_model_description(str(path))
+        md = fmpy.read_model_description(str(path), validate=False)
     except Exception as exc:  # not a zip, no modelDescription.xml, invalid XML
         version = int(path.parent.name[-1]) if path.parent.name in ("fmi2", "fmi3") else 0
         return CheckResult(path.stem, version, [f"unreadable: {exc}"])
     res = CheckResult(md.modelName, int(md.fmiVersion[0]))
-    res.problems += [f"validation: {p}" for p in fmpy.validation.validate_fmu(str(path))]
-    for mode in ("cs", "me"):
-        try:
-            if compiled is None:
-                simulate_fmu(path, mode, t_end, h)
-                continue
-            err = agreement(path, compiled, mode, t_end, h, backend=backend)
-            if mode == "me" and compiled.system.inputs:
-                err = max(err, agreement(path, compiled, mode, t_end, h, varying=True,
-                                         backend=backend))
-        except Exception as exc:  # fmpy raises plain Exceptions on FMU errors
-            res.problems.append(f"{mode}: {exc}")
-            continue
-        setattr(res, f"{mode}_error", err)
-        if not err <= tol:
-            res.problems.append(f"{mode}: max error {err:.3g} > {tol:g}")
+    res.problems += [f"validation: {p}" for p in validate(path)]
+    unzipped = fmpy.extract(str(path))  # once for every run below
+    try:
+        for mode in ("cs", "me"):
+            run_mode(res, unzipped, md, mode, compiled, t_end, h, tol, backend)
+    finally:
+        shutil.rmtree(unzipped, ignore_errors=True)
     return res
+
+
+def run_mode(res: CheckResult, unzipped: str, md, mode: str, compiled: CompiledDiagram | None,
+             t_end: float, h: float, tol: float, backend: str) -> None:
+    """Simulate the extracted FMU in ``mode`` (and compare); the outcome goes into ``res``."""
+    try:
+        if compiled is None:
+            simulate_fmu(unzipped, mode, t_end, h, model_description=md)
+            return
+        err = agreement(unzipped, compiled, mode, t_end, h, backend=backend,
+                        model_description=md)
+        if mode == "me" and compiled.system.inputs:
+            err = max(err, agreement(unzipped, compiled, mode, t_end, h, varying=True,
+                                     backend=backend, model_description=md))
+    except Exception as exc:  # fmpy raises plain Exceptions on FMU errors
+        res.problems.append(f"{mode}: {exc}")
+        return
+    setattr(res, f"{mode}_error", err)
+    if not err <= tol:
+        res.problems.append(f"{mode}: max error {err:.3g} > {tol:g}")

@@ -34,13 +34,14 @@ INTERACTIONS_INTRO = (
 FMUS_INTRO = (
     "Every symbolic block and the composites JointCPG, PepperLeftArm and "
     "PepperJointServo, exported as FMI 2.0 and 3.0 FMUs (co-simulation and model "
-    "exchange, x86_64-linux binary and sources). Each is validated with "
-    "fmpy.validation.validate_fmu and simulated in fmpy in CS (RK4 at the internal "
-    "step) and ME (fmpy's Euler), against the project's own simulation (its Python/numpy "
-    "path, at the same step and method; the tests also compare the composites with the "
-    "native path). The "
-    "fast-entrainment variants JointCPGFast and PepperLeftArmFast come from "
-    "`cpgblocks fmu build` like the rest; the tests check them the same way."
+    "exchange, x86_64-linux binary and sources). Each is validated as "
+    "fmpy.validation.validate_fmu validates (the variable names by the standard's grammar, "
+    "cpgblocks.fmi.names; the tests also run validate_fmu itself) and simulated in fmpy in "
+    "CS (RK4 at the internal step) and ME (fmpy's Euler), against the project's own "
+    "simulation (its Python/numpy path, at the same step and method; the tests also compare "
+    "the composites with the native path). The fast-entrainment variants JointCPGFast and "
+    "PepperLeftArmFast come from `cpgblocks fmu build` like the rest; the tests check them "
+    "the same way."
 )
 #: Opening paragraph of the analysis section.
 ANALYSIS_INTRO = (

@@ -19,7 +19,7 @@ from cpgblocks.core.compile import CompiledDiagram, use_simulator
 from cpgblocks.core.errors import CpgBlocksError, SimulationError
 from cpgblocks.core.results import SimResult
 from cpgblocks.core.run import BACKENDS, InputValue, check_method
-from cpgblocks.native.simulate import native_model, run_native, simulate_native
+from cpgblocks.native.simulate import is_batch, native_model, run_native, simulate_native
 from cpgblocks.python_backend.simulate import simulate_python
 
 log = logging.getLogger(__name__)
@@ -109,7 +109,7 @@ def _simulate(compiled, t_end, dt, *, inputs, params, x0, method, batch, record,
         return simulate_native(compiled, t_end, dt, **run)
     check_method(method)  # before any code generation
     try:
-        model = native_model(compiled)
+        model = native_model(compiled, batch=is_batch(run))
     except SimulationError as exc:
         _log_fallback_once(compiled, f"{exc}; simulating {compiled.diagram.name} with the "
                                      "Python/numpy path instead")

@@ -87,10 +87,17 @@ def cached_source(key: str, generate: Callable[[], str]) -> str:
     return text
 
 
-def library_key(c_text: str, cc: str) -> str:
-    """The library's key: the generated C, the C it is built with, the compiler and flags."""
+#: The define that leaves the batch kernels out: the library of single runs.
+SINGLE_DEFINE = "-DCPG_SINGLE"
+
+
+def library_key(c_text: str, cc: str, single: bool = False) -> str:
+    """The library's key: the generated C, the C it is built with, the compiler and flags
+    (``single``: the library of single runs, :data:`SINGLE_DEFINE`)."""
     h = hashlib.sha256()
     h.update(c_text.encode())
+    if single:
+        h.update(SINGLE_DEFINE.encode())
     for p in C_SOURCES:
         h.update(p.read_bytes())
     h.update(repr((FLAG_SETS, COMMON, vector_exp_flags(cc), lane_flags(cc))).encode())
@@ -103,8 +110,9 @@ def cached_library(key: str) -> Path | None:
     return path if path.exists() else None
 
 
-def build_library(c_text: str, key: str, cc: str) -> Path:
-    """Compile ``c_text`` (with the twins' ``sampled.c``) to ``cache_dir()/cpg-KEY.so``."""
+def build_library(c_text: str, key: str, cc: str, single: bool = False) -> Path:
+    """Compile ``c_text`` (with the twins' ``sampled.c``) to ``cache_dir()/cpg-KEY.so``;
+    ``single``: without the batch kernels (:data:`SINGLE_DEFINE`)."""
     out = cache_dir() / f"cpg-{key}.so"
     if out.exists():
         return out
@@ -122,7 +130,8 @@ def build_library(c_text: str, key: str, cc: str) -> Path:
         attempts += [(fast, ())] if fast != FLAG_SETS[0] else []
         attempts += [(flags, ()) for flags in FLAG_SETS]
         for flags, libs in attempts:
-            cmd = [cc, *COMMON, *flags, "-I", tmp, "-o", str(so), str(src),
+            cmd = [cc, *COMMON, *flags, *([SINGLE_DEFINE] if single else []), "-I", tmp,
+                   "-o", str(so), str(src),
                    str(Path(tmp) / "sampled.c"), "-lm", *(f"-l{lib}" for lib in libs)]
             res = subprocess.run(cmd, capture_output=True, text=True)
             if res.returncode == 0:

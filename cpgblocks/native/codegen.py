@@ -238,12 +238,16 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         "",
     ]
     L += _RUNTIME[0] + _hits(lanes=False) + _RUNTIME[1]
+    for method in METHODS:
+        L += _run_method(method)
+    # The batch kernels (two members in lockstep, SIMD lanes): about two thirds of the compile
+    # time, left out of the library of single runs (built with CPG_SINGLE).
+    L += ["#ifndef CPG_SINGLE"]
     L += lane_functions(stage0_lines, stage_lines, hit_lines, update_x) + LANE_RUNTIME
     L += _hits(lanes=True)
     for method in METHODS:
-        L += _run_method(method) + _run_method(method, lanes=2)
-        L += lane_run(method, *TABLEAUX[method])
-    L += _DISPATCH
+        L += _run_method(method, lanes=2) + lane_run(method, *TABLEAUX[method])
+    L += ["#endif", ""] + _DISPATCH
     return NativeSource("\n".join(L) + "\n", twins and ns > 0, ns)
 
 
@@ -427,7 +431,11 @@ EXPORT int cpg_sizes(int *out) {
     out[6] = NS; out[7] = NQ;
     return 8;
 }
+#ifdef CPG_SINGLE
+EXPORT int cpg_lanes(void) { return 1; }
+#else
 EXPORT int cpg_lanes(void) { return LANES; }
+#endif
 
 EXPORT void cpg_init(int nb, const double *P, double *H, Mem *M) {
     for (int b = 0; b < nb; b++) twin_init(M + b, P + (long)b * NP, H + (long)b * NH);
@@ -446,8 +454,9 @@ EXPORT int cpg_run(int method, int nb, long k0, long k1, long n_total, double dt
     int nbad = 0;
     int b = 0;
     while (b < nb) {  /* LANES members at a time (run_*_x), then two by two (run_*_x2) */
-        int c, group[LANES], n = 0;
         if (bad[b]) { b++; continue; }
+#ifndef CPG_SINGLE
+        int c, group[LANES], n = 0;
         for (c = b; c < nb && n < LANES; c++)
             if (!bad[c]) group[n++] = c;
         if (n == LANES) {
@@ -471,6 +480,7 @@ EXPORT int cpg_run(int method, int nb, long k0, long k1, long n_total, double dt
             b = c + 1;
             continue;
         }
+#endif
         switch (method) {
         case 0: run_rk4(&r, b); break;
         case 1: run_heun(&r, b); break;

@@ -21,7 +21,7 @@ import numpy as np
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.errors import CpgBlocksError, SimulationError
 from cpgblocks.core.results import SimResult
-from cpgblocks.core.run import RunSetup, check_method, prepare_run, value_places
+from cpgblocks.core.run import RunSetup, batch_size, check_method, prepare_run, value_places
 from cpgblocks.lowering.c_compiler import find_compiler
 from cpgblocks.lowering.sampled_twins import blocks_without_twin
 from cpgblocks.native.build import (
@@ -50,12 +50,16 @@ class NativeModel:
     path: str
 
 
-def native_model(compiled: CompiledDiagram, sampled: str = "auto") -> NativeModel:
+def native_model(compiled: CompiledDiagram, sampled: str = "auto",
+                 batch: bool = True) -> NativeModel:
     """Generate, build (or find in the cache) and load the library of ``compiled``.
 
     ``sampled``: ``"c"`` runs sampled blocks through their C twins, ``"python"`` from Python
-    between hits, ``"auto"`` uses the twins when every sampled block has one. Raises
-    :class:`SimulationError` if there is no C compiler or the build fails.
+    between hits, ``"auto"`` uses the twins when every sampled block has one. ``batch``: the
+    library with the batch kernels (two members in lockstep, SIMD lanes); without, the library
+    of single runs, a third of the compile time (a batch library serves single runs too, with
+    the same results to the bit). Raises :class:`SimulationError` if there is no C compiler or
+    the build fails.
     """
     if sampled not in SAMPLED_MODES:
         raise SimulationError(f"sampled = {sampled!r} is not one of {', '.join(SAMPLED_MODES)}")
@@ -65,28 +69,30 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto") -> NativeMode
                               "use sampled='python'")
     twins = sampled == "c" or (sampled == "auto" and not missing)
     cache = compiled.__dict__.setdefault("_native_cache", {})
-    if twins in cache:
-        if isinstance(cache[twins], Exception):  # a failed build is not retried per call
-            raise cache[twins]
-        return cache[twins]
+    for key in [(twins, True)] + ([] if batch else [(twins, False)]):
+        if key in cache and not isinstance(cache[key], Exception):
+            return cache[key]
+    key = (twins, batch)
+    if isinstance(cache.get(key), Exception):  # a failed build is not retried per call
+        raise cache[key]
     try:
-        model = _build_model(compiled, twins)
+        model = _build_model(compiled, twins, batch)
     except SimulationError as exc:
         if "no C compiler" not in str(exc):  # a compiler may appear later; a bad build won't
-            cache[twins] = exc
+            cache[key] = exc
         raise
-    cache[twins] = model
+    cache[key] = model
     return model
 
 
-def _build_model(compiled: CompiledDiagram, twins: bool) -> NativeModel:
+def _build_model(compiled: CompiledDiagram, twins: bool, batch: bool) -> NativeModel:
     cc = find_compiler()
     if cc is None:
         raise SimulationError("native: no C compiler found (looked for $CC, cc, gcc, clang)")
     text = cached_source(source_key(compiled.system, twins),
                          lambda: generate_c(compiled.system, twins=twins).text)
-    key = library_key(text, cc)
-    path = cached_library(key) or build_library(text, key, cc)
+    key = library_key(text, cc, single=not batch)
+    path = cached_library(key) or build_library(text, key, cc, single=not batch)
     lib = load(path)
     model = NativeModel(lib, twins and bool(compiled.system.sampled), int(lib.cpg_mem_size()),
                         str(path))
@@ -114,12 +120,23 @@ def simulate_native(compiled: CompiledDiagram, t_end: float, dt: float, *,
                               "cpgblocks.simulation.simulate chooses between back ends")
     check_method(run_options.get("method", "rk4"))  # before any code generation
     try:
-        model = native_model(compiled, sampled)
+        model = native_model(compiled, sampled, batch=is_batch(run_options))
     except SimulationError:
         raise
     except CpgBlocksError as exc:  # e.g. an expression the C printer cannot print
         raise SimulationError(f"native: {exc}") from exc
     return run_native(model, compiled, t_end, dt, **run_options)
+
+
+def is_batch(run_options: dict[str, Any]) -> bool:
+    """Whether a run with ``run_options`` (as :func:`cpgblocks.simulation.simulate`) has more
+    than one member: it then runs on the batch kernels."""
+    try:
+        members = batch_size(run_options.get("params"), run_options.get("x0"),
+                             run_options.get("batch"))
+    except SimulationError:  # prepare_run reports it
+        return False
+    return (members or 1) > 1
 
 
 def run_native(model: NativeModel, compiled: CompiledDiagram, t_end: float, dt: float,

@@ -213,7 +213,7 @@ def test_failed_build_falls_back_once(rs_pair, monkeypatch, caplog):
 
     calls = []
 
-    def broken(compiled, twins):
+    def broken(compiled, twins, batch):
         calls.append(1)
         raise SimulationError("native: the C compiler rejected the generated code")
 

@@ -71,3 +71,23 @@ def test_a_built_diagram_is_loaded_without_generating_again(tmp_path, monkeypatc
     monkeypatch.setattr(native_simulate, "generate_c", no_generation)
     again = native_model(forced_rs_pair(sigma_s=3.0).compile())  # a new process would see this
     assert again.path == first.path
+
+
+@pytest.mark.skipif(not compiler_available(), reason="no C compiler")
+def test_single_runs_build_the_library_without_the_batch_kernels(tmp_path, monkeypatch):
+    import numpy as np
+
+    monkeypatch.setenv("CPGBLOCKS_CACHE", str(tmp_path))
+    c = forced_rs_pair().compile()
+    kw = dict(inputs={"F": lambda t: np.sin(2 * np.pi * 0.5 * t)}, backend="native")
+    one = c.simulate(2.0, 1e-3, **kw)["E.V"]
+    libraries = sorted((tmp_path / "native").glob("cpg-*.so"))
+    assert len(libraries) == 1 and native_model(c, batch=False).lib.cpg_lanes() == 1
+    tau = np.full(11, 0.35)  # lane groups, a pair and one alone: each as the single run
+    batch = c.simulate(2.0, 1e-3, params={"E.tau_m": tau}, **kw)["E.V"]
+    assert len(list((tmp_path / "native").glob("cpg-*.so"))) == 2
+    assert native_model(c, batch=False).lib.cpg_lanes() >= 2  # the batch library serves both
+    for i in range(len(tau)):
+        np.testing.assert_array_equal(batch[:, i], one)
+    assert library_key("int x;", find_compiler(), single=True) != library_key("int x;",
+                                                                              find_compiler())

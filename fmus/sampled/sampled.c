@@ -39,11 +39,35 @@ void window_range_update(double *buf, int n, int *count, int *head, double u) {
     if (*count < n) (*count)++;
 }
 
+/* Four running maxima and minima, merged at the end: one chain is bound by the latency of
+ * max/min (4 cycles a sample), four run at once. A NaN never enters, as in one chain; only a
+ * tie of +0 and -0 may resolve otherwise, which the Python path (numpy's max/min) leaves open
+ * too. */
 static void span_max_min(const double *x, int n, double *hi, double *lo) {
-    for (int k = 0; k < n; k++) {
-        if (x[k] > *hi) *hi = x[k];
-        if (x[k] < *lo) *lo = x[k];
+    double h0 = *hi, h1 = h0, h2 = h0, h3 = h0, l0 = *lo, l1 = l0, l2 = l0, l3 = l0;
+    int k = 0;
+    for (; k + 4 <= n; k += 4) {
+        if (x[k] > h0) h0 = x[k];
+        if (x[k] < l0) l0 = x[k];
+        if (x[k + 1] > h1) h1 = x[k + 1];
+        if (x[k + 1] < l1) l1 = x[k + 1];
+        if (x[k + 2] > h2) h2 = x[k + 2];
+        if (x[k + 2] < l2) l2 = x[k + 2];
+        if (x[k + 3] > h3) h3 = x[k + 3];
+        if (x[k + 3] < l3) l3 = x[k + 3];
     }
+    for (; k < n; k++) {
+        if (x[k] > h0) h0 = x[k];
+        if (x[k] < l0) l0 = x[k];
+    }
+    if (h1 > h0) h0 = h1;
+    if (h2 > h0) h0 = h2;
+    if (h3 > h0) h0 = h3;
+    if (l1 < l0) l0 = l1;
+    if (l2 < l0) l0 = l2;
+    if (l3 < l0) l0 = l3;
+    *hi = h0;
+    *lo = l0;
 }
 
 void window_range_output(const double *buf, int n, int count, int head, double *range,

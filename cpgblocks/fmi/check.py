@@ -61,15 +61,17 @@ def validate(path: Path | str) -> list[str]:
             problems += [f'The file path "{f.orig_filename}" contains a backslash.'
                          for f in zf.filelist if "\\" in f.orig_filename]
     try:
-        fmpy.read_model_description(path, validate=True, validate_model_structure=True)
+        md = fmpy.read_model_description(path, validate=True, validate_model_structure=True)
     except ValidationError as exc:  # the schema, or the checks past it
         problems += exc.problems
+        md = None
     except Exception as exc:  # not a zip, no modelDescription.xml, invalid XML
         return problems + [str(exc)]
-    try:
-        return problems + name_problems(fmpy.read_model_description(path, validate=False))
+    try:  # the names of a description that failed validation: read it as it is
+        md = md or fmpy.read_model_description(path, validate=False)
     except Exception:  # a description fmpy cannot read past its schema errors
         return problems
+    return problems + name_problems(md)
 
 
 def _project_column(res, name: str) -> np.ndarray:

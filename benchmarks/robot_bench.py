@@ -91,8 +91,8 @@ def bench_watchdog(stalls: int) -> dict:
 
 def bench_closed_loop() -> dict:
     from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
-    from cpgblocks.experiments.scenarios import hand_trajectory
     from cpgblocks.robot.backend import make_backend
+    from cpgblocks.scenarios import hand_trajectory
 
     def fh(t):
         return hand_trajectory("frequency", np.asarray(t))[0]

@@ -28,14 +28,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import floor  # noqa: E402
-import peers  # noqa: E402
-import rs_pair_reference as m1  # noqa: E402
+import floor
+import peers
+import rs_pair_reference as m1
 
-from cpgblocks import extras  # noqa: E402
-from cpgblocks.controllers.reference import forced_rs_pair  # noqa: E402
-from cpgblocks.core.errors import SimulationError  # noqa: E402
-from cpgblocks.native import native_model  # noqa: E402
+from cpgblocks import extras
+from cpgblocks.controllers.reference import forced_rs_pair
+from cpgblocks.core.errors import SimulationError
+from cpgblocks.native import native_model
 
 ROOT = Path(__file__).resolve().parents[1]
 BATCH_N = {1: 1000, 2: 100}
@@ -154,7 +154,7 @@ m1_solve_ivp = _labelled(peers.make_solve_ivp, "scipy solve_ivp RK45, max_step =
 # -- model 2 -----------------------------------------------------------------------------------
 
 def _m2_inputs():
-    from cpgblocks.experiments.scenarios import hand_trajectory
+    from cpgblocks.scenarios import hand_trajectory
 
     t = np.arange(int(round(M2_T_END / M2_DT)) + 3) * M2_DT
     fh, fv = hand_trajectory("frequency", t)
@@ -187,7 +187,7 @@ def _m2_sim(backend, batch=None, sampled=None):
 m2_compiled = _labelled(lambda: _m2_sim("python"),
                         "Python path (generated scalar loop): model 2's reference")
 m2_native = _labelled(lambda: _m2_sim("auto"),
-                      "default path (native; sampled blocks through their C twins)")
+                      "default path (native; sampled blocks in C from their declarations)")
 m2_native_pysampled = _labelled(lambda: _m2_sim("native", sampled="python"),
                                 "native between sample hits, sampled blocks from Python")
 m2_batch = _labelled(lambda: _m2_sim("auto", BATCH_N[2]),
@@ -346,8 +346,8 @@ def derived(rows: list[dict]) -> list[tuple[str, str, str]]:
     for name in ("native", "native-pysampled"):
         if (2, name) in by:
             r = by[(2, name)]
-            # the targets are the native path's; native-pysampled is the fallback for sampled
-            # blocks without a C twin, shown for comparison
+            # the targets are the native path's; native-pysampled is the fallback for
+            # hand-written sampled blocks, shown for comparison
             fallback = name != "native"
             out.append((f"model 2 {name}: one RK4 step (wall / CPU)",
                         f"{r['seconds_median'] / m2steps * 1e6:.2f} / "

@@ -24,7 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cpgblocks.experiments.scenarios import SCENARIOS, ScenarioOptions
+from cpgblocks.scenarios import SCENARIOS, ScenarioOptions
 from cpgblocks.vision.config import TrackerConfig
 from cpgblocks.vision.synthetic import (
     SIZES,

@@ -4,6 +4,8 @@ Blocks declare their equations once (sympy); diagrams assemble them by script, c
 fused system and run on a fixed-step multi-rate scheduler. See ``docs/architecture.md``.
 """
 
+# extras, imported for its effect too, installs the extras' check behind SimResult.to_pandas
+from cpgblocks import extras
 from cpgblocks.core.declaration import Param, Port, SampledBlock, State, SymbolicBlock
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import (
@@ -27,6 +29,7 @@ __all__ = [
     "SimulationError",
     "State",
     "SymbolicBlock",
+    "extras",
     "simulate",
 ]
 __version__ = "0.1.0"

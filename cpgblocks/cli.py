@@ -1,8 +1,10 @@
 """Command-line interface: a thin layer over the library.
 
 Each feature package that has commands ships a ``cli`` module with
-``register(subparsers)``; this module only assembles them and turns errors into one clear line
-(exit code 2 for usage errors, 1 for run-time failures; ``--debug`` shows the traceback).
+``register(subparsers)``; the options they share come from :mod:`cpgblocks.core.cli_options`.
+This module assembles them, merges ``--config`` and turns errors into one clear line (exit code
+2 for usage errors, with the closest option or choice where one is close; 1 for run-time
+failures; ``--debug`` shows the traceback).
 """
 
 from __future__ import annotations
@@ -11,60 +13,40 @@ import argparse
 import contextlib
 import importlib
 import logging
+import os
 import signal
 import sys
 import threading
 import tomllib
 from pathlib import Path
 
-# UsageError is defined with the other errors; scripts that import it from here keep working.
+from cpgblocks.core import cli_options as opts
 from cpgblocks.core.errors import CpgBlocksError, Interrupted, UsageError
 
 #: Each command and the ``cli`` module whose ``register(subparsers)`` declares it, in ``--help``
 #: order. Only the module of the command being run is imported: all of them together pull in
-#: python-control, scipy.stats and matplotlib, seconds before any work starts.
+#: python-control, scipy.stats and matplotlib, slow imports a command that does not need them
+#: should not wait for.
 #: tests/test_layers.py counts these names as imports of this module.
 COMMANDS = {
-    "demo": "cpgblocks.demo_cli",
+    "demo": "cpgblocks.demo.cli",
     "experiment": "cpgblocks.experiments.cli",
-    "simulate": "cpgblocks.simulate_cli",
+    "simulate": "cpgblocks.simulation.cli",
     "fmu": "cpgblocks.fmi.cli",
     "analyze": "cpgblocks.analysis.cli",
     "track": "cpgblocks.vision.cli",
     "robot": "cpgblocks.robot.cli",
     "cosim": "cpgblocks.cosim.cli",
     "ssp": "cpgblocks.cosim.cli",
-    "sweep": "cpgblocks.sweep_cli",
+    "sweep": "cpgblocks.sweep.cli",
+    "blocks": "cpgblocks.library.cli",
 }
-
-
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows each option's default, except where there is none to show."""
-
-    def _get_help_string(self, action):
-        if action.default in (None, False, [], argparse.SUPPRESS) or "%(default)" in (
-                action.help or ""):
-            return action.help
-        return super()._get_help_string(action)
-
-
-class _Parser(argparse.ArgumentParser):
-    """Usage errors as one line plus where to look, exit code 2; help shows defaults."""
-
-    def __init__(self, *args, **kwargs):
-        if kwargs.get("formatter_class") in (None, argparse.HelpFormatter,
-                                             argparse.ArgumentDefaultsHelpFormatter):
-            kwargs["formatter_class"] = _HelpFormatter
-        super().__init__(*args, **kwargs)
-
-    def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message}\n  fix: see '{self.prog} --help'\n")
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     """The whole parser, or, for an ``argv`` that names a command, one with only that command
     (its module alone imported)."""
-    parser = _Parser(
+    parser = opts.Parser(
         prog="cpgblocks",
         description="Plastic CPG controller for Pepper (Jouaiti & Hénaff 2019): "
         "experiments, FMUs, analysis, vision and robot backends.",
@@ -72,12 +54,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
-    parser.add_argument(
-        "--config", dest="global_config", metavar="TOML",
-        help="read option defaults from a TOML file: one table per command, e.g. "
-        "[experiment] dt = 0.01 (keys are the long option names, '-' or '_')",
-    )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    opts.add(parser, "config")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=opts.Parser)
     chosen = _command_of(argv or [])
     for name in dict.fromkeys([COMMANDS[chosen]] if chosen else COMMANDS.values()):
         importlib.import_module(name).register(sub)
@@ -108,6 +86,16 @@ def main(argv: list[str] | None = None) -> int:
             if "--debug" in (sys.argv[1:] if argv is None else argv):
                 raise
             return interrupted(exc)
+        except BrokenPipeError:
+            return _reader_gone()
+
+
+def _reader_gone() -> int:
+    """The reader of stdout went away (``cpgblocks blocks | head``): stop quietly, as a filter
+    does, with 128 + SIGPIPE. stdout is pointed at /dev/null so the interpreter's last flush at
+    exit cannot fail again."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return 128 + int(signal.SIGPIPE)
 
 
 @contextlib.contextmanager
@@ -149,6 +137,10 @@ def _main(argv: list[str] | None) -> int:
         args = parser.parse_args(argv)
         if args.global_config:
             args = _apply_config(parser, argv, args)
+        chain = [p for _, p in _chain(parser, args)]
+        unset = opts.missing(chain, args)
+        if unset:
+            chain[-1].error(f"the following arguments are required: {', '.join(unset)}")
     except SystemExit as exc:  # argparse already printed the one-line usage error
         return int(exc.code or 0)
     except UsageError as exc:
@@ -168,6 +160,8 @@ def _main(argv: list[str] | None) -> int:
             raise
         print(f"cpgblocks: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        raise  # not an error of the command: main() stops quietly
     except (CpgBlocksError, FileNotFoundError, ValueError, OSError, ArithmeticError) as exc:
         if debug:
             raise
@@ -181,25 +175,40 @@ def _main(argv: list[str] | None) -> int:
         return 1
 
 
-def _subparser(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
-    for action in parser._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return action.choices[name]
-    raise UsageError(f"unknown command {name!r}")  # pragma: no cover
+def _subcommands(parser: argparse.ArgumentParser):
+    """The parser's sub-command action (its ``dest`` and ``choices``), or None."""
+    return next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
 
 
-def _apply_config(parser, argv, args):
-    """Re-parse with defaults from the TOML file's table for the chosen command."""
-    path = Path(args.global_config)
+def _chain(parser: argparse.ArgumentParser, args) -> list[tuple[str, argparse.ArgumentParser]]:
+    """The (name, parser) of the command and each sub-command ``args`` chose, outermost first."""
+    chain = []
+    while (subs := _subcommands(parser)) is not None:
+        name = getattr(args, subs.dest, None)
+        if name not in subs.choices:
+            break
+        parser = subs.choices[name]
+        chain.append((name, parser))
+    return chain
+
+
+def _read_config(path: Path) -> dict:
     if not path.is_file():
         raise UsageError(f"config file {path} not found; pass an existing TOML file to --config")
     try:
-        data = tomllib.loads(path.read_bytes().decode("utf-8"))
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as exc:
         raise UsageError(f"config file {path} is not UTF-8 text (byte {exc.start}: "
                          f"{exc.object[exc.start:exc.start + 1]!r}); save it as UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"config file {path} is not valid TOML: {exc}") from None
+
+
+def _apply_config(parser, argv, args):
+    """Re-parse with defaults from the TOML file's table for the chosen command (a sub-command's
+    options from its sub-table, e.g. ``[fmu.build]``)."""
+    path = Path(args.global_config)
+    data = _read_config(path)
     if not args.command:
         return args
     unknown_tables = sorted(set(data) - set(COMMANDS))
@@ -208,26 +217,38 @@ def _apply_config(parser, argv, args):
             f"config file {path}: unknown table(s) {unknown_tables}; "
             f"tables are command names: {', '.join(COMMANDS)}"
         )
-    table = data.get(args.command, {})
-    sub = _subparser(parser, args.command)
+    table, names = data, []
+    for name, sub in _chain(parser, args):
+        table = table.get(name, {})
+        names.append(name)
+        where = f"config file {path}: [{'.'.join(names)}]"
+        if not isinstance(table, dict):
+            raise UsageError(f"{where} is {_toml_type(table)}; expected a table of options")
+        sub.set_defaults(**_table_defaults(where, sub, table))
+    return parser.parse_args(argv)
+
+
+def _table_defaults(where: str, sub: argparse.ArgumentParser, table: dict) -> dict:
+    """The option values of one config table, checked as the options check them."""
+    subs = _subcommands(sub)
+    children = set(subs.choices) if subs is not None else set()
     dests = {a.dest: a for a in sub._actions if a.dest not in ("help",)}
     defaults = {}
     for key, value in table.items():
+        if key in children and isinstance(value, dict):
+            continue  # a sub-command's table
         dest = key.replace("-", "_")
         refusal = getattr(dests.get(dest), "config_refusal", None)
         if refusal:  # a credential's option (robot.naoqi_cli.RefuseToken): never echo the value
-            raise UsageError(f"config file {path}: [{args.command}] {key} {refusal}")
+            raise UsageError(f"{where} {key} {refusal}")
         if dest not in dests or not dests[dest].option_strings:
-            allowed = ", ".join(sorted(d for d, a in dests.items()
-                                       if a.option_strings and a.help != argparse.SUPPRESS))
-            raise UsageError(
-                f"config file {path}: [{args.command}] has unknown key {key!r}; "
-                f"allowed keys: {allowed}"
-            )
-        defaults[dest] = _config_value(f"config file {path}: [{args.command}] {key}",
-                                       dests[dest], value)
-    sub.set_defaults(**defaults)
-    return parser.parse_args(argv)
+            allowed = sorted(d for d, a in dests.items()
+                             if a.option_strings and a.help != argparse.SUPPRESS)
+            tables = f"; sub-command tables: {', '.join(sorted(children))}" if children else ""
+            raise UsageError(f"{where} has unknown key {key!r}{opts.did_you_mean(dest, allowed)}"
+                             f"; allowed keys: {', '.join(allowed) or 'none'}{tables}")
+        defaults[dest] = _config_value(f"{where} {key}", dests[dest], value)
+    return defaults
 
 
 def _config_value(where: str, action: argparse.Action, value):
@@ -243,11 +264,26 @@ def _config_value(where: str, action: argparse.Action, value):
         return value
     if isinstance(action, argparse._AppendAction):
         items = value if isinstance(value, list) else [value]
-        return [_config_value(where, _Single(action), v) for v in items]
+        values = [_config_value(where, _Single(action), v) for v in items]
+        keys = [str(v).partition("=")[0].strip() for v in values]
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        if isinstance(action, opts.UniqueAppend) and twice:
+            raise UsageError(f"{where}: {', '.join(twice)} given twice; give each name once")
+        return values
+    if isinstance(action.type, opts.Names) and isinstance(value, list) and all(
+            isinstance(v, str) for v in value):
+        value = ",".join(value)
     if action.nargs == "?" and isinstance(value, bool):  # e.g. --video without a FILE
         return action.const if value else action.default
     kind = action.type
-    if kind in (int, float):
+    if isinstance(kind, opts.Number):
+        try:
+            value = kind.check(value)
+        except argparse.ArgumentTypeError as exc:
+            wrong_type = isinstance(value, bool) or not isinstance(value, (int, float))
+            raise bad(f"a number: {kind.allowed()}") if wrong_type else \
+                UsageError(f"{where} = {value!r}: {exc}") from None
+    elif kind in (int, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or (
                 kind is int and not isinstance(value, int)):
             raise bad("an integer" if kind is int else "a number")

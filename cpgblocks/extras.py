@@ -14,6 +14,7 @@ import importlib
 import importlib.util
 from types import ModuleType
 
+from cpgblocks.core import results
 from cpgblocks.core.errors import MissingExtraError
 
 #: Extra name (as in ``pyproject.toml``) -> (what it provides, its importable modules).
@@ -22,6 +23,7 @@ EXTRAS: dict[str, tuple[str, tuple[str, ...]]] = {
     "pybullet": ("the PyBullet simulation of Pepper's arm", ("pybullet",)),
     "naoqi": ("the NAOqi robot and camera connection", ("qi",)),
     "dask": ("sweeps on a Dask cluster", ("dask", "distributed")),
+    "pandas": ("results as a pandas DataFrame (SimResult.to_pandas)", ("pandas",)),
 }
 
 
@@ -69,3 +71,8 @@ def lazy(extra: str, module: str | None = None) -> ModuleType:
 def available(extra: str) -> bool:
     """Whether every module of ``extra`` can be found (none is imported)."""
     return all(importlib.util.find_spec(m) is not None for m in _modules(extra)[1])
+
+
+# Core sits beside this module in the base layer and cannot import it (this module imports
+# core's errors): SimResult.to_pandas gets pandas through the check installed here.
+results.use_extras(require)

@@ -28,6 +28,8 @@ def _find(name: str, marker: str) -> tuple[Path, bool]:
 FMUS_DIR, IN_CHECKOUT = _find("fmus", "runtime/instance.c")
 #: The robot's data files (joint table from qibullet's URDF, identified servo fit).
 MODELS_DIR = _find("models", "pepper_left_arm_joints.json")[0]
+#: The repository's documentation (a checkout only): the templates of generated documents.
+DOCS_DIR = _REPO / "docs"
 
 
 def fmi_headers_dir(fmi_version: int) -> Path:

@@ -39,6 +39,7 @@ __all__ = [
     "RAMP_S",
     "SCENARIOS",
     "ScenarioOptions",
+    "camera_model",
     "camera_samples",
     "channel_frequencies",
     "hand_trajectories",
@@ -266,18 +267,28 @@ def camera_samples(name: str, options: ScenarioOptions = ScenarioOptions()) -> d
     time = np.arange(n) / float(options.camera_fps)
     f_h, f_v = hand_trajectory(name, time, options)
     rng = np.random.default_rng(options.seed)
-    if options.noise > 0.0:
-        f_h = f_h + rng.normal(0.0, options.noise, n)
-        f_v = f_v + rng.normal(0.0, options.noise, n)
-    f_h = np.clip(f_h, -1.0, 1.0)
-    f_v = np.clip(f_v, -1.0, 1.0)
+    (held_h, held_v), detected = camera_model((f_h, f_v), options.noise, options.dropout, rng)
+    return {"time": time, "F_H": held_h, "F_V": held_v, "detected": detected}
+
+
+def camera_model(channels, noise: float, dropout: float, rng: np.random.Generator):
+    """The camera's view of the true positions ``channels`` (arrays of one value per frame).
+
+    Each channel gets Gaussian noise of std ``noise`` (drawn channel after channel), is clipped
+    to [-1, 1]; then a fraction ``dropout`` of the frames, chosen at random, is lost: ``detected``
+    is False there and every channel holds its last detected value (0.0 before the first one).
+    Returns ``(held channels, detected)``.
+    """
+    n = len(channels[0])
+    seen = [np.asarray(c, dtype=float) for c in channels]
+    if noise > 0.0:
+        seen = [c + rng.normal(0.0, noise, n) for c in seen]
+    seen = [np.clip(c, -1.0, 1.0) for c in seen]
     detected = np.ones(n, dtype=bool)
-    n_drop = int(round(options.dropout * n))
+    n_drop = int(round(dropout * n))
     if n_drop:
         detected[rng.choice(n, size=n_drop, replace=False)] = False
     # hold the last detected value
-    idx = np.where(detected, np.arange(n), -1)
-    idx = np.maximum.accumulate(idx)
-    held_h = np.where(idx >= 0, f_h[np.maximum(idx, 0)], 0.0)
-    held_v = np.where(idx >= 0, f_v[np.maximum(idx, 0)], 0.0)
-    return {"time": time, "F_H": held_h, "F_V": held_v, "detected": detected}
+    idx = np.maximum.accumulate(np.where(detected, np.arange(n), -1))
+    held = [np.where(idx >= 0, c[np.maximum(idx, 0)], 0.0) for c in seen]
+    return held, detected

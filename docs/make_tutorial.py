@@ -1,25 +1,33 @@
-"""Regenerate docs/tutorial.ipynb (cells only; the tests execute it)."""
+"""Regenerate docs/tutorial.ipynb with its outputs (figures included), so a reader on the web
+sees them without running it: ``python docs/make_tutorial.py`` builds the cells, executes them
+in a scratch folder and writes the notebook. tests/test_tutorial.py checks that the committed
+notebook has these cells and clean outputs; ``--no-execute`` writes the cells alone.
+"""
 
+import sys
+import tempfile
 from pathlib import Path
 
 import nbformat as nbf
 
-cells = [
-    nbf.v4.new_markdown_cell(
+NOTEBOOK = Path(__file__).with_name("tutorial.ipynb")
+
+CELLS = [
+    ("markdown",
         "# cpgblocks tutorial\n\n"
         "Assemble a small diagram by script, simulate it, export it as an FMU, import the FMU "
         "back into a diagram, linearise the loop and plot its Bode diagram.\n\n"
         "The diagram: a Rowat–Selverston cell pair (eqs. 1–2 of Jouaiti & Hénaff 2019, with the "
         "input split of docs/model.md §2.2) forced by `F`, whose output `V_F − V_E` drives a "
         "first-order joint lag."),
-    nbf.v4.new_code_cell(
+    ("code",
         "from pathlib import Path\n"
         "\n"
         "import matplotlib.pyplot as plt\n"
         "import numpy as np\n"
         "\n"
         "from cpgblocks import Diagram\n"
-        "from cpgblocks.blocks.basic import Lag, Sum\n"
+        "from cpgblocks.blocks import Lag, Sum\n"
         "from cpgblocks.controllers.reference import forced_rs_pair\n"
         "\n"
         "d = Diagram('tutorial')\n"
@@ -32,23 +40,22 @@ cells = [
         "d.expose_input('F', 'pair.F')\n"
         "d.expose_output('pos', 'joint.y')\n"
         "compiled = d.compile()\n"
-        "compiled.state_names"),
-    nbf.v4.new_markdown_cell("## Simulate (RK4, 1 ms) and look at every signal by name"),
-    nbf.v4.new_code_cell(
+        "print(compiled)\n"
+        "d  # a diagram shows itself: drawn from the code (Diagram.draw writes it to a file)"),
+    ("markdown", "## Simulate (RK4, 1 ms) and look at every signal by name"),
+    ("code",
         "def F(t):\n"
         "    return np.sin(2 * np.pi * 0.45 * t)\n"
         "\n"
         "\n"
         "res = compiled.simulate(20.0, 1e-3, inputs={'F': F})\n"
-        "fig, ax = plt.subplots(figsize=(8, 3))\n"
-        "ax.plot(res.time, res['F'], label='F')\n"
-        "ax.plot(res.time, res['pos'], label='joint position')\n"
-        "ax.legend()\n"
-        "ax.set_xlabel('time (s)')\n"
+        "ax = res.plot('F', 'pos')  # matplotlib axes, units on the axes\n"
+        "ax.figure.set_size_inches(8, 3)\n"
         "print(res.names[:6], res.guards_engaged)\n"
-        "assert np.all(np.isfinite(res['pos']))"),
-    nbf.v4.new_markdown_cell("## Export an FMU (FMI 2.0, co-simulation and model exchange)"),
-    nbf.v4.new_code_cell(
+        "assert np.all(np.isfinite(res['pos']))\n"
+        "res  # a result shows itself as a table of its signals"),
+    ("markdown", "## Export an FMU (FMI 2.0, co-simulation and model exchange)"),
+    ("code",
         "from fmpy.validation import validate_fmu\n"
         "\n"
         "from cpgblocks.fmi.export import export_diagram\n"
@@ -59,9 +66,9 @@ cells = [
         "problems = validate_fmu(str(fmu))\n"
         "print(fmu, 'problems:', problems)\n"
         "assert not problems"),
-    nbf.v4.new_markdown_cell(
+    ("markdown",
         "## Import it back: the FMU as a unit of a new diagram, stepped every 10 ms"),
-    nbf.v4.new_code_cell(
+    ("code",
         "from cpgblocks.blocks.basic import SineSource\n"
         "from cpgblocks.blocks.conditioning import SampleHold\n"
         "from cpgblocks.cosim.fmu_unit import FmuUnit\n"
@@ -84,10 +91,10 @@ cells = [
         "err = np.max(np.abs(back['fmu.pos'][:-1] - ref['plant.pos'][::10][1:]))\n"
         "print(f'max |FMU − diagram| = {err:.2e} rad')\n"
         "assert err < 1e-9"),
-    nbf.v4.new_markdown_cell(
+    ("markdown",
         "## Linearise at rest and plot the Bode diagram (python-control)\n\n"
         "The exact symbolic Jacobians of the fused diagram give a `control.StateSpace`."),
-    nbf.v4.new_code_cell(
+    ("code",
         "import control\n"
         "\n"
         "from cpgblocks.analysis.linearize import linearize\n"
@@ -100,7 +107,7 @@ cells = [
         "peak = omega[np.argmax(np.abs(mag))] / (2 * np.pi)\n"
         "print(f'resonance at {peak:.3f} Hz (f0(σs = 10) ≈ 0.455 Hz)')\n"
         "assert abs(peak - 0.455) < 0.05"),
-    nbf.v4.new_markdown_cell(
+    ("markdown",
         "## A block of your own: declare it, simulate it, export it, analyse it\n\n"
         "A damped pendulum driven by a torque that saturates at `u_max` (a guard counts the "
         "steps where it does). Parameters carry a unit and a range that every value is "
@@ -108,7 +115,7 @@ cells = [
         "code, the exact Jacobians and the FMU are derived (docs/blocks.md). From the command "
         "line the same module serves `cpgblocks simulate`, `cpgblocks fmu build --model` and "
         "`cpgblocks analyze KIND --model`."),
-    nbf.v4.new_code_cell(
+    ("code",
         "import sympy as sp\n"
         "\n"
         "from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock\n"
@@ -144,7 +151,7 @@ cells = [
         "pres = pd.compile().simulate(10.0, 1e-3, inputs={'u': lambda t: 3 * np.sin(2 * t)})\n"
         "print('guards engaged:', pres.guards_engaged)\n"
         "assert pres.guards_engaged['p.torque_limit'] > 0"),
-    nbf.v4.new_code_cell(
+    ("code",
         "from cpgblocks.analysis.equilibria import find_equilibria\n"
         "from cpgblocks.analysis.frequency_response import response_at\n"
         "from cpgblocks.analysis.linearize import NumericSystem\n"
@@ -165,6 +172,30 @@ cells = [
         "ax.set_ylabel('|θ/u| (rad/N m)')\n"
         "print(f'pendulum resonance at {f[np.argmax(np.abs(H))]:.3f} Hz')"),
 ]
-nb = nbf.v4.new_notebook(cells=cells, metadata={
-    "kernelspec": {"name": "python3", "display_name": "Python 3", "language": "python"}})
-Path(__file__).with_name("tutorial.ipynb").write_text(nbf.writes(nb))
+KERNEL = {"name": "python3", "display_name": "Python 3", "language": "python"}
+
+
+def notebook() -> nbf.NotebookNode:
+    """The tutorial's cells, unexecuted."""
+    cells = [nbf.v4.new_markdown_cell(c) if kind == "markdown" else nbf.v4.new_code_cell(c)
+             for kind, c in CELLS]
+    return nbf.v4.new_notebook(cells=cells, metadata={"kernelspec": KERNEL})
+
+
+def execute(nb: nbf.NotebookNode) -> nbf.NotebookNode:
+    """Run every cell in a scratch folder (the FMUs it writes are not kept)."""
+    import nbclient  # dev dependency: only the regeneration needs it
+
+    with tempfile.TemporaryDirectory() as scratch:
+        nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
+                                resources={"metadata": {"path": scratch}}).execute()
+    for cell in nb.cells:  # keep the file free of run-specific metadata
+        cell.get("metadata", {}).pop("execution", None)
+    return nb
+
+
+if __name__ == "__main__":
+    nb = notebook()
+    if "--no-execute" not in sys.argv[1:]:
+        nb = execute(nb)
+    NOTEBOOK.write_text(nbf.writes(nb))

@@ -1,5 +1,6 @@
 """Every CLI error path: one clear line with the fix, exit code 2 for usage errors."""
 
+import signal
 import subprocess
 import sys
 
@@ -27,7 +28,7 @@ def test_unknown_experiment(capsys):
 def test_bad_option_value(capsys):
     rc, err = run(["experiment", "frequency", "--out", "x", "--dt", "abc"], capsys)
     assert rc == 2
-    assert "--dt: invalid float value: 'abc'" in err
+    assert "argument --dt: invalid value 'abc': expected a finite number > 0 s" in err
 
 
 def test_missing_video_file(capsys, tmp_path):
@@ -70,7 +71,7 @@ def test_config_values_become_defaults(tmp_path, monkeypatch):
     args = cli._apply_config(parser, ["--config", str(cfg), "demo"],
                              parser.parse_args(["--config", str(cfg), "demo"]))
     seen.update(vars(args))
-    assert seen["out"] == str(tmp_path / "o") and seen["no_progress"] is True
+    assert seen["out"] == tmp_path / "o" and seen["no_progress"] is True
 
 
 def _all_parsers(parser, seen=None):
@@ -125,3 +126,14 @@ def test_help_before_the_command_lists_every_command(capsys):
     assert main(["--help", "fmu"]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in ("demo", "experiment", "fmu", "ssp", "sweep"))
+
+
+def test_a_reader_that_goes_away_stops_the_command_quietly():
+    """``cpgblocks blocks | head``: the pipe closes before the listing is written; the command
+    stops with 128 + SIGPIPE and says nothing (no 'Broken pipe' error, no traceback)."""
+    proc = subprocess.Popen([sys.executable, "-m", "cpgblocks.cli", "blocks"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the interpreter has even imported the package
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGPIPE
+    assert err == b""

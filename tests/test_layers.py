@@ -22,13 +22,12 @@ ROOT = Path(__file__).resolve().parents[1]
 #: directly in it; ``cpgblocks`` is the package's own ``__init__`` (the public facade).
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("paths", "core", "extras")),
-    ("model library", ("blocks", "robot", "controllers")),
+    ("model library", ("blocks", "robot", "controllers", "library")),
     ("lowering", ("lowering",)),
     ("back ends", ("python_backend", "native", "fmi")),
     ("backend choice", ("simulation",)),
     ("applications", ("scenarios", "cosim", "analysis", "experiments", "vision", "sweep")),
-    ("front ends", ("cli", "simulate_cli", "sweep_cli", "demo", "demo_cli", "report",
-                    "cpgblocks")),
+    ("front ends", ("cli", "demo", "report", "cpgblocks")),
 )
 
 #: Top-level modules of the optional extras (pyproject's vision, pybullet, naoqi, dask): the
@@ -220,8 +219,8 @@ def tree(tmp_path) -> Path:
      "import cycle between packages native -> python_backend"),
     ("newpackage/__init__.py", "",
      "package newpackage is in no layer"),
-    ("fmi/planted.py", 'COMMANDS = {"demo": "cpgblocks.demo_cli"}\n',
-     "fmi (back ends) imports cpgblocks.demo_cli from a higher layer (front ends)"),
+    ("fmi/planted.py", 'COMMANDS = {"demo": "cpgblocks.demo.cli"}\n',
+     "fmi (back ends) imports cpgblocks.demo.cli from a higher layer (front ends)"),
 ])
 def test_a_planted_violation_fails(tree, path, text, expected):
     assert violations(tree) == []  # the copy holds, as the package does

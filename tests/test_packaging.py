@@ -39,7 +39,8 @@ def test_wheel_carries_sources_and_data(wheel):
     for f in ("runtime/instance.c", "runtime/fmi2Functions.c", "runtime/fmi3Functions.c",
               "runtime/model.h", "third_party/fmi3/fmi3Functions.h",
               "third_party/fmi2/fmi2Functions.h", "third_party/README.md",
-              "sampled/sampled.c", "sampled/sampled.h", "tests_models/oscillator/model.c"):
+              "sampled/sampled.h", "native/loop.h", "native/lanes.h", "native/dispatch.h",
+              "tests_models/oscillator/model.c"):
         assert f"cpgblocks/_fmus/{f}" in names, f
     assert "cpgblocks/_models/pepper_left_arm_joints.json" in names
     modules = {p.relative_to(ROOT).as_posix() for p in (ROOT / "cpgblocks").rglob("*.py")}

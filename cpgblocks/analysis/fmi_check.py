@@ -8,6 +8,7 @@ each state and input in turn; the columns form [A B; C D], compared with :func:`
 from __future__ import annotations
 
 import contextlib
+import shutil
 from ctypes import POINTER, c_double
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import numpy as np
 from fmpy.fmi3 import FMU3Model
 
 from cpgblocks.analysis.linearize import NumericSystem
+from cpgblocks.core import archive
 from cpgblocks.core.errors import FmuError
 
 
@@ -28,7 +30,7 @@ def fmi3_jacobians(fmu_path: str | Path, num: NumericSystem, x: np.ndarray,
     md = fmpy.read_model_description(str(fmu_path))
     if md.modelExchange is None:
         raise FmuError(f"{fmu_path}: the FMU has no Model Exchange interface")
-    unzip = fmpy.extract(str(fmu_path))
+    unzip = str(archive.extract(fmu_path, what=f"FMU {fmu_path}", prefix="cpgblocks-fmu-"))
     fmu = FMU3Model(guid=md.guid, unzipDirectory=unzip,
                     modelIdentifier=md.modelExchange.modelIdentifier, instanceName="lin")
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -57,6 +59,7 @@ def fmi3_jacobians(fmu_path: str | Path, num: NumericSystem, x: np.ndarray,
     finally:
         with contextlib.suppress(Exception):  # best effort
             fmu.freeInstance()
+        shutil.rmtree(unzip, ignore_errors=True)
     n = len(states)
     return {"A": J[:n, :n], "B": J[:n, n:], "C": J[n:, :n], "D": J[n:, n:]}
 

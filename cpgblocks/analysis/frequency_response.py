@@ -111,7 +111,7 @@ def sine_dwell(
                     + M["D"][j_out, i_in] for wk in w])
     starts = np.array([x + amplitude * np.linalg.solve(1j * wk * np.eye(n) - M["A"], b).imag
                        for wk in w])  # (B, n)
-    t_end = settle_time + fit_time
+    t_end = math.ceil((settle_time + fit_time) / dt - 1e-9) * dt  # a whole number of steps
     base = float(u[i_in])
 
     def drive(t):

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
+from cpgblocks.analysis.equilibria import solve_equilibrium
 from cpgblocks.analysis.linearize import NumericSystem
 from cpgblocks.core.errors import ParameterError, SimulationError
 
@@ -72,17 +73,10 @@ def max_real_eig(num: NumericSystem, params: Mapping[str, float], x_guess: np.nd
     fz = [num.state_index(s) for s in freeze]
     free = [i for i in range(len(x)) if i not in fz]
 
-    def full(z):
-        out = x.copy()
-        out[free] = z
-        return out
-
-    sol = optimize.root(lambda z: num.f(0.0, full(z), u, p)[free], x[free],
-                        jac=lambda z: num.A(0.0, full(z), u, p)[np.ix_(free, free)],
-                        method="hybr", options={"xtol": 1e-13})
-    xs = full(sol.x)
-    if not sol.success or np.max(np.abs(num.f(0.0, xs, u, p)[free])) > 1e-9:
-        raise SimulationError(f"no equilibrium found near {x_guess} for {dict(params)}")
+    try:
+        xs, _ = solve_equilibrium(num, x, u, p, free)
+    except SimulationError as exc:
+        raise SimulationError(f"{exc} for {dict(params)}") from None
     lam = np.linalg.eigvals(num.A(0.0, xs, u, p)[np.ix_(free, free)])
     return float(np.max(lam.real)), xs, lam
 

@@ -9,6 +9,8 @@ Jacobians, and writes ``KIND.json`` and its PNG figures like the paper-model ana
 * ``floquet``: the orbit forced by ``A·sin(2π f t)`` on a named input and its multipliers;
 * ``bode``: the linearisation between a named input and output at an equilibrium (Bode,
   Nyquist, margins), checked against a sine dwell of the nonlinear diagram;
+* ``limit-cycle``: the free-running periodic orbit by shooting, its period, multipliers (the
+  trivial one named) and the amplitude of each output;
 * ``tongue``: phase locking (PLV, eq. 11) of a named output to a sine on a named input over a
   grid of frequencies and amplitudes, as one batched simulation.
 """
@@ -21,17 +23,19 @@ from pathlib import Path
 
 import numpy as np
 
+from cpgblocks.analysis.continuation import crossings, follow
 from cpgblocks.analysis.equilibria import find_equilibria
 from cpgblocks.analysis.figures import complex_pairs, figure, save
 from cpgblocks.analysis.floquet import forced_orbit
 from cpgblocks.analysis.frequency_response import margins, response_at, sine_dwell, to_db_deg
-from cpgblocks.analysis.hopf import hopf_numeric, max_real_eig
+from cpgblocks.analysis.limit_cycle import limit_cycle_of
 from cpgblocks.analysis.linearize import NumericSystem, linearize
+from cpgblocks.analysis.lyapunov import first_lyapunov
 from cpgblocks.analysis.tongue import PLV_LOCKED, plv
 from cpgblocks.core.diagram import Diagram
-from cpgblocks.core.errors import ParameterError, SimulationError, UsageError
+from cpgblocks.core.errors import SimulationError, UsageError
 
-MODEL_KINDS = ("equilibria", "hopf", "floquet", "bode", "tongue")
+MODEL_KINDS = ("equilibria", "hopf", "floquet", "bode", "tongue", "limit-cycle")
 
 
 def _need(value, flag: str, kind: str):
@@ -75,40 +79,78 @@ def equilibria(num: NumericSystem, out: Path, u0: Mapping[str, float]) -> dict:
             "plots": [save(fig, out / "equilibria_eigenvalues.png")]}
 
 
+def _branch_start(num: NumericSystem, u0: Mapping[str, float], param: str, value: float):
+    """The equilibrium at ``param = value`` nearest the start values: the branch's first point."""
+    eqs = find_equilibria(num, dict(u0), params={param: value}, n_random=8, spread=1.0)
+    if not eqs:
+        raise SimulationError(f"no equilibrium found at {param} = {value:g}, inputs "
+                              f"{dict(u0) or '0'}; set other operating inputs with --u0")
+    start = num.x_vector(None)
+    return min(eqs, key=lambda e: float(np.linalg.norm(e.x - start))).x
+
+
+def _hopf_point(num: NumericSystem, c: dict, u: np.ndarray, param: str) -> dict:
+    omega = abs(c["crossing_eigenvalue"].imag)
+    p = num.p_vector({param: c["value"]})
+    try:
+        crit = first_lyapunov(num, c["x"], u, p, omega)
+    except np.linalg.LinAlgError:
+        crit = {"l1": None, "criticality": "undetermined",
+                "reason": "the Jacobian at the Hopf point is singular (a zero eigenvalue too)"}
+    return {"value": c["value"], "tolerance": c["tolerance"], "direction": c["direction"],
+            "crossing_frequency_rad_s": omega, "crossing_frequency_hz": omega / (2 * math.pi),
+            "eigenvalues_at_threshold": complex_pairs(c["eigenvalues"]),
+            "equilibrium": np.asarray(c["x"]).tolist(),
+            "equilibrium_state": dict(zip(num.state_names, np.asarray(c["x"]).tolist(),
+                                          strict=True)),
+            "criticality": crit["criticality"], "first_lyapunov_coefficient": crit["l1"],
+            "criticality_reason": crit["reason"]}
+
+
 def hopf(num: NumericSystem, out: Path, u0: Mapping[str, float], param: str,
          bracket: tuple[float, float]) -> dict:
+    """Continue the equilibrium over ``bracket`` (docs/analysis.md, Hopf points of any model)
+    and locate where max Re λ crosses 0; the first Hopf crossing is ``value``."""
     _check_name(param, num.param_names, "parameter", "--param")
-    x_guess = _operating_point(num, u0).x
     u = num.u_vector(dict(u0))
     values = np.linspace(bracket[0], bracket[1], 41)
-    sweep = []
-    for v in values:
-        try:
-            sweep.append(max_real_eig(num, {param: float(v)}, x_guess, u)[0])
-        except SimulationError:
-            sweep.append(float("nan"))
+    branch = follow(num, param, values, _branch_start(num, u0, param, bracket[0]), u)
+    sweep = [pt.max_real if pt is not None else float("nan") for pt in branch]
     result = {"inputs": dict(u0), "param": param, "bracket": list(bracket),
               "sweep": {"values": values.tolist(), "max_real": sweep}}
-    try:
-        r = hopf_numeric(num, param, bracket, x_guess=x_guess)
-    except ParameterError as exc:
-        result.update({"value": None, "note": str(exc)})
+    lost = [float(v) for v, pt in zip(values, branch, strict=True) if pt is None]
+    if lost:
+        result["branch_lost_at"] = lost
+    found = crossings(num, param, branch, u)
+    result["crossings"] = [{"value": c["value"], "hopf": c["hopf"], "direction": c["direction"],
+                            "crossing_eigenvalue": [c["crossing_eigenvalue"].real,
+                                                    c["crossing_eigenvalue"].imag]}
+                           for c in found]
+    hopfs = [c for c in found if c["hopf"]]
+    if hopfs:
+        result.update(_hopf_point(num, hopfs[0], u, param))
     else:
-        result.update({"value": r["value"], "crossing_frequency_rad_s":
-                       r["crossing_frequency_rad_s"],
-                       "eigenvalues_at_threshold": complex_pairs(r["eigenvalues"]),
-                       "equilibrium": np.asarray(r["equilibrium"]).tolist()})
+        ends = [m for m in sweep if math.isfinite(m)]
+        what = ("a real eigenvalue crosses 0 (a fold or branch point), no complex pair"
+                if found else f"max Re λ has the same sign at both ends ({ends[0]:.3g}, "
+                f"{ends[-1]:.3g})" if ends else "no equilibrium on the branch")
+        result.update({"value": None, "note": f"no Hopf point of {param} in "
+                       f"[{bracket[0]:g}, {bracket[1]:g}]: {what}"})
+    result["plots"] = [_hopf_plot(values, sweep, param, result["value"], out)]
+    return result
+
+
+def _hopf_plot(values, sweep, param: str, value: float | None, out: Path) -> str:
     fig = figure(5, 3.5)
     ax = fig.add_subplot(111)
     ax.plot(values, sweep)
     ax.axhline(0, color="k", lw=0.8)
-    if result["value"] is not None:
-        ax.axvline(result["value"], color="r", ls="--", label=f"{param} = {result['value']:.6g}")
+    if value is not None:
+        ax.axvline(value, color="r", ls="--", label=f"{param} = {value:.6g}")
         ax.legend(fontsize=7)
     ax.set_xlabel(param)
     ax.set_ylabel("max Re λ (1/s)")
-    result["plots"] = [save(fig, out / "hopf_sweep.png")]
-    return result
+    return save(fig, out / "hopf_sweep.png")
 
 
 def floquet(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: str,
@@ -132,20 +174,23 @@ def floquet(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: 
 
 
 def _dwell_plan(eigs: np.ndarray, freqs: Sequence[float] | None):
-    """Sine-dwell frequencies, step, settle and fit times from the linearisation's poles."""
+    """Sine-dwell frequencies, step, settle and fit times from the linearisation's poles; the
+    times are whole numbers of steps, so the run ends where the fit expects it to."""
     mags = np.abs(eigs[np.abs(eigs) > 1e-9]) / (2 * np.pi)
     lo = float(mags.min()) if len(mags) else 0.1
     hi = float(mags.max()) if len(mags) else 1.0
     f = np.asarray(freqs if freqs else np.geomspace(lo / 5, hi * 5, 9), float)
     slowest = float(np.min(-eigs.real[eigs.real < 0])) if np.any(eigs.real < 0) else 0.1
-    settle = min(200.0, 8.0 / slowest)
-    fit = max(4.0 / float(f.min()), 2.0)
     dt = min(0.01, 1.0 / (50.0 * max(float(f.max()), hi)))
+    settle = math.ceil(min(200.0, 8.0 / slowest) / dt) * dt
+    fit = math.ceil(max(4.0 / float(f.min()), 2.0) / dt) * dt
     return f, dt, settle, fit
 
 
 def bode(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: str,
          output_name: str, freqs: Sequence[float] | None, amplitude: float | None) -> dict:
+    """The linearisation at the operating point, checked by a sine dwell where it is stable
+    (around an unstable or neutral point the nonlinear run has no steady sine to fit)."""
     ext = [s.name for s in num.system.inputs]
     _check_name(input_name, ext, "input", "--input")
     eq = _operating_point(num, u0)
@@ -153,14 +198,27 @@ def bode(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: str
     eigs = np.linalg.eigvals(np.asarray(G.A)) if np.asarray(G.A).size else np.array([])
     f, dt, settle, fit = _dwell_plan(eigs, freqs)
     amp = amplitude if amplitude is not None else 1e-3 * max(1.0, abs(u0.get(input_name, 0.0)))
-    dwell = sine_dwell(num, input_name, output_name, f, amp, eq.x, dict(u0), dt=dt,
-                       fit_time=fit, settle_time=settle)
     result = {"input": input_name, "output": output_name, "inputs": dict(u0),
-              "operating_point": eq.state,
+              "operating_point": eq.state, "operating_point_class": eq.classification,
               "A": np.asarray(G.A).tolist(), "B": np.asarray(G.B).tolist(),
               "C": np.asarray(G.C).tolist(), "D": np.asarray(G.D).tolist(),
-              "poles": complex_pairs(eigs), "margins_unity_feedback": margins(G),
-              "sine_dwell": dwell.to_json()}
+              "poles": complex_pairs(eigs), "margins_unity_feedback": margins(G)}
+    dwell = None
+    if eq.classification == "stable":
+        dwell = sine_dwell(num, input_name, output_name, f, amp, eq.x, dict(u0), dt=dt,
+                           fit_time=fit, settle_time=settle)
+        result["sine_dwell"] = dwell.to_json()
+    else:
+        result["sine_dwell"] = None
+        result["sine_dwell_note"] = (
+            f"the operating point is {eq.classification} (max Re λ = "
+            f"{float(np.max(eigs.real)):.4g} 1/s): the nonlinear model has no steady response "
+            "to fit there, so this is the linear model alone, without a sine dwell")
+    result["plots"] = _bode_plots(G, f, dwell, input_name, output_name, out)
+    return result
+
+
+def _bode_plots(G, f, dwell, input_name: str, output_name: str, out: Path) -> list[str]:
     fgrid = np.geomspace(float(f.min()) / 3, float(f.max()) * 3, 300)
     fig = figure(5.5, 4.5)
     a1 = fig.add_subplot(211)
@@ -168,11 +226,13 @@ def bode(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: str
     g, ph = to_db_deg(response_at(G, fgrid))
     a1.semilogx(fgrid, g, label="linear")
     a2.semilogx(fgrid, ph)
-    eg, _ = to_db_deg(dwell.empirical)
-    _, lph = to_db_deg(dwell.linear)
-    a1.plot(dwell.freqs_hz, eg, "o", mfc="none", label="sine dwell (nonlinear)")
-    a2.plot(dwell.freqs_hz, lph + dwell.phase_error_deg, "o", mfc="none")
-    a1.set_title(f"{input_name} → {output_name}")
+    if dwell is not None:
+        eg, _ = to_db_deg(dwell.empirical)
+        _, lph = to_db_deg(dwell.linear)
+        a1.plot(dwell.freqs_hz, eg, "o", mfc="none", label="sine dwell (nonlinear)")
+        a2.plot(dwell.freqs_hz, lph + dwell.phase_error_deg, "o", mfc="none")
+    a1.set_title(f"{input_name} → {output_name}"
+                 + ("" if dwell is not None else " (unstable point: linear model only)"))
     a1.set_ylabel("gain (dB)")
     a2.set_ylabel("phase (deg)")
     a2.set_xlabel("frequency (Hz)")
@@ -188,8 +248,7 @@ def bode(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: str
     ax.set_xlabel("Re")
     ax.set_ylabel("Im")
     plots.append(save(fig, out / "bode_nyquist.png"))
-    result["plots"] = plots
-    return result
+    return plots
 
 
 def tongue(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: str,
@@ -228,6 +287,23 @@ def tongue(num: NumericSystem, out: Path, u0: Mapping[str, float], input_name: s
             "locked_fraction": float(np.mean(values >= PLV_LOCKED)),
             "t_end": t_end, "dt": dt, "window": window,
             "plots": [save(fig, out / "tongue_map.png")]}
+
+
+def limit_cycle(num: NumericSystem, out: Path, u0: Mapping[str, float],
+                settle_time: float) -> dict:
+    lc = limit_cycle_of(num, u0, settle_time=settle_time)
+    orb = lc.pop("orbit")
+    t, y = lc.pop("time"), lc.pop("y")
+    fig = figure(5.5, 3.5)
+    ax = fig.add_subplot(111)
+    for name, v in zip(num.output_names, y, strict=True):
+        ax.plot(t, v, label=name)
+    ax.set_xlabel("t (s), one period")
+    ax.set_title(f"Limit cycle, T = {orb.period:.6g} s", fontsize=9)
+    ax.legend(fontsize=7)
+    return {"inputs": dict(u0), **orb.to_json(), **lc,
+            "multipliers": complex_pairs(orb.multipliers),
+            "plots": [save(fig, out / "limit_cycle.png")]}
 
 
 def natural_frequency(num: NumericSystem, u0: Mapping[str, float]) -> float:
@@ -270,6 +346,8 @@ def analyze_model(kind: str, diagram: Diagram, out: Path, *, u0: Mapping[str, fl
     if kind == "bode":
         return bode(num, out, u0, _need(input_name, "--input NAME", kind),
                     _need(output_name, "--output NAME", kind), freqs, amplitude)
+    if kind == "limit-cycle":
+        return limit_cycle(num, out, u0, t_end)
     input_name = _need(input_name, "--input NAME", kind)
     output_name = _need(output_name, "--output NAME", kind)
     if not freqs:

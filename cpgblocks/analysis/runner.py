@@ -38,6 +38,7 @@ from cpgblocks.analysis.models import (
     servo_diagram,
 )
 from cpgblocks.analysis.plasticity import drift_grid, intrinsic_sigma_s, plastic_orbit
+from cpgblocks.analysis.robustness import heat_maps, robustness
 from cpgblocks.analysis.tongue import tongue_map
 from cpgblocks.core.atomic import atomic_path, write_text
 from cpgblocks.core.errors import check_choice
@@ -45,7 +46,7 @@ from cpgblocks.core.errors import check_choice
 log = logging.getLogger(__name__)
 
 KINDS = ("equilibria", "hopf", "floquet", "bode", "tongue", "loop", "plasticity",
-         "entrainment")
+         "entrainment", "robustness")
 
 
 def clean_json(obj: Any):
@@ -388,9 +389,17 @@ def analyze_entrainment(out: Path) -> dict:
                       {"entrainment_modes.png": fig})
 
 
+def analyze_robustness(out: Path, seeds: int = 3) -> dict:
+    """Both modes through the camera model over noise × drop × f × seeds
+    (:mod:`cpgblocks.analysis.robustness`): cycles to lock, PLV and the state invariants."""
+    result = robustness(seeds)
+    return with_plots(result, out, {"robustness.png": heat_maps(result)})
+
+
 _DISPATCH = {"equilibria": analyze_equilibria, "hopf": analyze_hopf, "floquet": analyze_floquet,
              "bode": analyze_bode, "tongue": analyze_tongue, "loop": analyze_loop,
-             "plasticity": analyze_plasticity, "entrainment": analyze_entrainment}
+             "plasticity": analyze_plasticity, "entrainment": analyze_entrainment,
+             "robustness": analyze_robustness}
 
 
 def run_analysis(kind: str, out_dir: str | Path, **options) -> dict:

@@ -102,10 +102,12 @@ class LinearSystem(SymbolicBlock):
 
 
 class Constant(SymbolicBlock):
-    """y = value (a parameter, so it can be swept or tuned)."""
+    """y = value (a parameter, so it can be swept or tuned), in ``unit`` (``1`` by default)."""
 
-    params = (Param("value", 0.0, "1", description="constant output"),)
-    outputs = (Port("y"),)
+    def __init__(self, unit: str = "1"):
+        self.unit = unit
+        self.params = (Param("value", 0.0, unit, description="constant output"),)
+        self.outputs = (Port("y", unit=unit),)
 
     def equations(self, s):
         return Equations(der={}, out={"y": s.p.value})

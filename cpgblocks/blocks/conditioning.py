@@ -12,10 +12,18 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import sympy as sp
 
-from cpgblocks.core.declaration import Equations, Param, Port, SampledBlock, State, SymbolicBlock
+from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
+from cpgblocks.core.discrete import (
+    Discrete,
+    DiscreteBlock,
+    Invariant,
+    Step,
+    Store,
+    WindowMax,
+    WindowMin,
+)
 from cpgblocks.core.errors import ParameterError, check_choice
 from cpgblocks.core.functions import fmax2, fmin2
 
@@ -36,26 +44,30 @@ class InputNormalizer(SymbolicBlock):
     ``y = clip((2u − max − min)/max(max − min, span_min), −1, 1)``. A signal whose span is
     below ``span_min`` is divided by ``span_min`` instead (guard ``span_floor``), so a still
     input stays near 0 instead of blowing up its noise.
+
+    ``unit`` is the unit of the input (``lo``, ``hi``, ``span_min``, ``max`` and ``min`` too;
+    ``1`` by default, ``rad`` to normalise an angle): the output is a pure number.
     """
 
     outputs = (Port("y", description="normalised input in [−1, 1]"),)
 
-    def __init__(self, mode: str = "fixed"):
+    def __init__(self, mode: str = "fixed", unit: str = "1"):
         self.mode = check_choice("InputNormalizer: mode", mode, NORMALIZER_MODES)
+        self.unit = unit
         if mode == "fixed":
             self.params = (
-                Param("lo", -1.0, "1", (-1e9, 1e9), "input value mapped to −1"),
-                Param("hi", 1.0, "1", (-1e9, 1e9), "input value mapped to +1"),
+                Param("lo", -1.0, unit, (-1e9, 1e9), "input value mapped to −1"),
+                Param("hi", 1.0, unit, (-1e9, 1e9), "input value mapped to +1"),
             )
-            self.inputs = (Port("u", description="raw input"),)
+            self.inputs = (Port("u", unit=unit, description="raw input"),)
         else:
             self.params = (
-                Param("span_min", 0.05, "1", (1e-9, 1e9), "smallest span used as divisor"),
+                Param("span_min", 0.05, unit, (1e-9, 1e9), "smallest span used as divisor"),
             )
             self.inputs = (
-                Port("u", description="raw input"),
-                Port("max", description="max of u over the window"),
-                Port("min", description="min of u over the window"),
+                Port("u", unit=unit, description="raw input"),
+                Port("max", unit=unit, description="max of u over the window"),
+                Port("min", unit=unit, description="min of u over the window"),
             )
 
     def equations(self, s):
@@ -124,7 +136,7 @@ def _check_period(owner: str, name: str, value) -> float:
     return float(value)
 
 
-class SampleHold(SampledBlock):
+class SampleHold(DiscreteBlock):
     """Zero-order hold of ``u`` every ``period`` s (the camera's frame period, 0.1 s at 10 fps).
 
     Output ``y`` is the last sample, ``y0`` before the first hit (at t = 0).
@@ -133,37 +145,32 @@ class SampleHold(SampledBlock):
     params = (Param("y0", 0.0, "1", description="output before the first sample"),)
     inputs = (Port("u", description="sampled input"),)
     outputs = (Port("y", description="held sample"),)
+    discrete = (Discrete("held", 1, start="y0", description="the last sample"),)
 
     def __init__(self, period: float = 0.1):
         super().__init__(_check_period("SampleHold", "period", period))
 
-    def initial_state(self, params, batch):
-        y0 = np.asarray(params.get("y0", 0.0), dtype=float)
-        return np.broadcast_to(y0, (batch,)).astype(float).reshape(batch, 1).copy()
-
-    def update(self, state, u, t, params):
-        return np.array(u["u"], dtype=float).reshape(state.shape)
-
-    def output(self, state, params):
-        return {"y": state.copy()}
+    def step(self, s):
+        return Step(update={"held": [s.u.u]}, out={"y": s.d.held[0]})
 
 
-class WindowRange(SampledBlock):
+class WindowRange(DiscreteBlock):
     """max − min of ``u`` over the last ``window`` s (eq. 10), sampled every ``period`` s.
 
     A ring buffer holds the last n = round(window/period) samples (100 at 1 s / 10 ms). Before
     the buffer is full the extremes are those of the samples seen so far; before the first hit
-    every output is 0. Outputs: ``range`` (max − min), ``max``, ``min``.
+    every output is 0. Outputs: ``range`` (max − min), ``max``, ``min``, all in the ``unit`` of
+    the input (``1`` by default).
     """
 
-    inputs = (Port("u", description="signal whose range is measured"),)
-    outputs = (
-        Port("range", description="max − min over the window"),
-        Port("max", description="max over the window"),
-        Port("min", description="min over the window"),
-    )
-
-    def __init__(self, window: float = 1.0, period: float = 0.01):
+    def __init__(self, window: float = 1.0, period: float = 0.01, unit: str = "1"):
+        self.unit = unit
+        self.inputs = (Port("u", unit=unit, description="signal whose range is measured"),)
+        self.outputs = (
+            Port("range", unit=unit, description="max − min over the window"),
+            Port("max", unit=unit, description="max over the window"),
+            Port("min", unit=unit, description="min over the window"),
+        )
         period = _check_period("WindowRange", "period", period)
         window = _check_period("WindowRange", "window", window)
         n = int(round(window / period))
@@ -175,27 +182,20 @@ class WindowRange(SampledBlock):
         super().__init__(period)
         self.window = window
         self.n = n
+        self.discrete = (
+            Discrete("buf", n, description="the last n samples, a ring buffer"),
+            Discrete("count", integer=True, range=(0, n), description="samples so far, up to n"),
+            Discrete("head", integer=True, range=(0, n - 1), description="next write position"),
+        )
 
-    def initial_state(self, params, batch):
-        return {"buf": np.zeros((batch, self.n)), "count": 0, "head": 0}
-
-    def update(self, state, u, t, params):
-        buf = state["buf"].copy()
-        head = state["head"]
-        buf[:, head] = np.asarray(u["u"], dtype=float).reshape(-1)
-        return {"buf": buf, "count": min(state["count"] + 1, self.n),
-                "head": (head + 1) % self.n}
-
-    def output(self, state, params):
-        count = state["count"]
-        if count == 0:
-            z = np.zeros((state["buf"].shape[0], 1))
-            return {"range": z, "max": z, "min": z}
-        if count < self.n:
-            idx = [(state["head"] - 1 - k) % self.n for k in range(count)]
-            seen = state["buf"][:, idx]
-        else:
-            seen = state["buf"]
-        hi = seen.max(axis=1, keepdims=True)
-        lo = seen.min(axis=1, keepdims=True)
-        return {"range": hi - lo, "max": hi, "min": lo}
+    def step(self, s):
+        d, n = s.d, self.n
+        hi, lo = WindowMax(d.buf, d.count, d.head), WindowMin(d.buf, d.count, d.head)
+        return Step(
+            update={"buf": Store(d.head, s.u.u), "head": sp.Mod(d.head + 1, n),
+                    "count": sp.Min(d.count + 1, n)},
+            out={"range": hi - lo, "max": hi, "min": lo},
+            # the buffer fills from 0, so its head is the count until it is full
+            invariants=[Invariant(sp.Or(d.count >= n, sp.Eq(d.head, d.count)),
+                                  f"until the buffer of {n} is full the head equals the count")],
+        )

@@ -17,7 +17,7 @@ import math
 import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
-from cpgblocks.core.functions import fmax2
+from cpgblocks.core.functions import fmax2, fmin2
 
 #: Start of ω̂ (rad/s): the intrinsic frequency of the cell at σs = 10, 0.455 Hz
 #: (docs/model.md §2.12).
@@ -85,4 +85,150 @@ class FrequencyLockedLoop(SymbolicBlock):
                  "c": w / (2 * sp.pi) * (gate - x.c)},
             out={"omega": x.omega, "domega": dw_floored, "gate": gate},
             guards={"hold": power < p.a_min**2, "omega_floor": dw < limit},
+        )
+
+
+#: Harmonics of the estimate that :class:`HarmonicFrequencyLockedLoop` models beside the
+#: fundamental (each by a resonator of its own, so that at lock none of them reaches the loop).
+HARMONICS = (2, 3)
+
+
+class LearningGate(SymbolicBlock):
+    """When the fast mode (and the paper mode's options) may learn (docs/model.md §10)::
+
+        dz/dt = d (1 − z)/τ_back − (1 − d) z/τ_lost,   d = detected clipped to [0, 1]
+        dw/dt = (u − w)/τ_d,   u̇ ≈ (u − w)/τ_d,   m = u̇²/(u̇² + v_still²)
+        trust = z²,   gate = (1 − pause + pause·z²) · (1 − still + still·m)
+
+    ``trust`` falls within a few τ_lost of a lost frame and comes back over τ_back once frames
+    are detected again (longer than the 5 Hz low-pass's settling after the held frame), so a
+    held value never reaches the learning rules. ``m`` is 1 while the input moves faster than
+    v_still (normalised units per second) and 0 when the hand is held still, wherever it is
+    held: at a peak of a sine it dips for a small part of the cycle only (|cos| < v_still/(2πfA)).
+    ``pause``/``still`` (0 or 1) switch each factor. Guards: ``lost`` (d < 1/2), ``still``
+    (u̇² < v_still²).
+    """
+
+    params = (
+        Param("tau_lost", 0.02, "s", (1e-3, 10.0), "fall time of the trust on a lost frame"),
+        Param("tau_back", 0.1, "s", (1e-3, 10.0), "recovery time of the trust"),
+        Param("tau_d", 0.05, "s", (1e-3, 10.0), "time constant of the input's rate estimate"),
+        Param("v_still", 0.05, "1/s", (1e-6, 100.0), "input rate below which the hand is still"),
+        Param("pause", 1.0, "1", (0.0, 1.0), "1: pause on lost frames"),
+        Param("still", 1.0, "1", (0.0, 1.0), "1: hold while the hand is still"),
+    )
+    states = (
+        State("z", 1.0, "1", "trust in the current frame (1 detected, 0 lost)"),
+        State("w", 0.0, "1", "input lagged by τ_d (its rate is (u − w)/τ_d)"),
+    )
+    inputs = (Port("u", description="normalised input F"),
+              Port("detected", description="1: the hand was found on the held frame, 0: lost"))
+    outputs = (Port("gate", description="learning gate: 1 learn, 0 hold"),
+               Port("trust", description="z²: 1 on detected frames, 0 on lost ones"))
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        d = fmin2(fmax2(u.detected, 0), 1)
+        rate = (u.u - x.w) / p.tau_d
+        moving = rate**2 / (rate**2 + p.v_still**2)
+        trust = x.z**2
+        gate = (1 - p.pause + p.pause * trust) * (1 - p.still + p.still * moving)
+        return Equations(
+            der={"z": d * (1 - x.z) / p.tau_back - (1 - d) * x.z / p.tau_lost,
+                 "w": (u.u - x.w) / p.tau_d},
+            out={"gate": gate, "trust": trust},
+            guards={"lost": d < 0.5, "still": rate**2 < p.v_still**2},
+        )
+
+
+class HarmonicFrequencyLockedLoop(SymbolicBlock):
+    """Multi-resonant frequency-locked loop with offset rejection (MSOGI-FLL; Rodríguez et al.
+    2011, the reference of :class:`FrequencyLockedLoop`), bounded (docs/model.md §10)::
+
+        r = trust · (u − b − v1 − v2 − v3)                       (residual; 0 on lost frames)
+        dv_n/dt = n ŵ (k_n r − q_n),  dq_n/dt = n ŵ v_n          (n = 1, 2, 3; k_1 = k, k_2,3 = k_h)
+        db/dt = k_dc ŵ r                                         (the offset)
+        dc/dt = ŵ/2π (g − c),  g = P/(P + a_min²),  P = v1² + q1²
+        dE/dt = ŵ/2π (r² − E),  β = P/(P + ρ E)                  (quality of the estimate)
+        raw = −γ k ŵ² r q1 · learn · c^n_c · P/(P + ρ_r r²) / max(P, a_min²)
+        dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
+        ŵ = min(max(ω̂, ω_min), ω_max),  R = 2π rate_max
+
+    Each harmonic resonator is fed the input minus the others' estimates and the offset, so at
+    lock on a periodic input the 2nd and 3rd harmonics and the offset are each taken out by
+    their own integrator and do not reach the loop (exactly, in steady state); higher harmonics
+    pass the fundamental's band-pass at |k n/(n² − 1 + j k n)|. On a lost frame (trust 0) the
+    residual is not used: the resonators run on as oscillators at ŵ, predicting the motion.
+    The rate R tanh(raw/R) is at most rate_max Hz/s; ω̂ stays in [ω_min, ω_max] (approached no
+    faster than a lag of τ_f = FLOOR_TAU). Guards: ``hold`` (P < a_min²), ``rate_limit``
+    (|raw| > R), ``omega_floor``, ``omega_ceiling``.
+    """
+
+    params = (
+        Param("k", math.sqrt(2.0), "1", (0.05, 10.0), "damping of the fundamental's resonator"),
+        Param("k_h", 0.2, "1", (0.0, 10.0), "damping of the harmonics' resonators"),
+        Param("k_dc", 0.2, "1", (0.0, 10.0), "rate of the offset integrator per rad"),
+        Param("gamma", 0.6, "1", (0.0, 10.0), "rate of the frequency loop per rad: Γ = γ ω̂"),
+        Param("n_c", 1.0, "1", (0.0, 8.0), "exponent of the start-up confidence"),
+        Param("a_min", 0.1, "1", (1e-6, 10.0), "input amplitude below which ω̂ holds"),
+        Param("rho", 20.0, "1", (0.0, 1e6), "weight ρ of the residual power in the quality"),
+        Param("rho_r", 0.0, "1", (0.0, 1e6), "weight ρ_r of the instantaneous residual (0: off)"),
+        Param("rate_max", 1.0, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
+        Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
+        Param("omega_max", 6.0 * math.pi, "rad/s", (1e-2, 1000.0), "ceiling of ω̂ (3 Hz)"),
+    )
+    states = (
+        State("v", 0.0, "1", "fundamental, band-passed"),
+        State("q", 0.0, "1", "quadrature of the fundamental"),
+        State("v2", 0.0, "1", "second harmonic"),
+        State("q2", 0.0, "1", "quadrature of the second harmonic"),
+        State("v3", 0.0, "1", "third harmonic"),
+        State("q3", 0.0, "1", "quadrature of the third harmonic"),
+        State("b", 0.0, "1", "offset of the input"),
+        State("omega", OMEGA0, "rad/s", "estimated angular frequency ω̂ of the fundamental"),
+        State("c", 0.0, "1", "start-up confidence: the gate averaged over about one cycle"),
+        State("E", 0.0, "1", "residual power averaged over about one cycle"),
+    )
+    inputs = (Port("u", description="normalised input F"),
+              Port("trust", description="1 on detected frames, 0 on lost ones"),
+              Port("learn", description="learning gate: 1 learn, 0 hold"))
+    outputs = (
+        Port("omega", unit="rad/s", description="estimated angular frequency ω̂"),
+        Port("domega", unit="rad/s2", description="dω̂/dt"),
+        Port("gate", description="P/(P + a_min²): 1 moving, 0 still"),
+        Port("quality", description="β = P/(P + ρ E): 1 explained input, 0 noise"),
+    )
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        w = fmin2(fmax2(x.omega, p.omega_min), p.omega_max)
+        r = u.trust * (u.u - x.b - x.v - x.v2 - x.v3)
+        power = x.v**2 + x.q**2
+        # A harmonic's resonator takes only a component weaker than the fundamental: where it
+        # is stronger (a sub-multiple ω̂ = f/n), it lets go and the loop moves to that component.
+        # They also wait for the loop's start-up confidence (c⁴): while it acquires from below, a
+        # harmonic's resonator at n ω̂ would otherwise catch the input first.
+        h2 = x.c**4 * power / (power + 4 * (x.v2**2 + x.q2**2) + 1e-12)
+        h3 = x.c**4 * power / (power + 4 * (x.v3**2 + x.q3**2) + 1e-12)
+        gate = power / (power + p.a_min**2)
+        quality = power / (power + p.rho * x.E + 1e-12)
+        # An input that suddenly leaves the model (a stop, a held frame) holds the loop at once.
+        fits = power / (power + p.rho_r * r**2 + 1e-12)
+        raw = (-p.gamma * p.k * w**2 * r * x.q * u.learn * fits * x.c**p.n_c
+               / fmax2(power, p.a_min**2))
+        big = 2 * sp.pi * p.rate_max
+        limited = big * sp.tanh(raw / big)
+        low = (p.omega_min - x.omega) / FLOOR_TAU
+        high = (p.omega_max - x.omega) / FLOOR_TAU
+        dw = fmin2(fmax2(limited, low), high)
+        cyc = w / (2 * sp.pi)
+        return Equations(
+            der={"v": w * (p.k * r - x.q), "q": w * x.v,
+                 "v2": 2 * w * (p.k_h * (h2 * r - (1 - h2) * x.v2) - x.q2), "q2": 2 * w * x.v2,
+                 "v3": 3 * w * (p.k_h * (h3 * r - (1 - h3) * x.v3) - x.q3), "q3": 3 * w * x.v3,
+                 "b": p.k_dc * w * r, "omega": dw,
+                 "c": cyc * (gate - x.c), "E": cyc * (r**2 - x.E)},
+            out={"omega": x.omega, "domega": dw, "gate": gate, "quality": quality},
+            guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
+                    "omega_floor": limited < low, "omega_ceiling": limited > high},
         )

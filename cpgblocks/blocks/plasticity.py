@@ -9,11 +9,13 @@ sets them from one value so that they cannot disagree with the cell.
 
 from __future__ import annotations
 
+import math
+
 import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
 from cpgblocks.core.errors import check_choice
-from cpgblocks.core.functions import fmax2
+from cpgblocks.core.functions import fmax2, fmin2
 
 #: Forms of the gate of eq. (9): ``"authors"`` uses tanh(|ξF|) (the authors' code),
 #: ``"printed"`` uses tanh²(ξF) (the PDF). docs/model.md §2.5.
@@ -169,3 +171,87 @@ class TrackedFrequencyLearning(FrequencyLearning):
         return Equations(der={"sigma_s": p.paper_gain * paper.der["sigma_s"] + drive},
                          out=paper.out,
                          guards=paper.guards)
+
+
+def _sigma_star(f_hz: float, tau_m: float = 0.35, tau_s: float = 3.5, sigma_f: float = 1.0):
+    """σs*(f) = τm τs (2πf)² − 1 + σf: the σs whose linearised cell runs at f (§2.1)."""
+    return tau_m * tau_s * (2 * math.pi * f_hz) ** 2 - 1 + sigma_f
+
+
+_LEARN = Port("learn", description="learning gate: 1 learn, 0 hold")
+
+
+class GatedFrequencyLearning(FrequencyLearning):
+    """Eq. (7) times the learning gate ``learn`` (the paper mode's options ``pause_when_lost``
+    and ``hold_when_still``, docs/model.md §10): dσs/dt = learn · (7)."""
+
+    inputs = FrequencyLearning.inputs + (_LEARN,)
+
+    def equations(self, s):
+        eq = super().equations(s)
+        return Equations(der={"sigma_s": s.u.learn * eq.der["sigma_s"]}, out=eq.out,
+                         guards=eq.guards)
+
+
+class GatedAmplitudeLearning(AmplitudeLearning):
+    """Eq. (8) with its floor, times the learning gate: dA_f/dt = learn · (8)."""
+
+    inputs = AmplitudeLearning.inputs + (_LEARN,)
+
+    def equations(self, s):
+        eq = super().equations(s)
+        return Equations(der={"A_f": s.u.learn * eq.der["A_f"]}, out=eq.out, guards=eq.guards)
+
+
+class GatedInputWeightLearning(InputWeightLearning):
+    """Eq. (9) times the learning gate: dε/dt = learn · (9)."""
+
+    inputs = InputWeightLearning.inputs + (_LEARN,)
+
+    def equations(self, s):
+        eq = super().equations(s)
+        return Equations(der={"eps": s.u.learn * eq.der["eps"]}, out=eq.out)
+
+
+class BlendedFrequencyLearning(FrequencyLearning):
+    """The fast mode's σs rule: eq. (7) blended with the loop's drive by the loop's quality β,
+    gated, and kept inside [σ_lo, σ_hi] (docs/model.md §10)::
+
+        drive = g (2 τm τs ω̂ dω̂/dt + (σs*(ω̂) − σs)/τ_track),  σs*(ω̂) = τm τs ω̂² − 1 + σf
+        raw = learn · ((1 − β (1 − κ)) · (7) + β · drive)
+        dσs/dt = min(max(raw, (σ_lo − σs)/τ_b), (σ_hi − σs)/τ_b)
+
+    With a clean periodic input (β = 1) this is :class:`TrackedFrequencyLearning`; where the
+    loop cannot explain its input (β → 0: noise, held frames) it falls back to eq. (7) at full
+    gain, the paper's rule. σ_lo, σ_hi are σs* at the loop's frequency range (0.1 and 3 Hz):
+    1 + σs − σf > 0 there, the cell is a resonator or an oscillator throughout, and σs never
+    leaves the range (approached no faster than a lag of τ_b). Guards ``sigma_floor``,
+    ``sigma_ceiling``.
+    """
+
+    params = FrequencyLearning.params + (
+        Param("tau_track", 0.6, "s", (1e-3, 1e3), "time constant τ_track of the drive to σs*"),
+        Param("paper_gain", 0.1, "1", (0.0, 1.0), "weight κ of eq. (7) at full quality"),
+        Param("sigma_lo", _sigma_star(0.1), "1", (-1e3, 1e4), "lower bound σ_lo of σs (0.1 Hz)"),
+        Param("sigma_hi", _sigma_star(3.0), "1", (-1e3, 1e4), "upper bound σ_hi of σs (3 Hz)"),
+        Param("tau_bound", 0.05, "s", (1e-4, 100.0), "time constant τ_b at the bounds"),
+        Param("feedforward", 0.0, "1", (0.0, 1.0), "weight of the feed-forward term"),
+    )
+    inputs = TrackedFrequencyLearning.inputs + (
+        Port("quality", description="quality β of the estimate"),
+        _LEARN,
+    )
+
+    def equations(self, s):
+        p, x, u = s.p, s.x, s.u
+        paper = super().equations(s)
+        target = p.tau_m * p.tau_s * u.omega**2 - 1 + p.sigma_f
+        drive = u.gate * (p.feedforward * 2 * p.tau_m * p.tau_s * u.omega * u.domega
+                          + (target - x.sigma_s) / p.tau_track)
+        weight = 1 - u.quality * (1 - p.paper_gain)
+        raw = u.learn * (weight * paper.der["sigma_s"] + u.quality * drive)
+        low = (p.sigma_lo - x.sigma_s) / p.tau_bound
+        high = (p.sigma_hi - x.sigma_s) / p.tau_bound
+        return Equations(der={"sigma_s": fmin2(fmax2(raw, low), high)}, out=paper.out,
+                         guards={**paper.guards, "sigma_floor": raw < low,
+                                 "sigma_ceiling": raw > high})

@@ -27,12 +27,20 @@ import math
 
 from cpgblocks.blocks.basic import Gain
 from cpgblocks.blocks.conditioning import WindowRange
-from cpgblocks.blocks.frequency_estimation import FrequencyLockedLoop
+from cpgblocks.blocks.frequency_estimation import (
+    FrequencyLockedLoop,
+    HarmonicFrequencyLockedLoop,
+    LearningGate,
+)
 from cpgblocks.blocks.neurons import Motoneuron, PatternFormation, RSCell, SensoryNeuron
 from cpgblocks.blocks.output import MotorOutput
 from cpgblocks.blocks.plasticity import (
     AmplitudeLearning,
+    BlendedFrequencyLearning,
     FrequencyLearning,
+    GatedAmplitudeLearning,
+    GatedFrequencyLearning,
+    GatedInputWeightLearning,
     InputWeightLearning,
     TrackedFrequencyLearning,
 )
@@ -60,8 +68,16 @@ DEFAULTS = {
 }
 
 #: Frequency-learning modes: ``"paper"`` is eq. (7) alone; ``"fast"`` adds a frequency-locked
-#: loop on F and a drive of σs toward the σs of its estimate (docs/model.md §10).
-ENTRAINMENT_MODES = ("paper", "fast")
+#: loop on F and a drive of σs toward the σs of its estimate; ``"robust"`` bounds that loop,
+#: rejects harmonics and offsets, blends with eq. (7) and pauses on lost frames (docs/model.md
+#: §10).
+ENTRAINMENT_MODES = ("paper", "fast", "robust")
+#: Frequencies (Hz) the robust mode's estimate and σs are kept within (docs/model.md §10).
+F_RANGE_HZ = (0.1, 3.0)
+#: The declared range of σs in the robust mode: σs*(f) = τm τs (2πf)² − 1 + σf at the ends of
+#: F_RANGE_HZ with the paper's cell (1 + σs − σf > 0: an oscillator or resonator throughout).
+SIGMA_RANGE = tuple(DEFAULTS["tau_m"] * DEFAULTS["tau_s"] * (2 * math.pi * f) ** 2
+                    - 1.0 + DEFAULTS["sigma_f"] for f in F_RANGE_HZ)
 
 
 def joint_cpg(
@@ -75,6 +91,8 @@ def joint_cpg(
     period: float = 0.02,
     frequency_sign: float = 1.0,
     entrainment: str = "paper",
+    pause_when_lost: bool = False,
+    hold_when_still: bool = False,
     **values: float,
 ) -> Diagram:
     """Build the plastic CPG of one joint; keyword ``values`` override :data:`DEFAULTS`.
@@ -85,9 +103,17 @@ def joint_cpg(
     than (6) (``"external"``: eq. (10) with the range taken from an exposed input ``range``
     instead of the internal WindowRange of F), ``window``/``period`` the WindowRange of
     eq. (10), ``frequency_sign`` the sign of eq. (7) (+1; −1 only to show that the wrong sign
-    does not converge). ``entrainment``: ``"paper"`` (eq. 7, default) or ``"fast"`` (eq. 7
+    does not converge). ``entrainment``: ``"paper"`` (eq. 7, default), ``"fast"`` (eq. 7
     with a frequency-locked loop ``fll`` on F driving σs; see
-    :class:`~cpgblocks.blocks.plasticity.TrackedFrequencyLearning`).
+    :class:`~cpgblocks.blocks.plasticity.TrackedFrequencyLearning`) or ``"robust"`` (a bounded,
+    harmonic-rejecting loop blended with eq. 7;
+    :class:`~cpgblocks.blocks.plasticity.BlendedFrequencyLearning`, docs/model.md §10).
+
+    Input ``detected`` (1: the hand was found on the frame F comes from, 0: lost; left
+    unconnected it is 1): the robust mode pauses its learning on lost frames and holds it while
+    the hand is still (``gate``, :class:`~cpgblocks.blocks.frequency_estimation.LearningGate`);
+    the paper mode does so only with ``pause_when_lost`` / ``hold_when_still`` (each off by
+    default: eq. 7–9 as printed, and then the diagram has no ``detected`` input).
     """
     unknown = set(values) - set(DEFAULTS)
     if unknown:
@@ -96,7 +122,9 @@ def joint_cpg(
             f"(known: {', '.join(DEFAULTS)})"
         )
     check_choice(f"joint_cpg({name!r}): entrainment", entrainment, ENTRAINMENT_MODES)
-    fast = entrainment == "fast"
+    fast = entrainment in ("fast", "robust")
+    robust = entrainment == "robust"
+    gated = robust or pause_when_lost or hold_when_still
     v = {**DEFAULTS, **values}
     d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
     cell = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "W": v["W"], "sigma_f": v["sigma_f"]}
@@ -106,16 +134,27 @@ def joint_cpg(
     d.add("Fl", RSCell(inhibition), start=start, **cell)
     d.connect("E.y", "Fl.y_other")
     d.connect("Fl.y", "E.y_other")
+    if gated:
+        d.add("gate", LearningGate(), pause=float(robust or pause_when_lost),
+              still=float(robust or hold_when_still))
     if fast:
-        d.add("fll", FrequencyLockedLoop(), start={"omega": omega_for(v)})
+        d.add("fll", HarmonicFrequencyLockedLoop() if robust else FrequencyLockedLoop(),
+              start={"omega": omega_for(v)})
+    cell_consts = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "sigma_f": v["sigma_f"]}
     for c in ("E", "F"):
-        d.add(f"fl_{c}", TrackedFrequencyLearning() if fast else FrequencyLearning(),
-              start={"sigma_s": v["sigma_s0"]},
-              tau_m=v["tau_m"], tau_s=v["tau_s"], sigma_f=v["sigma_f"], sign=frequency_sign)
-        d.add(f"al_{c}", AmplitudeLearning(), start={"A_f": v["A_f0"]},
-              mu=v["mu"], nu=v["nu"], sigma_f=v["sigma_f"])
-        d.add(f"wl_{c}", InputWeightLearning(eps_gate), start={"eps": v["eps0"]},
-              lam=v["lam"], xi=v["xi"])
+        if robust:
+            rule = BlendedFrequencyLearning()
+            cell_consts.update(zip(("sigma_lo", "sigma_hi"), sigma_range(v), strict=True))
+        elif fast:
+            rule = TrackedFrequencyLearning()
+        else:
+            rule = GatedFrequencyLearning() if gated else FrequencyLearning()
+        d.add(f"fl_{c}", rule, start={"sigma_s": v["sigma_s0"]}, sign=frequency_sign,
+              **cell_consts)
+        d.add(f"al_{c}", GatedAmplitudeLearning() if gated else AmplitudeLearning(),
+              start={"A_f": v["A_f0"]}, mu=v["mu"], nu=v["nu"], sigma_f=v["sigma_f"])
+        d.add(f"wl_{c}", (GatedInputWeightLearning if gated else InputWeightLearning)(eps_gate),
+              start={"eps": v["eps0"]}, lam=v["lam"], xi=v["xi"])
         d.add(f"pf_{c}", PatternFormation())
         d.add(f"mn_{c}", Motoneuron(), alpha_m=v["alpha_m"])
     d.add("sn", SensoryNeuron(), alpha_s=v["alpha_s"])
@@ -129,8 +168,15 @@ def joint_cpg(
     d.add("out", MotorOutput(weighted=bool(weighted), sign=output_sign))
 
     d.expose_input("F", "neg.u", "Fl.F", "fl_F.F", "al_F.F", "wl_F.F",
-                   *(("rng.u",) if internal else ()), *(("fll.u",) if fast else ()),
-                   description="normalised input")
+                   *(("rng.u",) if internal else ()), *(("gate.u",) if gated else ()),
+                   *(("fll.u",) if fast else ()), description="normalised input")
+    if gated:
+        d.expose_input("detected", "gate.detected", default=1.0,
+                       description="1: hand found on the frame F comes from, 0: lost")
+        learners = [f"{r}_{c}.learn" for r in ("fl", "al", "wl") for c in ("E", "F")]
+        d.connect("gate.gate", *learners, *(("fll.learn",) if robust else ()))
+    if robust:
+        d.connect("gate.trust", "fll.trust")
     d.connect("neg.y", "E.F", "fl_E.F", "al_E.F", "wl_E.F")
     d.expose_input("pos_mes", "sn.pos", unit="rad", description="measured joint position")
     for c, cellname in (("E", "E"), ("F", "Fl")):
@@ -140,7 +186,7 @@ def joint_cpg(
         d.connect(f"fl_{c}.sigma_s", f"{cellname}.sigma_s")
         d.connect(f"al_{c}.A_f", f"{cellname}.A_f")
         if fast:
-            for port in ("omega", "domega", "gate"):
+            for port in ("omega", "domega", "gate") + (("quality",) if robust else ()):
                 d.connect(f"fll.{port}", f"fl_{c}.{port}")
         d.connect(f"pf_{c}.PF", f"mn_{c}.PF")
         d.connect(f"mn_{c}.MN", f"out.MN_{c}")
@@ -165,6 +211,13 @@ def close_joint_loop(d: Diagram, cpg: str, cmd: str, command_to: str | None,
     if command_to is not None:
         d.connect(f"{cmd}.cmd", command_to)
     d.connect(position_from, f"{cpg}.pos_mes")
+
+
+def sigma_range(values: dict) -> tuple[float, float]:
+    """The robust mode's bounds of σs: σs*(f) at the ends of :data:`F_RANGE_HZ` (for ``values``'
+    τm, τs, σf)."""
+    return tuple(values["tau_m"] * values["tau_s"] * (2 * math.pi * f) ** 2 - 1.0
+                 + values["sigma_f"] for f in F_RANGE_HZ)
 
 
 def omega_for(values: dict) -> float:

@@ -24,13 +24,18 @@
   direction, so its amplitude still follows the human's vertical amplitude and drops out when
   there is no vertical motion. ``renormalize_cpg3=True`` uses a fixed gain instead (offsets of
   ±``CPG3_INPUT_SPAN`` rad onto ±1), ``False`` feeds CPG2's offset unchanged (eq. 10 then
-  weights CPG3 by the range of that offset).
+  weights CPG3 by the range of that offset; the angle in rad is read as the pure number of
+  CPG3's normalised input, a connection made ``dimensionless`` on purpose).
 * The joint servo: ``servo_factory(joint)`` gives a block ``cmd`` → ``pos`` (rad). The default,
   :func:`identified_servo_for`, is the robot's identified model
   (:func:`cpgblocks.robot.servo.servo_for`, first order, τ ≈ 50 ms);
   :func:`cpgblocks.blocks.servo_simple.simple_servo_for` is the dependency-free fallback.
   Pass ``arm=`` a sampled unit with ports ``cmd_<joint>``/``pos_<joint>`` (PyBullet, NAOqi;
   :func:`cpgblocks.robot.backend.make_backend`) to close the loop through it instead.
+
+``detected`` (robust mode, or the paper mode's options; 1 when left unconnected): the tracker's
+detection of the frame, held by ``cam_D`` (a second :class:`SampleHold`, like the positions)
+into CPG1 and CPG2 (docs/model.md §10).
 
 Exposed inputs ``F_H``, ``F_V``; outputs ``cmd_<joint>``, ``pos_<joint>``, ``offset_<joint>``,
 ``input_<joint>`` (the CPG input) and ``sigma_s_<joint>`` for the three joints.
@@ -41,6 +46,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
+from cpgblocks.blocks.basic import Constant, Gain
 from cpgblocks.blocks.conditioning import InputNormalizer, LowPass, SampleHold, WindowRange
 from cpgblocks.blocks.joint_table import REST_POSTURE, joint_spec
 from cpgblocks.blocks.output import JointCommand
@@ -114,20 +120,11 @@ def pepper_left_arm(
     samples per window). ``cpg_options`` go to every :func:`joint_cpg` (e.g.
     ``output_sign``), ``joint_values[joint]`` to one of them (e.g. ``{"sigma_s0": 12}``).
     ``renormalize_cpg3`` and ``cpg3_window``: CPG3's input (module docstring).
-    ``entrainment``: the frequency learning of every CPG, ``"paper"`` (eq. 7) or ``"fast"``
+    ``entrainment``: the frequency learning of every CPG, ``"paper"`` (eq. 7), ``"fast"`` or
+    ``"robust"``
     (:func:`joint_cpg`; a ``cpg_options`` entry of that name wins).
     """
-    if servo_factory == "simple":
-        servo_factory = simple_servo_for
-    elif servo_factory == "robot":
-        servo_factory = servo_for
-    elif servo_factory is None:
-        servo_factory = default_servo_factory()
-    elif not callable(servo_factory):
-        raise ParameterError(
-            f"pepper_left_arm: servo_factory {servo_factory!r} must be a callable, "
-            "'simple' or 'robot'"
-        )
+    servo_factory = _servo_factory(servo_factory)
     joint_values = joint_values or {}
     unknown = set(joint_values) - set(JOINTS)
     if unknown:
@@ -140,36 +137,76 @@ def pepper_left_arm(
                    description="horizontal hand position, normalised")
     d.expose_input("F_V", *_conditioning(d, "V", camera_period, lowpass),
                    description="vertical hand position, normalised")
+    opts = {"entrainment": entrainment, **(cpg_options or {})}
+    if uses_detected(opts):
+        _detection(d, camera_period)
     if arm is not None:
         d.add("arm", arm)
     for i, joint in enumerate(JOINTS, start=1):
-        cpg = f"cpg{i}"
         opts = {"entrainment": entrainment, **(cpg_options or {})}
         external_range = renormalize_cpg3 == "window" and opts.get("weighted", True) is True
         if i == 3 and external_range:
             opts["weighted"] = "external"
-        d.add(cpg, joint_cpg(cpg, period=period, **opts, **joint_values.get(joint, {})))
-        if i == 3 and opts["entrainment"] == "fast":
-            for name, value in CPG3_FLL.items():
-                d.set(f"{cpg}.fll.{name}", value)
-        spec = joint_spec(joint)
-        d.add(f"cmd{i}", JointCommand(), rest=REST_POSTURE[joint], lower=spec.lower,
-              upper=spec.upper)
-        if arm is not None:
-            drive, pos = f"arm.cmd_{joint}", f"arm.pos_{joint}"
-        else:
-            d.add(f"servo{i}", servo_factory(joint))
-            drive, pos = f"servo{i}.cmd", f"servo{i}.pos"
-        close_joint_loop(d, cpg, f"cmd{i}", drive, pos)
-        d.expose_output(f"cmd_{joint}", f"cmd{i}.cmd")
-        d.expose_output(f"pos_{joint}", pos)
-        d.expose_output(f"offset_{joint}", f"{cpg}.offset")
-        d.expose_output(f"sigma_s_{joint}", f"{cpg}.sigma_s")
+        _add_joint(d, i, joint, joint_cpg(f"cpg{i}", period=period, **opts,
+                                          **joint_values.get(joint, {})),
+                   opts, None if arm is not None else servo_factory)
     d.connect("norm_H.y", "cpg1.F")
     d.connect("norm_V.y", "cpg2.F")
+    _cpg3_input(d, renormalize_cpg3, cpg3_window, period, external_range)
+    d.expose_output("input_LShoulderRoll", "norm_H.y")
+    d.expose_output("input_LShoulderPitch", "norm_V.y")
+    return d
+
+
+def _servo_factory(servo_factory) -> Callable[[str], Block]:
+    """The servo factory ``pepper_left_arm`` was given, by name or as a callable."""
+    if servo_factory == "simple":
+        return simple_servo_for
+    if servo_factory == "robot":
+        return servo_for
+    if servo_factory is None:
+        return default_servo_factory()
+    if not callable(servo_factory):
+        raise ParameterError(
+            f"pepper_left_arm: servo_factory {servo_factory!r} must be a callable, "
+            "'simple' or 'robot'"
+        )
+    return servo_factory
+
+
+def _add_joint(d: Diagram, i: int, joint: str, cpg_block: Diagram, opts: dict,
+               servo_factory: Callable[[str], Block] | None) -> None:
+    """Joint ``i``'s CPG (built with ``opts``), command and servo (none: the diagram's ``arm``
+    drives the joint), the loop closed and its signals exposed."""
+    cpg = f"cpg{i}"
+    d.add(cpg, cpg_block)
+    if i == 3 and opts["entrainment"] in ("fast", "robust"):
+        for name, value in CPG3_FLL.items():
+            d.set(f"{cpg}.fll.{name}", value)
+    if uses_detected(opts):
+        d.connect("cam_D.y" if i < 3 else "always.y", f"{cpg}.detected")
+    spec = joint_spec(joint)
+    d.add(f"cmd{i}", JointCommand(), rest=REST_POSTURE[joint], lower=spec.lower,
+          upper=spec.upper)
+    if servo_factory is None:
+        drive, pos = f"arm.cmd_{joint}", f"arm.pos_{joint}"
+    else:
+        d.add(f"servo{i}", servo_factory(joint))
+        drive, pos = f"servo{i}.cmd", f"servo{i}.pos"
+    close_joint_loop(d, cpg, f"cmd{i}", drive, pos)
+    d.expose_output(f"cmd_{joint}", f"cmd{i}.cmd")
+    d.expose_output(f"pos_{joint}", pos)
+    d.expose_output(f"offset_{joint}", f"{cpg}.offset")
+    d.expose_output(f"sigma_s_{joint}", f"{cpg}.sigma_s")
+
+
+def _cpg3_input(d: Diagram, renormalize_cpg3, cpg3_window: float, period: float,
+                external_range: bool) -> None:
+    """CPG3's input from CPG2's offset (module docstring), and its ``input_LElbowYaw``."""
     if renormalize_cpg3 == "window":
-        d.add("rng_3", WindowRange(window=cpg3_window, period=period))
-        d.add("norm_3", InputNormalizer("window"), span_min=CPG3_SPAN_MIN)
+        # CPG2's offset is an angle: the window and the normaliser read it in rad
+        d.add("rng_3", WindowRange(window=cpg3_window, period=period, unit="rad"))
+        d.add("norm_3", InputNormalizer("window", unit="rad"), span_min=CPG3_SPAN_MIN)
         d.connect("cpg2.offset", "rng_3.u", "norm_3.u")
         d.connect("rng_3.max", "norm_3.max")
         d.connect("rng_3.min", "norm_3.min")
@@ -178,16 +215,30 @@ def pepper_left_arm(
             d.connect("cpg2.range", "cpg3.range")
         d.expose_output("input_LElbowYaw", "norm_3.y")
     elif renormalize_cpg3:
-        d.add("norm_3", InputNormalizer("fixed"), lo=-CPG3_INPUT_SPAN, hi=CPG3_INPUT_SPAN)
+        d.add("norm_3", InputNormalizer("fixed", unit="rad"), lo=-CPG3_INPUT_SPAN,
+              hi=CPG3_INPUT_SPAN)
         d.connect("cpg2.offset", "norm_3.u")
         d.connect("norm_3.y", "cpg3.F")
         d.expose_output("input_LElbowYaw", "norm_3.y")
     else:
-        d.connect("cpg2.offset", "cpg3.F")
+        d.connect("cpg2.offset", "cpg3.F", dimensionless=True)  # the angle as the input
         d.expose_output("input_LElbowYaw", "cpg2.offset")
-    d.expose_output("input_LShoulderRoll", "norm_H.y")
-    d.expose_output("input_LShoulderPitch", "norm_V.y")
-    return d
+
+
+def uses_detected(cpg_options: dict) -> bool:
+    """Whether a :func:`joint_cpg` built with ``cpg_options`` has the ``detected`` input."""
+    return (cpg_options.get("entrainment") == "robust"
+            or bool(cpg_options.get("pause_when_lost"))
+            or bool(cpg_options.get("hold_when_still")))
+
+
+def _detection(d: Diagram, camera_period: float | None) -> None:
+    """The ``detected`` input, held like the camera's positions (a second hold block), for
+    CPG1 and CPG2; CPG3's input is CPG2's output, always there (``always``, 1)."""
+    d.add("always", Constant(), value=1.0)
+    d.add("cam_D", SampleHold(camera_period) if camera_period is not None else Gain())
+    d.expose_input("detected", "cam_D.u", default=1.0,
+                   description="1: hand found on the current frame, 0: lost")
 
 
 def _conditioning(d: Diagram, ch: str, camera_period: float | None, lowpass: bool) -> list[str]:

@@ -51,6 +51,7 @@ class SignalInfo:
     index: int
     unit: str
     description: str
+    default: float | None = None  # an external input's value when not given
 
 
 @dataclass
@@ -163,53 +164,89 @@ def _toposort(nodes: list[str], deps: dict[str, set[str]]) -> list[str]:
     return order
 
 
-def compile_diagram(diagram: Diagram, dt: float | None = None) -> CompiledDiagram:
-    """Check, order and fuse ``diagram``; see the module docstring."""
-    flat = diagram.flatten()
+def compile_diagram(diagram: Diagram, dt: float | None = None,
+                    flat: Flat | None = None) -> CompiledDiagram:
+    """Check, order and fuse ``diagram`` (``flat``: its :meth:`~Diagram.flatten`, when the
+    caller has it); see the module docstring."""
+    flat = flat if flat is not None else diagram.flatten()
+    if flat.value_drivers:
+        path, port = next(iter(flat.value_drivers))
+        raise DiagramError(
+            f"diagram {diagram.name}: input {path}.{port} is a "
+            f"{flat.leaves[path].block.input_port(port).type} connection, which the scheduler "
+            "does not carry; allowed: cosimulate (cpgblocks.cosim.master) for String and Binary "
+            "connections, or leave the port unconnected")
     _check_connected(diagram, flat)
-    leaves = flat.leaves
     params = _collect_params(flat)
-
-    # Port element symbols for every output of every leaf and each external input.
-    out_syms: dict[tuple[str, str], list[sp.Symbol]] = {}
-    counter = {"o": 0, "h": 0}
-
-    def new(kind: str) -> sp.Symbol:
-        counter[kind] += 1
-        return sp.Symbol(f"{kind}{counter[kind] - 1}", real=True)
-
-    ext_syms: dict[str, list[sp.Symbol]] = {
-        n: [sp.Symbol(f"e{i}_{k}", real=True) for k in range(p.size)]
-        for i, (n, p) in enumerate(flat.ext_inputs.items())
-    }
-    inputs = [
-        SignalInfo(_elem(n, p, k), s, n, k, p.unit, p.description)
-        for n, p in flat.ext_inputs.items()
-        for k, s in enumerate(ext_syms[n])
+    ports = _PortSymbols.of(flat)
+    order = _feedthrough_order(flat)
+    fused = _Fused(sp.Symbol("t", real=True))
+    psym = {name: info.symbol for name, info in params.items()}
+    for path in order:
+        fused.add_leaf(path, flat.leaves[path], psym, ports)
+    sampled = [
+        SampledInfo(path, leaf.block,
+                    {p.name: params[f"{path}.{p.name}"].value for p in leaf.block.params},
+                    {port.name: ports.source(path, port.name) for port in leaf.block.inputs},
+                    {port.name: ports.out[(path, port.name)] for port in leaf.block.outputs})
+        for path, leaf in flat.leaves.items() if isinstance(leaf.block, SampledBlock)
     ]
-    held: list[SignalInfo] = []
-    for path, leaf in leaves.items():
-        for port in leaf.block.outputs:
+    system = FusedSystem(fused.t, fused.states, list(params.values()), ports.inputs, ports.held,
+                         fused.signals, fused.assignments, fused.derivatives, fused.guards,
+                         sampled, order, dict(flat.aliases))
+    compiled = CompiledDiagram(diagram, flat, system)
+    if dt is not None:
+        compiled.check_step(dt)
+    return compiled
+
+
+@dataclass
+class _PortSymbols:
+    """The element symbols of every external input (``e*``) and leaf output (``o*``; ``h*``
+    for the held outputs of sampled blocks), and who drives each input."""
+
+    flat: Flat
+    ext: dict[str, list[sp.Symbol]]
+    out: dict[tuple[str, str], list[sp.Symbol]]
+    inputs: list[SignalInfo]
+    held: list[SignalInfo]
+
+    @classmethod
+    def of(cls, flat: Flat) -> _PortSymbols:
+        ext = {n: [sp.Symbol(f"e{i}_{k}", real=True) for k in range(p.size)]
+               for i, (n, p) in enumerate(flat.ext_inputs.items())}
+        inputs = [SignalInfo(_elem(n, p, k), s, n, k, p.unit, p.description, p.default)
+                  for n, p in flat.ext_inputs.items() for k, s in enumerate(ext[n])]
+        out: dict[tuple[str, str], list[sp.Symbol]] = {}
+        held: list[SignalInfo] = []
+        counter = {"o": 0, "h": 0}
+        for path, leaf in flat.leaves.items():
             kind = "h" if isinstance(leaf.block, SampledBlock) else "o"
-            syms = [new(kind) for _ in range(port.size)]
-            out_syms[(path, port.name)] = syms
-            if kind == "h":
-                held.extend(
-                    SignalInfo(_elem(f"{path}.{port.name}", port, k), s, f"{path}.{port.name}",
-                               k, port.unit, port.description)
-                    for k, s in enumerate(syms)
-                )
+            for port in leaf.block.outputs:
+                syms = [sp.Symbol(f"{kind}{counter[kind] + k}", real=True)
+                        for k in range(port.size)]
+                counter[kind] += port.size
+                out[(path, port.name)] = syms
+                if kind == "h":
+                    held.extend(SignalInfo(_elem(f"{path}.{port.name}", port, k), s,
+                                           f"{path}.{port.name}", k, port.unit,
+                                           port.description) for k, s in enumerate(syms))
+        return cls(flat, ext, out, inputs, held)
 
-    def source_syms(path: str, port: str) -> list[sp.Symbol]:
-        drv = flat.drivers[(path, port)]
-        return ext_syms[drv[1]] if drv[0] == "ext" else out_syms[(drv[1], drv[2])]
+    def source(self, path: str, port: str) -> list[sp.Symbol]:
+        """The symbols that drive input ``port`` of leaf ``path``."""
+        drv = self.flat.drivers[(path, port)]
+        return self.ext[drv[1]] if drv[0] == "ext" else self.out[(drv[1], drv[2])]
 
-    # Feedthrough graph between symbolic leaves (sampled blocks break it).
+
+def _feedthrough_order(flat: Flat) -> list[str]:
+    """The symbolic leaves in an order where each direct-feedthrough output is computed after
+    the outputs it reads (sampled blocks break the graph); an algebraic loop is an error."""
+    leaves = flat.leaves
     symbolic = [p for p, lf in leaves.items() if isinstance(lf.block, SymbolicBlock)]
     deps: dict[str, set[str]] = {}
     for path in symbolic:
-        blk = leaves[path].block
-        ft = blk.output_feedthrough()
+        ft = leaves[path].block.output_feedthrough()
         needed = set().union(*ft.values()) if ft else set()
         d = set()
         for port in needed:
@@ -224,60 +261,49 @@ def compile_diagram(diagram: Diagram, dt: float | None = None) -> CompiledDiagra
             + " -> ".join(reversed(cycle))
             + "; break it with a state or a sampled block"
         )
-    order = _toposort(symbolic, deps)
+    return _toposort(symbolic, deps)
 
-    t = sp.Symbol("t", real=True)
-    states: list[StateInfo] = []
-    assignments: list[tuple[sp.Symbol, sp.Expr]] = []
-    derivatives: list[sp.Expr] = []
-    guards: list[tuple[str, sp.Basic]] = []
-    signals: list[SignalInfo] = []
-    psym = {name: info.symbol for name, info in params.items()}
-    for path in order:
-        leaf = leaves[path]
+
+@dataclass
+class _Fused:
+    """The fused system's states, assignments, derivatives, guards and signals, leaf by leaf."""
+
+    t: sp.Symbol
+    states: list[StateInfo] = field(default_factory=list)
+    assignments: list[tuple[sp.Symbol, sp.Expr]] = field(default_factory=list)
+    derivatives: list[sp.Expr] = field(default_factory=list)
+    guards: list[tuple[str, sp.Basic]] = field(default_factory=list)
+    signals: list[SignalInfo] = field(default_factory=list)
+
+    def add_leaf(self, path: str, leaf, psym: dict[str, sp.Symbol], ports: _PortSymbols):
+        """Add symbolic leaf ``path``, its local symbols replaced by the global ones."""
         blk: SymbolicBlock = leaf.block
         loc = blk.symbols
-        rep: dict[sp.Symbol, sp.Symbol] = {loc.t: t}
+        rep: dict[sp.Symbol, sp.Symbol] = {loc.t: self.t}
         for p in blk.params:
             rep[getattr(loc.p, p.name)] = psym[f"{path}.{p.name}"]
         for st in blk.states:
-            gs = sp.Symbol(f"x{len(states)}", real=True)
+            gs = sp.Symbol(f"x{len(self.states)}", real=True)
             rep[getattr(loc.x, st.name)] = gs
             start = leaf.starts.get(st.name, st.start)
-            states.append(StateInfo(f"{path}.{st.name}", gs, float(start), st.unit,
-                                    st.description))
+            self.states.append(StateInfo(f"{path}.{st.name}", gs, float(start), st.unit,
+                                         st.description))
         for port in blk.inputs:
             lsym = getattr(loc.u, port.name)
             lsyms = lsym if isinstance(lsym, tuple) else (lsym,)
-            for a, b in zip(lsyms, source_syms(path, port.name), strict=True):
+            for a, b in zip(lsyms, ports.source(path, port.name), strict=True):
                 rep[a] = b
         for port in blk.outputs:
             e = blk.eqs.out[port.name]
             exprs = e if isinstance(e, (list, tuple)) else [e]
-            for k, (ex, sym) in enumerate(zip(exprs, out_syms[(path, port.name)], strict=True)):
-                assignments.append((sym, sp.sympify(ex).xreplace(rep)))
-                signals.append(SignalInfo(_elem(f"{path}.{port.name}", port, k), sym,
-                                          f"{path}.{port.name}", k, port.unit, port.description))
-        derivatives.extend(d.xreplace(rep) for d in blk.derivative_exprs())
-        guards.extend((f"{path}.{g}", sp.sympify(c).xreplace(rep))
-                      for g, c in blk.eqs.guards.items())
-
-    sampled = []
-    for path, leaf in leaves.items():
-        if isinstance(leaf.block, SampledBlock):
-            sampled.append(SampledInfo(
-                path, leaf.block,
-                {p.name: params[f"{path}.{p.name}"].value for p in leaf.block.params},
-                {port.name: source_syms(path, port.name) for port in leaf.block.inputs},
-                {port.name: out_syms[(path, port.name)] for port in leaf.block.outputs},
-            ))
-    system = FusedSystem(t, states, list(params.values()), inputs, held, signals, assignments,
-                         derivatives, guards, sampled, order,
-                         dict(flat.aliases))
-    compiled = CompiledDiagram(diagram, flat, system)
-    if dt is not None:
-        compiled.check_step(dt)
-    return compiled
+            for k, (ex, sym) in enumerate(zip(exprs, ports.out[(path, port.name)], strict=True)):
+                self.assignments.append((sym, sp.sympify(ex).xreplace(rep)))
+                self.signals.append(SignalInfo(_elem(f"{path}.{port.name}", port, k), sym,
+                                               f"{path}.{port.name}", k, port.unit,
+                                               port.description))
+        self.derivatives.extend(d.xreplace(rep) for d in blk.derivative_exprs())
+        self.guards.extend((f"{path}.{g}", sp.sympify(c).xreplace(rep))
+                           for g, c in blk.eqs.guards.items())
 
 
 def _elem(name: str, port: Port, k: int) -> str:
@@ -332,6 +358,17 @@ class CompiledDiagram:
     @property
     def state_names(self) -> list[str]:
         return [s.name for s in self.system.states]
+
+    def __repr__(self) -> str:
+        sysm, flat = self.system, self.flat
+        sampled = ", ".join(f"{s.path} every {s.block.period:g} s" for s in sysm.sampled)
+        ins = ", ".join(f"{n}{f'({p.size})' if p.size > 1 else ''}"
+                        for n, p in flat.ext_inputs.items()) or "none"
+        return (f"CompiledDiagram({self.diagram.name!r}: {len(flat.leaves)} leaf blocks, "
+                f"{len(sysm.states)} states, {len(sysm.params)} parameters, "
+                f"{len(sysm.signals)} signals, {len(sysm.guards)} guards; inputs {ins}; "
+                f"outputs {', '.join(flat.ext_outputs) or 'none'}"
+                + (f"; sampled {sampled}" if sampled else "") + ")")
 
     @property
     def param_names(self) -> list[str]:

@@ -44,6 +44,10 @@ class Param:
 
     def check(self, owner: str, value: Any) -> np.ndarray:
         """Return ``value`` as a float array, or raise naming ``owner.name`` and the range."""
+        if isinstance(value, (bool, np.bool_)) or (
+                isinstance(value, (list, tuple)) and any(isinstance(v, bool) for v in value)):
+            raise ParameterError(f"parameter {owner}.{self.name}: value {value!r} is a boolean, "
+                                 "not a number")
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
@@ -82,12 +86,17 @@ class State:
 class Port:
     """An input or output port: scalar (``size`` 1) or a fixed-size vector. A vector input of
     size n is the symbols ``name_0 … name_{n-1}`` in :meth:`SymbolicBlock.equations`, a vector
-    output a list of n expressions."""
+    output a list of n expressions. ``default``: the value an exposed diagram input takes when
+    nothing drives it (None: it must be driven). ``type`` is ``"Real"`` for every signal
+    (numbers); ``"String"`` or ``"Binary"`` for a value port of a co-simulation unit
+    (:attr:`Block.value_inputs`), which only the co-simulation master exchanges."""
 
     name: str
     size: int = 1
     unit: str = "1"
     description: str = ""
+    default: float | None = None
+    type: str = "Real"
 
 
 @dataclass
@@ -111,6 +120,10 @@ class Block:
     params: ClassVar[tuple[Param, ...]] = ()
     inputs: ClassVar[tuple[Port, ...]] = ()
     outputs: ClassVar[tuple[Port, ...]] = ()
+    #: ports that carry values other than numbers (an FMU's String and Binary variables): they
+    #: connect like signals, only to ports of their type, and need no driver
+    value_inputs: ClassVar[tuple[Port, ...]] = ()
+    value_outputs: ClassVar[tuple[Port, ...]] = ()
 
     @property
     def type_name(self) -> str:
@@ -126,10 +139,23 @@ class Block:
         )
 
     def input_port(self, name: str) -> Port:
-        return _find_port(self.inputs, name, self.type_name, "input")
+        return _find_port(self.inputs + self.value_inputs, name, self.type_name, "input")
+
+    def __repr__(self) -> str:
+        def ports(ps):
+            return ", ".join(f"{p.name}{f'({p.size})' if p.size > 1 else ''} [{p.unit}]"
+                             for p in ps) or "none"
+
+        params = ", ".join(f"{p.name}={p.default:g} {p.unit}" for p in self.params) or "none"
+        states = ", ".join(x.name for x in getattr(self, "states", ()))
+        period = getattr(self, "period", None) if isinstance(self, SampledBlock) else None
+        extra = (f"; states {states}" if states else "") + (
+            f"; every {period:g} s" if period is not None else "")
+        return (f"{self.type_name}(inputs {ports(self.inputs)}; outputs {ports(self.outputs)}"
+                f"; params {params}{extra})")
 
     def output_port(self, name: str) -> Port:
-        return _find_port(self.outputs, name, self.type_name, "output")
+        return _find_port(self.outputs + self.value_outputs, name, self.type_name, "output")
 
 
 def _find_port(ports: tuple[Port, ...], name: str, owner: str, kind: str) -> Port:

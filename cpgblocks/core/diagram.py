@@ -7,12 +7,14 @@ exposed inputs of the top-level diagram are its external inputs, fed at simulati
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
+from cpgblocks.core import drawing
 from cpgblocks.core.compile import compile_diagram
 from cpgblocks.core.declaration import Block, Port, SampledBlock, SymbolicBlock
 from cpgblocks.core.errors import DiagramError, ParameterError
+from cpgblocks.core.units import same_unit
 
 
 def split_ref(ref: str) -> tuple[str, str]:
@@ -45,6 +47,19 @@ class Flat:
     ext_outputs: dict[str, tuple[str, str]] = field(default_factory=dict)
     #: every exposed output, of this diagram and of nested subsystems ("sub.out") -> "leaf.port"
     aliases: dict[str, str] = field(default_factory=dict)
+    #: the drivers of connected value inputs (String, Binary; :attr:`Block.value_inputs`), as
+    #: in ``drivers``
+    value_drivers: dict[tuple[str, str], tuple[str, ...]] = field(default_factory=dict)
+
+    def crosses_units(self, key: tuple[str, str]) -> bool:
+        """True when input ``key`` (leaf path, port) is driven by a port of another unit: a
+        connection made with ``dimensionless=True`` on the way (the others are checked)."""
+        drv = self.drivers[key]
+        if drv[0] == "ext":
+            unit = self.ext_inputs[drv[1]].unit
+        else:
+            unit = self.leaves[drv[1]].block.output_port(drv[2]).unit
+        return not same_unit(unit, self.leaves[key[0]].block.input_port(key[1]).unit)
 
 
 class Diagram:
@@ -140,22 +155,42 @@ class Diagram:
             p = blk.input_port(port) if kind == "input" else blk.output_port(port)
         return path, port, p
 
-    def connect(self, src: str, *dsts: str) -> None:
-        """Connect output ``src`` (``"a.y"``) to one or more inputs (``"b.u"``)."""
+    def connect(self, src: str, *dsts: str, dimensionless: bool = False) -> None:
+        """Connect output ``src`` (``"a.y"``) to one or more inputs (``"b.u"``).
+
+        The ports must carry the same unit (:func:`cpgblocks.core.units.same_unit`: ``Hz``
+        joins ``1/s``, ``rad`` does not join ``1``); a block between them converts.
+        ``dimensionless=True`` joins ports of different units on purpose: each input reads
+        the output's number as it is (an SSP export marks the connection
+        ``suppressUnitConversion``)."""
         if not dsts:
             raise DiagramError(f"diagram {self.name}: connect({src!r}) needs a destination")
         spath, sport, sp_ = self._port(src, "output")
         for dst in dsts:
-            key = self._undriven_input(dst, sp_.size, f"connecting {src}")
+            key = self._undriven_input(dst, sp_, f"connecting {src}", dimensionless)
             self.connections[key] = (spath, sport)
 
-    def _undriven_input(self, ref: str, size: int, what: str) -> tuple[str, str]:
-        """The (path, port) of input ``ref``, checked to have ``size`` and no driver yet."""
+    def _undriven_input(self, ref: str, src: Port, what: str,
+                        dimensionless: bool = False) -> tuple[str, str]:
+        """The (path, port) of input ``ref``, checked to have the size and unit of ``src``
+        and no driver yet."""
         path, port, p = self._port(ref, "input")
-        if p.size != size:
+        if p.type != src.type:
             raise DiagramError(
-                f"diagram {self.name}: size mismatch {what} (size {size}) to {ref} "
+                f"diagram {self.name}: type mismatch {what} (type {src.type}) to {ref} "
+                f"(type {p.type}); allowed: ports of the same type (String to String, Binary "
+                "to Binary, numbers to numbers)"
+            )
+        if p.size != src.size:
+            raise DiagramError(
+                f"diagram {self.name}: size mismatch {what} (size {src.size}) to {ref} "
                 f"(size {p.size})"
+            )
+        if not dimensionless and not same_unit(src.unit, p.unit):
+            raise DiagramError(
+                f"diagram {self.name}: unit mismatch {what} (unit {src.unit!r}) to {ref} "
+                f"(unit {p.unit!r}); allowed: the same unit, a block between them that "
+                "converts, or dimensionless=True to join them as pure numbers on purpose"
             )
         key = (path, port)
         if key in self.connections or any(key in targets
@@ -166,13 +201,25 @@ class Diagram:
             )
         return key
 
-    def expose_input(self, name: str, *targets: str, size: int = 1, unit: str = "1",
-                     description: str = "") -> None:
-        """Expose an input port ``name`` that drives the given internal inputs."""
+    def expose_input(self, name: str, *targets: str, size: int = 1, unit: str | None = None,
+                     description: str = "", dimensionless: bool = False,
+                     default: float | None = None) -> None:
+        """Expose an input port ``name`` that drives the given internal inputs.
+
+        ``unit`` defaults to the targets' unit (``1`` without targets); the targets must
+        agree with it, unless ``dimensionless=True`` (as in :meth:`connect`). With a
+        ``default``, the input may be left undriven: in a parent diagram it then becomes an
+        external input of the whole diagram named ``"<subsystem>.<name>"``, and an external
+        input that is not given (a simulation's ``inputs``, an FMU's start value) takes the
+        default."""
         if name in self.inputs_exposed:
             raise DiagramError(f"diagram {self.name}: input {name!r} is already exposed")
-        resolved = [self._undriven_input(ref, size, f"exposing input {name}") for ref in targets]
-        self.inputs_exposed[name] = (Port(name, size, unit, description), resolved)
+        first = self._port(targets[0], "input")[2] if targets else Port(name)
+        port = Port(name, size, first.unit if unit is None else unit, description,
+                    None if default is None else float(default), type=first.type)
+        resolved = [self._undriven_input(ref, port, f"exposing input {name}", dimensionless)
+                    for ref in targets]
+        self.inputs_exposed[name] = (port, resolved)
 
     def expose_output(self, name: str, src: str) -> None:
         """Expose internal output ``src`` as this diagram's output ``name``."""
@@ -190,7 +237,7 @@ class Diagram:
             if name in self.outputs_exposed:
                 path, port = self.outputs_exposed[name]
                 _, _, p = self._port(f"{path}.{port}", "output")
-                return Port(name, p.size, p.unit, p.description)
+                return Port(name, p.size, p.unit, p.description, type=p.type)
             known = ", ".join(self.outputs_exposed) or "none"
         raise DiagramError(f"subsystem {self.name} has no {kind} port {name!r} ({kind}s: {known})")
 
@@ -207,10 +254,14 @@ class Diagram:
         """Resolve subsystems into leaves with full paths and leaf-to-leaf connections."""
         leaves: dict[str, Leaf] = {}
         drivers: dict[tuple[str, str], tuple[str, ...]] = {}
-        self._flatten_into("", leaves, drivers, {})
+        promoted: dict[str, Port] = {}
+        self._flatten_into("", leaves, drivers, {}, promoted)
         ext = {n: p for n, (p, _) in self.inputs_exposed.items()}
+        ext.update(promoted)
         outs = {n: self._resolve_output("", n) for n in self.outputs_exposed}
-        return Flat(leaves, drivers, ext, outs, self._aliases(""))
+        values = {k: drivers.pop(k) for k in list(drivers)
+                  if leaves[k[0]].block.input_port(k[1]).type != "Real"}
+        return Flat(leaves, drivers, ext, outs, self._aliases(""), values)
 
     def _aliases(self, prefix: str) -> dict[str, str]:
         out = {}
@@ -239,8 +290,11 @@ class Diagram:
                 out.append((f"{prefix}{path}", port))
         return out
 
-    def _flatten_into(self, prefix, leaves, drivers, ext_map):
-        """``ext_map`` maps this diagram's exposed input name -> the driver tuple outside."""
+    def _flatten_into(self, prefix, leaves, drivers, ext_map, promoted=None):
+        """``ext_map`` maps this diagram's exposed input name -> the driver tuple outside;
+        undriven subsystem inputs with a default are added to ``promoted`` (full name -> Port)
+        and driven as external inputs of that name."""
+        promoted = {} if promoted is None else promoted
         for name, blk in self.blocks.items():
             full = f"{prefix}{name}"
             if isinstance(blk, Diagram):
@@ -252,10 +306,14 @@ class Diagram:
                         inner_map[iname] = self._driver(prefix, spath, sport)
                     else:
                         inner_map[iname] = self._exposed_driver(key, ext_map, prefix)
-                blk._flatten_into(f"{full}.", leaves, drivers, inner_map)
+                    port = blk.inputs_exposed[iname][0]
+                    if inner_map[iname] is None and port.default is not None:
+                        promoted[f"{full}.{iname}"] = replace(port, name=f"{full}.{iname}")
+                        inner_map[iname] = ("ext", f"{full}.{iname}")
+                blk._flatten_into(f"{full}.", leaves, drivers, inner_map, promoted)
             else:
                 leaves[full] = Leaf(full, blk, dict(self.values[name]), dict(self.starts[name]))
-                for port in blk.inputs:
+                for port in blk.inputs + blk.value_inputs:
                     key = (name, port.name)
                     if key in self.connections:
                         spath, sport = self.connections[key]
@@ -283,4 +341,34 @@ class Diagram:
 
     def compile(self, dt: float | None = None, **options):
         """Check, order and fuse the diagram; see :func:`cpgblocks.core.compile.compile_diagram`."""
-        return compile_diagram(self, dt=dt, **options)
+        return compile_diagram(self, dt=dt, flat=self.flatten(), **options)
+
+    # -- showing -------------------------------------------------------------------------------
+    def __repr__(self) -> str:
+        blocks = ", ".join(f"{n}: {b.name if isinstance(b, Diagram) else b.type_name}"
+                           for n, b in list(self.blocks.items())[:8])
+        more = " …" if len(self.blocks) > 8 else ""
+        ins = ", ".join(ports_text(self.inputs)) or "none"
+        outs = ", ".join(ports_text(self.outputs)) or "none"
+        return (f"Diagram({self.name!r}: {len(self.blocks)} blocks ({blocks}{more}); "
+                f"inputs {ins}; outputs {outs}; {len(self.connections)} connections)")
+
+    def to_dot(self, depth: int | None = None) -> str:
+        """The diagram as Graphviz text: subsystems as clusters, sampled blocks dashed with
+        their period; with ``depth``, subsystems below that many levels are one box each
+        (:mod:`cpgblocks.core.drawing`)."""
+        return drawing.to_dot(self, depth)
+
+    def draw(self, path, engine: str = "auto", depth: int | None = None):
+        """Write the diagram's picture to ``path`` (``.svg`` or ``.png``): Graphviz where
+        ``dot`` is installed (``engine="auto"``), else (or ``engine="plain"``) a plain
+        layout; ``depth`` as in :meth:`to_dot`. Returns the path."""
+        return drawing.draw(self, path, engine, depth)
+
+    def _repr_html_(self) -> str:
+        return f"<div>{drawing.svg(self)}</div>"
+
+
+def ports_text(ports) -> list[str]:
+    """``["u [rad]", "x(3) [1]"]``: each port's name, size where > 1, and unit."""
+    return [f"{p.name}{f'({p.size})' if p.size > 1 else ''} [{p.unit}]" for p in ports]

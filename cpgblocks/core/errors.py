@@ -26,6 +26,11 @@ class FmuError(CpgBlocksError):
     """FMU export, build, validation or import failure."""
 
 
+class WriteError(CpgBlocksError, OSError):
+    """A file or folder that cannot be written (a full or read-only disk, a file where a folder
+    is needed): names the path and what was kept."""
+
+
 class Interrupted(KeyboardInterrupt):
     """SIGINT or SIGTERM stopped a command. Code on the way out may set ``kept`` (what it left
     on disk) for the one line the command-line prints."""

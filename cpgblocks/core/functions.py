@@ -1,8 +1,9 @@
 """Fast binary max/min for block equations.
 
-``sympy.Max`` re-derives its arguments' ordering each time an expression is rebuilt, which
-dominates compile time. Block equations may use ``sympy.Max``/``Min``; they are converted to
-these non-evaluating binary functions once per block. Each prints to Python, numpy, C and LaTeX
+``sympy.Max`` re-derives its arguments' ordering each time an expression is rebuilt, at every
+substitution and simplification of the fused system. Block equations may use
+``sympy.Max``/``Min``; they are converted to these non-evaluating binary functions once per
+block. Each prints to Python, numpy, C and LaTeX
 and differentiates with Heaviside steps (for the exact Jacobians).
 """
 
@@ -55,7 +56,7 @@ class _Binary(sp.Function):
         return None
 
 
-class fmax2(_Binary):  # noqa: N801 - printed like a C function
+class fmax2(_Binary):  # lower case: printed like the C function
     """max(a, b)."""
 
     _py, _np, _c, _tex = "max", "maximum", "fmax", "max"
@@ -69,7 +70,7 @@ class fmax2(_Binary):  # noqa: N801 - printed like a C function
         return sp.Heaviside(a - b) if argindex == 1 else sp.Heaviside(b - a)
 
 
-class fmin2(_Binary):  # noqa: N801
+class fmin2(_Binary):  # lower case: printed like the C function
     """min(a, b)."""
 
     _py, _np, _c, _tex = "min", "minimum", "fmin", "min"

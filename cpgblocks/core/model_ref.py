@@ -20,7 +20,9 @@ import hashlib
 import importlib
 import importlib.util
 import inspect
+import math
 import sys
+import sysconfig
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -79,6 +81,15 @@ def split_model_ref(ref: str) -> tuple[str, str]:
     return where, factory
 
 
+def absolute_ref(ref: str) -> str:
+    """``ref`` with a file path made absolute (a module reference as it is): a record of it
+    names the same model from any working directory."""
+    where, factory = split_model_ref(ref)
+    if where.endswith(".py") or "/" in where or "\\" in where:
+        return f"{Path(where).resolve()}:{factory}"
+    return f"{where}:{factory}"
+
+
 def _import_file(path: Path, ref: str) -> ModuleType:
     if not path.is_file():
         raise UsageError(f"model {ref!r}: file {path} not found")
@@ -133,10 +144,37 @@ def resolve_callable(ref: str) -> Callable:
         raise UsageError(f"model {ref!r}: {where} has no {name!r}; its functions and classes: "
                          f"{', '.join(public) or 'none'}")
     obj = getattr(module, name)
-    if not callable(obj) and not isinstance(obj, (Diagram, Block)):
+    if not isinstance(obj, (Diagram, Block)) and not is_factory(obj):
         raise UsageError(f"model {ref!r}: {name} is a {type(obj).__name__}, not a factory "
-                         "(a function returning a Diagram or a block)")
+                         "(a Python function or block class of your own returning a Diagram "
+                         "or a block; built-ins and the standard library are refused)")
     return obj
+
+
+def _standard_library(path: str) -> bool:
+    site = {sysconfig.get_paths()[k] for k in ("purelib", "platlib")}
+    std = {sysconfig.get_paths()[k] for k in ("stdlib", "platstdlib")}
+    real = str(Path(path).resolve())
+    inside = [d for d in std | site if real.startswith(str(Path(d).resolve()) + "/")]
+    return bool(inside) and max(inside, key=len) in std - site
+
+
+def is_factory(obj) -> bool:
+    """Whether ``obj`` may be called as a model factory: a Python function or a class, not a
+    built-in and not defined in the standard library (``os:system``, ``os:popen`` and their
+    kind run commands, not models)."""
+    if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+        return False
+    if inspect.isclass(obj) and not issubclass(obj, (Block, Diagram)):
+        return False
+    module = (getattr(obj, "__module__", None) or "").partition(".")[0]
+    if module in sys.stdlib_module_names:
+        return False
+    try:
+        where = inspect.getfile(obj)
+    except TypeError:  # a built-in class
+        return False
+    return not where.startswith("<") and not _standard_library(where)
 
 
 def block_diagram(name: str, block: Block, description: str = "", *,
@@ -201,10 +239,15 @@ def apply_values(diagram: Diagram, values: Mapping[str, Any], ref: str) -> None:
         states = [s.name for s in getattr(block, "states", ())]
         try:
             if leaf_name in params:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise UsageError(f"model {ref!r}: {item}: a parameter takes one number "
+                                     f"(got {type(value).__name__} {value!r})")
                 diagram.set(name, value)
             elif leaf_name in states:
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise UsageError(f"model {ref!r}: {item}: a start value must be a number")
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                        not math.isfinite(value):
+                    raise UsageError(f"model {ref!r}: {item}: a start value must be a finite "
+                                     "number")
                 diagram.set_start(name, value)
             else:
                 raise UsageError(

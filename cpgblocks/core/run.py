@@ -168,7 +168,9 @@ def input_grid(name: str, size: int, value: InputValue, t_half: np.ndarray, batc
                 f"external input {name!r}: an array must come with its times, as (t, values); "
                 f"got shape {arr.shape}"
             )
-    if not math.isfinite(np.sum(arr)) and not np.all(np.isfinite(arr)):  # sum: no temporary
+    with np.errstate(over="ignore"):  # finite values whose sum overflows: checked one by one
+        total = np.sum(arr)
+    if not math.isfinite(total) and not np.all(np.isfinite(arr)):  # sum: no temporary
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise SimulationError(
             f"external input {name!r} is not finite at t = {t_half[bad[0]]:.6g} s"
@@ -250,9 +252,17 @@ def check_run(compiled: CompiledDiagram, t_end: float, dt: float, method: str,
         raise SimulationError(f"record_every = {record_every!r} must be a positive integer")
     n = int(round(t_end / dt))
     problem = off_grid_end(t_end, dt)
-    if problem:  # the run ends on the step grid, not at t_end: say so
-        log.warning("%s; this run ends at t = %.12g s (%d steps)", problem, n * dt, n)
+    if problem:  # refused, as the command line refuses it: a run ends where it was asked to
+        raise SimulationError(f"{problem}; choose one of them, or a dt that divides t_end")
     return n
+
+
+def remedy(method: str, dt: float) -> str:
+    """What to try when a run with ``method`` at step ``dt`` diverges (never the method it
+    already uses)."""
+    other = "" if method == "rk4" else ", or method rk4 (a larger stability region)"
+    return (f"try a smaller dt (e.g. {dt / 10:g} s){other}, or check the inputs and "
+            "parameters")
 
 
 def off_grid_end(t_end: float, dt: float) -> str | None:
@@ -407,7 +417,15 @@ class RunSetup:
 
     def result(self, time: np.ndarray, columns: dict[str, np.ndarray], guards: dict[str, int],
                **meta) -> SimResult:
-        return SimResult(time, columns, guards, dict(self.system.aliases), meta)
+        engaged = {k: v for k, v in guards.items() if v}
+        if engaged and meta.get("dt") is not None:  # a safeguard at work: information
+            log.info("%s: guards engaged (steps of %d): %s", self.compiled.diagram.name,
+                     self.n_steps, ", ".join(f"{k} {v}" for k, v in engaged.items()))
+        units = {s.name: s.unit for s in self.system.states}
+        units.update((s.name, s.unit) for s in
+                     self.system.signals + self.system.inputs + self.system.held)
+        return SimResult(time, columns, guards, dict(self.system.aliases), meta,
+                         {n: units[n] for n in columns if n in units})
 
     def partial_result(self, time, columns, guards) -> SimResult:
         """What was recorded before a failure (the run's meta left empty)."""
@@ -416,8 +434,9 @@ class RunSetup:
     def non_finite(self, state: str, t: float, partial: SimResult) -> SimulationError:
         """The error of a state that became non-finite by ``t``, with the partial result."""
         err = SimulationError(
-            f"state {state} became non-finite by t = {t:.6g} s; "
-            "reduce dt or check the inputs and parameters (partial result in .partial)"
+            f"state {state} became non-finite by t = {t:.6g} s with {self.method} at dt = "
+            f"{self.dt:g} s; {remedy(self.method, self.dt)} (the error's .partial holds the "
+            "run so far)"
         )
         err.partial = partial
         return err
@@ -444,7 +463,7 @@ def prepare_run(compiled: CompiledDiagram, t_end: float, dt: float, *,
     columns: list[np.ndarray] = []
     gridded: dict[tuple[int, int], list[np.ndarray]] = {}  # one value given for several inputs
     for name, port in compiled.flat.ext_inputs.items():
-        value = inputs.get(name)
+        value = inputs.get(name, port.default)
         same = (id(value), port.size)
         if value is None or same not in gridded:
             gridded[same] = input_grid(name, port.size, value, t_half, members)

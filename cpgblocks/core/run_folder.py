@@ -26,8 +26,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from cpgblocks.core.atomic import write_text
-from cpgblocks.core.errors import CpgBlocksError
+from cpgblocks.core.atomic import DISK_ERRORS, make_folder, resolve_target, write_text
+from cpgblocks.core.errors import CpgBlocksError, WriteError
 
 log = logging.getLogger(__name__)
 
@@ -60,7 +60,7 @@ class RunFolder:
     commit discards the staging folder."""
 
     def __init__(self, path: str | Path, command: str, options: Mapping[str, Any] | None = None):
-        self.path = Path(path)
+        self.path = resolve_target(path)  # a link to a run folder: the run goes where it points
         self.command = command
         self.options = public_options(options or {})
         self.staging = self.path.with_name(f".{self.path.name}.staging-{os.getpid()}")
@@ -71,16 +71,30 @@ class RunFolder:
         if self.path.exists() and not self.path.is_dir():
             raise CpgBlocksError(f"output {self.path} is a file; the run needs a folder there "
                                  "(remove the file or choose another output folder)")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(self.path.parent, self.path)
         self._remove_dead_stagings()
-        if self.staging.exists():
-            shutil.rmtree(self.staging)
-        self.staging.mkdir()
+        try:
+            if self.staging.exists():
+                shutil.rmtree(self.staging)
+            self.staging.mkdir()
+        except OSError as exc:
+            raise WriteError(f"cannot write the run into {self.path.parent}: "
+                             f"{exc.strerror or exc}; {self._kept()}") from None
         return self
 
-    def __exit__(self, *exc) -> bool:
+    def _kept(self) -> str:
+        return (f"the previous run in {self.path} is kept" if self.path.exists()
+                else "nothing was written")
+
+    def __exit__(self, kind, exc, tb) -> bool:
         if self.staging.exists():
             shutil.rmtree(self.staging, ignore_errors=True)
+        if isinstance(exc, OSError) and self.committed is None and (
+                isinstance(exc, WriteError) or exc.errno in DISK_ERRORS):
+            cause = exc.__cause__ if isinstance(exc, WriteError) else exc
+            reason = getattr(cause, "strerror", None) or str(exc)
+            raise WriteError(f"cannot write the run into {self.path}: {reason}; "
+                             f"{self._kept()}") from exc
         return False
 
     def file(self, name: str) -> Path:

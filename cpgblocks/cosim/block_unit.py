@@ -81,7 +81,7 @@ class BlockUnit(SampledBlock):
         args = (t, xs, es, ps)
         self._f = sp.lambdify(args, derivs or [sp.Integer(0)], modules="numpy", cse=True)
         self._g = sp.lambdify(args, out_exprs or [sp.Integer(0)], modules="numpy", cse=True)
-        # batch of one: plain floats through math, several times faster than numpy scalars
+        # batch of one: plain floats through math (numpy's per-call overhead outweighs one value)
         self._f1 = sp.lambdify(args, derivs or [sp.Integer(0)], modules="math", cse=True)
         self._nx = len(xs)
         self._ny = len(out_exprs)

@@ -8,11 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
+from cpgblocks.core import cli_options as opts
 from cpgblocks.core.atomic import write_text
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError, UsageError
+from cpgblocks.core.model_ref import load_model, parse_settings
 from cpgblocks.cosim import ssp
 from cpgblocks.cosim.error_study import DEFAULT_STEPS, ORDERINGS, SINGLE, error_table, markdown
+from cpgblocks.cosim.master import ORDERINGS as MASTER_ORDERINGS
 from cpgblocks.cosim.master import cosimulate
 from cpgblocks.cosim.ssp_import import fmpy_limits, import_ssp, stop_time
 from cpgblocks.fmi.catalog import catalog
@@ -26,9 +29,9 @@ def register(subparsers) -> None:
     e = sub.add_parser("error-table",
                        help="co-simulation error of the three-joint controller vs the "
                             "communication step (one FMU per block vs the compiled diagram)")
-    e.add_argument("--steps", type=float, nargs="+", default=None, metavar="H",
+    e.add_argument("--steps", type=opts.positive("s"), nargs="+", default=None, metavar="H",
                    help="communication steps in s (default: 0.02 0.01 0.005 0.002 0.001)")
-    e.add_argument("--t-end", type=float, default=10.0, help="simulated time (s)")
+    opts.add(e, "t_end", default=10.0)
     e.add_argument("--ordering", choices=("gauss-seidel", "jacobi", "single-fmu", "all"),
                    default="all", help="per-block ordering, or the whole controller as one "
                                        "FMU (single-fmu)")
@@ -40,11 +43,18 @@ def register(subparsers) -> None:
 
     s = subparsers.add_parser("ssp", help="export a diagram as an SSP (one FMI 2 FMU per block)")
     ssub = s.add_subparsers(dest="ssp_command", metavar="ACTION")
-    x = ssub.add_parser("export", help="write NAME.ssp for a catalog block or composite")
-    x.add_argument("name", metavar="NAME", help="catalog name, e.g. JointCPG or PepperLeftArm")
-    x.add_argument("--out", type=Path, default=Path("build") / "ssp", help="output folder")
-    x.add_argument("--step", type=float, default=0.01, help="communication step (s)")
-    x.add_argument("--t-end", type=float, default=10.0, help="stop time written to the SSD")
+    x = ssub.add_parser("export", help="write NAME.ssp for a catalog block or composite, or "
+                                       "for a model of your own (--model M --name N)")
+    x.add_argument("name", metavar="NAME", nargs="?",
+                   help="catalog name, e.g. JointCPG or PepperLeftArm")
+    opts.add(x, "model", help="exported instead of a catalog name, with --name N")
+    x.add_argument("--name", dest="model_name", metavar="N",
+                   help="with --model: the SSP's name (N.ssp), an identifier")
+    opts.add(x, "set", help="with --model")
+    opts.add(x, "out", default=Path("build") / "ssp", folder=True)
+    x.add_argument("--step", type=opts.positive("s"), default=0.01,
+                   help="communication step (s)")
+    opts.add(x, "t_end", default=10.0, help="the stop time written to the SSD")
     x.add_argument("--nested", action="store_true",
                    help="hierarchical form: one System per subsystem, parameter values as SSV "
                         "bindings, units declared")
@@ -52,18 +62,25 @@ def register(subparsers) -> None:
     i = ssub.add_parser("import", help="read an SSP (validated against the SSP 1.0 XSDs) as a "
                                        "diagram of FMU units; print its structure")
     i.add_argument("path", type=Path, metavar="SSP")
-    i.add_argument("--step", type=float, default=None,
+    i.add_argument("--step", type=opts.positive("s"), default=None,
                    help="communication step (s; default: the one in the SSP)")
-    i.add_argument("--simulate", type=float, default=None, metavar="T_END",
+    i.add_argument("--simulate", type=opts.positive("s"), default=None,
+                   metavar="T_END",
                    help="also run the diagram with the project's master (Gauss-Seidel) to T_END")
     i.add_argument("--export", type=Path, default=None, metavar="OUT_SSP",
                    help="write the imported diagram back as a (nested) SSP")
+    i.add_argument("--no-validate", action="store_true",
+                   help="read the SSP without checking it against the SSP 1.0 XSDs (SSP 2.0 "
+                        "files are checked as 1.0 otherwise)")
+    i.add_argument("--ordering", choices=MASTER_ORDERINGS, default="gauss-seidel",
+                   help="the master's ordering for --simulate (jacobi-feedthrough: direct "
+                        "feedthrough within a point, as OMSimulator's Jacobi)")
     i.set_defaults(func=_ssp_import)
     r = ssub.add_parser("simulate", help="simulate an SSP with fmpy and with the project's "
                                          "master; print the largest difference")
     r.add_argument("path", type=Path, metavar="SSP")
-    r.add_argument("--t-end", type=float, default=2.0, help="simulated time (s)")
-    r.add_argument("--step", type=float, default=None,
+    opts.add(r, "t_end", default=2.0)
+    r.add_argument("--step", type=opts.positive("s"), default=None,
                    help="communication step (s; default: the one in the SSP)")
     r.set_defaults(func=_ssp_simulate)
     s.set_defaults(func=lambda args: (s.print_help(), 2)[1])
@@ -82,13 +99,30 @@ def _error_table(args) -> int:
     return 0
 
 
+def _export_target(args):
+    """``(diagram, name)`` from a catalog name or from ``--model M --name N``."""
+    if args.model is None:
+        if args.model_name is not None or args.set:
+            raise UsageError("--name and --set go with --model MODEL (a model of your own); "
+                             "a catalog block is named without them: ssp export NAME")
+        cat = catalog()
+        if args.name not in cat:
+            raise UsageError(f"unknown name {args.name!r}; known: {', '.join(cat)} (or "
+                             "--model MODEL --name N for a model of your own)")
+        return cat[args.name].make(), args.name
+    if args.name is not None:
+        raise UsageError(f"give either a catalog name ({args.name!r}) or --model, not both")
+    if args.model_name is None:
+        raise UsageError("ssp export --model needs --name N (the SSP's name, an identifier)")
+    if not args.model_name.isidentifier():
+        raise UsageError(f"--name {args.model_name!r} must be an identifier (letters, digits, "
+                         "underscores, not starting with a digit)")
+    return load_model(args.model, parse_settings(args.set)), args.model_name
+
+
 def _ssp_export(args) -> int:
-    cat = catalog()
-    if args.name not in cat:
-        raise UsageError(f"unknown name {args.name!r}; known: {', '.join(cat)}")
-    if not args.step > 0:
-        raise UsageError(f"--step {args.step} must be > 0")
-    path = ssp.export_ssp(cat[args.name].make(), args.out / f"{args.name}.ssp", step=args.step,
+    diagram, name = _export_target(args)
+    path = ssp.export_ssp(diagram, args.out / f"{name}.ssp", step=args.step,
                           t_end=args.t_end, nested=args.nested)
     sys.stdout.write(f"{path}\n")
     return 0
@@ -126,7 +160,7 @@ def _ssp_import(args) -> int:
     if args.step is not None and not args.step > 0:
         raise UsageError(f"--step {args.step} must be > 0")
     try:
-        d = import_ssp(args.path, step=args.step)
+        d = import_ssp(args.path, step=args.step, validate=not args.no_validate)
     except FmuError as exc:
         raise UsageError(str(exc)) from None
 
@@ -147,7 +181,8 @@ def _ssp_import(args) -> int:
     show(d, "  ")
     if args.simulate:
         step = min(leaf.block.period for leaf in flat.leaves.values())
-        res = cosimulate(d, args.simulate, step, inputs={n: 0.0 for n in d.inputs_exposed})
+        res = cosimulate(d, args.simulate, step, inputs={n: 0.0 for n in d.inputs_exposed},
+                         ordering=args.ordering)
         for name in d.outputs_exposed:
             sys.stdout.write(f"{name}(t = {res.time[-1]:g} s) = {float(res[name][-1]):.9g}\n")
     if args.export:

@@ -14,8 +14,11 @@ A diagram signal is a float. An FMU port of another type converts at the boundar
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -29,6 +32,8 @@ INT_RANGE = {"Integer": (-2**31, 2**31 - 1), "Enumeration": (-2**31, 2**31 - 1),
              "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1)}
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 SUPPORTED = REAL + ("Float32", "Boolean") + tuple(INT_RANGE)
+#: types that are not diagram signals: such ports are left alone (start values may set them)
+NON_NUMERIC = ("String", "Binary")
 
 
 @dataclass(frozen=True)
@@ -43,21 +48,89 @@ class TypedPort:
         return self.var.type
 
 
-def variable_size(var, by_vr: dict[int, Any], unit: str) -> int:
-    """The number of scalars of ``var`` (1 for a scalar, the product of an array's dims)."""
-    dims = getattr(var, "dimensions", None) or []
-    n = 1
-    for d in dims:
+def dimensions(var, by_vr: dict[int, Any], unit: str,
+               starts: Mapping[str, Any] | None = None,
+               bounds: Mapping[str, tuple[int | None, int | None]] | None = None) -> list[int]:
+    """The dimensions of ``var`` (``[]`` for a scalar): fixed ones, or the value of their
+    structural parameter (its entry in ``starts`` if there is one, else its start), within
+    that parameter's ``bounds`` (name -> (min, max)) where given."""
+    out = []
+    for d in getattr(var, "dimensions", None) or []:
         if d.start not in (None, ""):
-            k = int(d.start)
-        else:
-            ref = d.variable or by_vr.get(d.valueReference)
-            if ref is None or ref.start in (None, ""):
-                raise FmuError(f"FMU unit {unit}: array {var.name!r} has a dimension without a "
-                               "fixed size or a structural parameter with a start value")
-            k = int(ref.start)
-        n *= k
-    return n
+            out.append(int(d.start))
+            continue
+        ref = d.variable or by_vr.get(d.valueReference)
+        given = (starts or {}).get(ref.name) if ref is not None else None
+        value = given if given is not None else (ref.start if ref is not None else None)
+        if value in (None, ""):
+            raise FmuError(f"FMU unit {unit}: array {var.name!r} has a dimension without a "
+                           "fixed size or a structural parameter with a start value")
+        try:
+            k = int(value)
+        except (TypeError, ValueError):
+            raise FmuError(f"FMU unit {unit}: structural parameter {ref.name} = {value!r} is "
+                           "not an integer; allowed: a positive integer") from None
+        lo, hi = (bounds or {}).get(ref.name, (None, None))
+        lo = max(1, lo if lo is not None else 1)
+        if k != float(value) or k < lo or (hi is not None and k > hi):
+            allowed = f"an integer from {lo} to {hi}" if hi is not None else \
+                f"an integer ≥ {lo}"
+            raise FmuError(f"FMU unit {unit}: structural parameter {ref.name} = {value!r} "
+                           f"cannot size array {var.name!r}; allowed: {allowed}")
+        out.append(k)
+    return out
+
+
+def variable_size(var, by_vr: dict[int, Any], unit: str,
+                  starts: Mapping[str, Any] | None = None,
+                  bounds: Mapping[str, tuple[int | None, int | None]] | None = None) -> int:
+    """The number of scalars of ``var`` (1 for a scalar, the product of an array's dims)."""
+    return math.prod(dimensions(var, by_vr, unit, starts, bounds))
+
+
+def structural_bounds(xml: bytes) -> dict[str, tuple[int | None, int | None]]:
+    """name -> (min, max) of the FMI 3 structural parameters in a ``modelDescription.xml``
+    (fmpy 0.3 does not keep the bounds of integer variables)."""
+    out = {}
+    for el in ElementTree.fromstring(xml).iter():
+        if el.get("causality") == "structuralParameter":
+            lo, hi = el.get("min"), el.get("max")
+            out[el.get("name")] = (int(lo) if lo else None, int(hi) if hi else None)
+    return out
+
+
+def start_items(var, value: Any, size: int, unit: str) -> list:
+    """The FMU values (one per scalar, row-major) of start value ``value`` for ``var``: a
+    scalar, or for an array of ``size`` scalars a flat or nested sequence of that many."""
+    if var.type in NON_NUMERIC:
+        seq = value if isinstance(value, (list, tuple)) else [value]
+        if var.type == "Binary":
+            return [bytes.fromhex(x) if isinstance(x, str) else bytes(x) for x in seq]
+        return [str(x) for x in seq]
+    if var.type == "Enumeration":
+        return [enumeration_value(var, value, unit)]
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} is not a number; allowed: "
+                       f"{_expected(var, size)}") from None
+    if arr.size != size:
+        raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} has {arr.size} value(s); "
+                       f"allowed: {_expected(var, size)}")
+    if var.type in REAL or var.type == "Float32":
+        return [float(x) for x in arr]
+    if var.type == "Boolean":
+        return [bool(x) for x in arr]
+    lo, hi = INT_RANGE.get(var.type, (-math.inf, math.inf))
+    if not all(x == int(x) and lo <= x <= hi for x in arr):
+        raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} is not an integer in "
+                       f"{var.type}'s range [{lo}, {hi}]")
+    return [int(x) for x in arr]
+
+
+def _expected(var, size: int) -> str:
+    kind = "a number" if size == 1 else f"{size} numbers (flat or nested, row-major)"
+    return f"{kind} of type {var.type}"
 
 
 def check_type(var, causality: str, unit: str) -> None:
@@ -114,31 +187,6 @@ def enumeration_item(var, value: Any) -> str:
     items = getattr(getattr(var, "declaredType", None), "items", None) or []
     n = enumeration_value(var, value, "")
     return next((i.name for i in items if int(i.value) == n), str(n))
-
-
-def setter(slave, fmi_version: int, type_name: str):
-    if fmi_version == 2:
-        return {"Real": slave.setReal, "Boolean": slave.setBoolean}.get(type_name,
-                                                                       slave.setInteger)
-    return getattr(slave, f"set{'Int64' if type_name == 'Enumeration' else type_name}")
-
-
-def getter(slave, fmi_version: int, type_name: str):
-    if fmi_version == 2:
-        return {"Real": slave.getReal, "Boolean": slave.getBoolean}.get(type_name,
-                                                                       slave.getInteger)
-    return getattr(slave, f"get{'Int64' if type_name == 'Enumeration' else type_name}")
-
-
-def write(slave, fmi_version: int, port: TypedPort, values: list) -> None:
-    setter(slave, fmi_version, port.type)([port.var.valueReference], values)
-
-
-def read(slave, fmi_version: int, port: TypedPort) -> list[float]:
-    get = getter(slave, fmi_version, port.type)
-    vr = [port.var.valueReference]
-    raw = get(vr, nValues=port.size) if fmi_version == 3 else get(vr)
-    return [float(x) for x in raw]
 
 
 def is_plain_real(ports: list[TypedPort]) -> bool:

@@ -133,14 +133,18 @@ def _unit_system(diagram: Diagram, suffix: str, make) -> Diagram:
         # a sampled leaf kept as it is brings its parameter values along
         sysd.add(names[p], unit, **(leaf.values if unit is leaf.block else {}))
     ext_targets: dict[str, list[str]] = {n: [] for n in flat.ext_inputs}
+    casts = {n: False for n in flat.ext_inputs}
     for (dst, port), drv in flat.drivers.items():
+        cast = flat.crosses_units((dst, port))  # joined on purpose in the diagram
         if drv[0] == "ext":
             ext_targets[drv[1]].append(f"{names[dst]}.{port}")
+            casts[drv[1]] |= cast
         else:
-            sysd.connect(f"{names[drv[1]]}.{drv[2]}", f"{names[dst]}.{port}")
+            sysd.connect(f"{names[drv[1]]}.{drv[2]}", f"{names[dst]}.{port}",
+                         dimensionless=cast)
     for n, port in flat.ext_inputs.items():
         sysd.expose_input(n, *ext_targets[n], size=port.size, unit=port.unit,
-                          description=port.description)
+                          description=port.description, dimensionless=casts[n])
     for n, (p, q) in flat.ext_outputs.items():
         sysd.expose_output(n, f"{names[p]}.{q}")
     return sysd

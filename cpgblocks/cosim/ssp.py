@@ -34,16 +34,22 @@ from cpgblocks.cosim.ssp_import import bound_values, import_ssp
 from cpgblocks.cosim.ssp_import import ssp_step as recorded_step
 from cpgblocks.cosim.ssp_nested import (
     NS,
+    declarable,
     default_experiment,
     nested_archive,
     q,
+    units_element,
 )
 
 log = logging.getLogger(__name__)
 
 def system_structure(diagram: Diagram, fmu_names: dict[str, str], step: float,
                      t_end: float = 10.0) -> str:
-    """The ``SystemStructure.ssd`` text; ``fmu_names`` maps leaf path -> FMU file name."""
+    """The ``SystemStructure.ssd`` text; ``fmu_names`` maps leaf path -> FMU file name.
+
+    Every unit a connector names is declared under ``Units`` with its SI base-unit exponents,
+    and a connection the diagram made ``dimensionless`` is marked ``suppressUnitConversion``.
+    """
     for prefix, uri in NS.items():
         ET.register_namespace(prefix, uri)
     flat = diagram.flatten()
@@ -51,13 +57,13 @@ def system_structure(diagram: Diagram, fmu_names: dict[str, str], step: float,
                       {"version": "1.0", "name": diagram.name, "generationTool": "cpgblocks"})
     system = ET.SubElement(root, q("ssd", "System"), {"name": diagram.name,
                                                        "description": diagram.description})
+    units: set[str] = set()
 
-    def connector(parent: ET.Element, name: str, kind: str, unit: str = "") -> None:
+    def connector(parent: ET.Element, name: str, kind: str, unit: str) -> None:
         c = ET.SubElement(parent, q("ssd", "Connector"), {"name": name, "kind": kind})
-        ET.SubElement(c, q("ssc", "Real"), {"unit": unit} if unit and unit != "1" else {})
-
-    def scalar_names(name: str, size: int) -> list[str]:
-        return [name] if size == 1 else [f"{name}[{i}]" for i in range(size)]
+        ET.SubElement(c, q("ssc", "Real"), {"unit": unit} if declarable(unit) else {})
+        if declarable(unit):
+            units.add(unit)
 
     sys_conns = ET.SubElement(system, q("ssd", "Connectors"))
     used_inputs = {drv[1] for drv in flat.drivers.values() if drv[0] == "ext"}
@@ -67,8 +73,8 @@ def system_structure(diagram: Diagram, fmu_names: dict[str, str], step: float,
                            "allowed: scalar ports")
         if name in used_inputs:
             connector(sys_conns, name, "input", port.unit)
-    for name in flat.ext_outputs:
-        connector(sys_conns, name, "output")
+    for name, (p, port) in flat.ext_outputs.items():
+        connector(sys_conns, name, "output", flat.leaves[p].block.output_port(port).unit)
     elements = ET.SubElement(system, q("ssd", "Elements"))
     for path, leaf in flat.leaves.items():
         comp = ET.SubElement(elements, q("ssd", "Component"), {
@@ -83,21 +89,32 @@ def system_structure(diagram: Diagram, fmu_names: dict[str, str], step: float,
         for port in leaf.block.outputs:
             for n in scalar_names(port.name, port.size):
                 connector(cc, n, "output", port.unit)
-    conns = ET.SubElement(system, q("ssd", "Connections"))
+    _connections(ET.SubElement(system, q("ssd", "Connections")), flat)
+    units_element(root, "ssd", units)
+    default_experiment(root, step, t_end)
+    ET.indent(root, space="  ")
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
+        + "\n"
+
+
+def scalar_names(name: str, size: int) -> list[str]:
+    """The scalar connector names of a port: ``name``, or ``name[0]`` … for a vector."""
+    return [name] if size == 1 else [f"{name}[{i}]" for i in range(size)]
+
+
+def _connections(conns: ET.Element, flat) -> None:
     for (dst, port), drv in flat.drivers.items():
         attrs = {"endElement": unit_name(dst), "endConnector": port}
         if drv[0] == "ext":
             attrs = {"startConnector": drv[1], **attrs}
         else:
             attrs = {"startElement": unit_name(drv[1]), "startConnector": drv[2], **attrs}
+        if flat.crosses_units((dst, port)):  # made dimensionless on purpose (Diagram.connect)
+            attrs["suppressUnitConversion"] = "true"
         ET.SubElement(conns, q("ssd", "Connection"), attrs)
     for name, (p, port) in flat.ext_outputs.items():
         ET.SubElement(conns, q("ssd", "Connection"), {
             "startElement": unit_name(p), "startConnector": port, "endConnector": name})
-    default_experiment(root, step, t_end)
-    ET.indent(root, space="  ")
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
-        + "\n"
 
 
 def export_ssp(diagram: Diagram, path: Path | str, *, step: float = 0.01, t_end: float = 10.0,

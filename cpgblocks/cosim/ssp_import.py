@@ -1,4 +1,5 @@
-"""Read an SSP 1.0 file: validate it against the SSP XSDs, build a diagram of FMU units.
+"""Read an SSP 1.0 or 2.0 file (:mod:`.ssp_version`): validate it against the SSP XSDs, build a
+diagram of FMU units.
 
 :func:`import_ssp` mirrors the system structure: a nested ``System`` becomes a subsystem
 (a :class:`~cpgblocks.core.diagram.Diagram`), a ``Component`` an
@@ -21,17 +22,19 @@ import tempfile
 import weakref
 import xml.etree.ElementTree as ET
 import zipfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import fmpy
 import fmpy.ssp
 from lxml import etree
 
+from cpgblocks.core import archive
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError
 from cpgblocks.cosim.fmu_unit import FmuUnit, port_name
 from cpgblocks.cosim.ssp_nested import ANNOTATION_TYPE, NS, q
+from cpgblocks.cosim.ssp_version import as_ssp1
 
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 
@@ -53,13 +56,38 @@ def validate_ssp(path: Path | str) -> list[str]:
         for name in names:
             schema = etree.XMLSchema(file=str(schema_dir() / schemas[name.rsplit(".", 1)[1]]))
             try:
-                doc = etree.fromstring(zf.read(name))
+                doc = etree.fromstring(as_ssp1(zf.read(name), name), _SAFE_PARSER)
             except etree.XMLSyntaxError as exc:
                 problems.append(f"{name}: not well-formed XML: {exc}")
                 continue
             if not schema.validate(doc):
                 problems.extend(f"{name} line {e.line}: {e.message}" for e in schema.error_log)
+            if name == "SystemStructure.ssd":
+                problems += _source_problems(doc)
     return problems
+
+
+#: No entity is expanded, nothing fetched, no huge documents: the SSD is another's file.
+_SAFE_PARSER = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False,
+                               load_dtd=False)
+
+
+def _source_problems(doc) -> list[str]:
+    out = []
+    for comp in doc.iter(q("ssd", "Component")):
+        if comp.get("type", FMU_TYPE) != FMU_TYPE:  # refused by its type on import
+            continue
+        source = comp.get("source")
+        why = source_problem(source)  # a missing FMU is an import error, not a schema one
+        if why:
+            out.append(f"SystemStructure.ssd: component {comp.get('name')} {why}")
+    return out
+
+
+#: SSV 1.0 parameter types and their values (Enumeration by item name; Binary as xs:hexBinary,
+#: which a Binary start value takes as hex text)
+_SSV_TYPES = {"Real": float, "Integer": int, "Boolean": lambda raw: raw in ("true", "1"),
+              "Enumeration": str, "String": str, "Binary": str}
 
 
 def _read_parameter_set(zf: zipfile.ZipFile, binding: ET.Element, where: str) -> dict[str, Any]:
@@ -70,7 +98,7 @@ def _read_parameter_set(zf: zipfile.ZipFile, binding: ET.Element, where: str) ->
     source = binding.get("source")
     if source is not None:
         try:
-            sets.append(ET.fromstring(zf.read(source)))
+            sets.append(ET.fromstring(as_ssp1(zf.read(source), source)))
         except KeyError:
             raise FmuError(f"SSP import: {where}: parameter source {source!r} is not in the "
                            "archive") from None
@@ -79,18 +107,14 @@ def _read_parameter_set(zf: zipfile.ZipFile, binding: ET.Element, where: str) ->
     values: dict[str, Any] = {}
     for ps in sets:
         for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
-            for kind in ("Real", "Integer", "Boolean", "Enumeration"):
+            for kind, read in _SSV_TYPES.items():
                 el = p.find(f"ssv:{kind}", NS)
-                if el is None:
-                    continue
-                raw = el.get("value")
-                value: Any = (float(raw) if kind == "Real" else raw in ("true", "1")
-                              if kind == "Boolean" else int(raw) if kind == "Integer" else raw)
-                values[prefix + p.get("name")] = value
-                break
+                if el is not None:
+                    values[prefix + p.get("name")] = read(el.get("value"))
+                    break
             else:
                 raise FmuError(f"SSP import: {where}: parameter {p.get('name')!r} has a type "
-                               "other than Real, Integer, Boolean or Enumeration")
+                               f"other than {', '.join(_SSV_TYPES)}")
     return values
 
 
@@ -133,7 +157,7 @@ def ssp_step(root: ET.Element) -> float | None:
 def stop_time(path: Path | str) -> float | None:
     """The ``DefaultExperiment`` stop time of the SSP file ``path`` (None if it has none)."""
     with zipfile.ZipFile(path) as zf:
-        de = ET.fromstring(zf.read("SystemStructure.ssd")).find("ssd:DefaultExperiment", NS)
+        de = _parse_ssd(zf, Path(path)).find("ssd:DefaultExperiment", NS)
     value = de.get("stopTime") if de is not None else None
     return float(value) if value else None
 
@@ -157,16 +181,12 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
             problems = validate_ssp(path)
             if problems:
                 raise FmuError(f"SSP import: {path.name} does not validate against the SSP 1.0 "
-                               "schema: " + "; ".join(problems[:5]))
-        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+                               "schema: " + "; ".join(problems[:5]) + " (validate=False, or "
+                               "--no-validate on the command line, reads it anyway)")
+        root = _parse_ssd(zf, path)
         step = step or ssp_step(root)
         bindings = read_bindings(zf, root.find("ssd:System", NS))
-        if workdir is None:
-            unzip = Path(tempfile.mkdtemp(prefix="cpgblocks-ssp-"))
-        else:
-            unzip = Path(workdir)
-            unzip.mkdir(parents=True, exist_ok=True)
-        zf.extractall(unzip)
+    unzip = archive.extract(path, workdir, what=f"SSP {path}", prefix="cpgblocks-ssp-")
 
     def build(system: ET.Element, prefix: str, name: str) -> Diagram:
         d = Diagram(name, system.get("description") or "")
@@ -174,7 +194,7 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
         for el in system.findall("ssd:Elements/*", NS):
             ename = el.get("name")
             where = f"{prefix}{ename}"
-            if not ename.isidentifier():
+            if not ename or not ename.isidentifier():
                 raise FmuError(f"SSP import: element name {where!r} is not an identifier")
             if el.tag == q("ssd", "System"):
                 d.add(ename, build(el, f"{where}.", ename))
@@ -183,7 +203,7 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
                 if kind != FMU_TYPE:
                     raise FmuError(f"SSP import: component {where} has type {kind}; allowed: "
                                    f"{FMU_TYPE}")
-                unit = FmuUnit(unzip / el.get("source"), period=step,
+                unit = FmuUnit(component_source(unzip, el.get("source"), where), period=step,
                                start_values=bindings.get(where, {}), name=ename)
                 units[ename] = unit
                 d.add(ename, unit)
@@ -200,8 +220,9 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
         kinds = {c.get("name"): c.get("kind")
                  for c in system.findall("ssd:Connectors/ssd:Connector", NS)}
         for c in system.findall("ssd:Connections/ssd:Connection", NS):
-            se, sc, ee, ec = (c.get(a) for a in ("startElement", "startConnector",
-                                                 "endElement", "endConnector"))
+            # an empty element names the system itself (OMSimulator writes endElement="")
+            se, sc, ee, ec = (c.get(a) or None for a in ("startElement", "startConnector",
+                                                         "endElement", "endConnector"))
             if len(c):
                 raise FmuError(f"SSP import: connection {se}.{sc} -> {ee}.{ec} in "
                                f"{prefix or 'the root system'} has a transformation; allowed: "
@@ -221,17 +242,59 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
         return d
 
     system = root.find("ssd:System", NS)
-    diagram = build(system, "", system.get("name") or root.get("name") or path.stem)
+    try:
+        diagram = build(system, "", system.get("name") or root.get("name") or path.stem)
+    except BaseException:
+        if workdir is None:  # nothing of a failed import stays in $TMPDIR
+            shutil.rmtree(unzip, ignore_errors=True)
+        raise
     if workdir is None:
         weakref.finalize(diagram, shutil.rmtree, str(unzip), True)
     return diagram
+
+
+def _parse_ssd(zf: zipfile.ZipFile, path: Path) -> ET.Element:
+    try:
+        root = ET.fromstring(as_ssp1(zf.read("SystemStructure.ssd"), "SystemStructure.ssd"))
+    except KeyError:
+        raise FmuError(f"SSP import: {path} has no SystemStructure.ssd") from None
+    except ET.ParseError as exc:  # also entities and excessive nesting, which expat refuses
+        raise FmuError(f"SSP import: {path}: SystemStructure.ssd is not well-formed XML "
+                       f"({exc})") from None
+    if root.tag != q("ssd", "SystemStructureDescription") or root.find("ssd:System", NS) is None:
+        raise FmuError(f"SSP import: {path}: SystemStructure.ssd is not an SSP 1.0 system "
+                       f"structure (root element {root.tag!r}, no ssd:System in it)")
+    return root
+
+
+def source_problem(source: str | None) -> str | None:
+    """Why a component's ``source`` cannot name an FMU inside the archive (None: it can)."""
+    if not source:
+        return "has no source"
+    pure = PurePosixPath(source)
+    if pure.is_absolute() or "\\" in source or ":" in source or ".." in pure.parts:
+        return f"has source {source!r} outside the archive; allowed: a path inside it"
+    return None
+
+
+def component_source(unzip: Path, source: str | None, where: str) -> Path:
+    """The extracted FMU of component ``where``: a file inside the archive, never outside."""
+    why = source_problem(source)
+    path = (unzip / (source or "")).resolve()
+    if why is None and not path.is_file():
+        why = f"has source {source!r}, which is not in the archive"
+    if why is None and unzip.resolve() not in path.parents:
+        why = f"has source {source!r} outside the archive"
+    if why:
+        raise FmuError(f"SSP import: component {where} {why}")
+    return path
 
 
 def bound_values(path: Path | str) -> dict[str, Any]:
     """Every bound value as ``"<component path>.<variable>"`` -> value (for fmpy's
     ``simulate_ssp(parameter_set=…)``, which applies names by component path)."""
     with zipfile.ZipFile(path) as zf:
-        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        root = _parse_ssd(zf, Path(path))
         bindings = read_bindings(zf, root.find("ssd:System", NS))
     return {f"{comp}.{var}": value for comp, vals in bindings.items()
             for var, value in vals.items()}
@@ -242,7 +305,7 @@ def fmpy_limits(path: Path | str) -> list[str]:
     co-simulates FMI 1 and 2 co-simulation FMUs only."""
     reasons = []
     with zipfile.ZipFile(path) as zf:
-        root = ET.fromstring(zf.read("SystemStructure.ssd"))
+        root = _parse_ssd(zf, Path(path))
         for comp in root.iter(q("ssd", "Component")):
             source = comp.get("source")
             with tempfile.TemporaryDirectory() as tmp:

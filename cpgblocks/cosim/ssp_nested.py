@@ -16,7 +16,7 @@ SSV bindings, units declared.
   ``Real`` otherwise; an input that drives connectors of two types is refused (SSP 1.0
   connections do not convert).
 * Every unit a connector or a parameter names is declared under ``Units`` with its SI base-unit
-  exponents (:func:`cpgblocks.fmi.model_description.base_unit`); a unit that function does not
+  exponents (:func:`cpgblocks.core.units.base_unit`); a unit that function does not
   understand is left off the connector rather than declared wrongly.
 """
 
@@ -32,10 +32,10 @@ import fmpy
 from cpgblocks.core.declaration import Block
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError
+from cpgblocks.core.units import base_unit, same_unit
 from cpgblocks.cosim.fmu_io import enumeration_item
 from cpgblocks.cosim.fmu_unit import FmuUnit
 from cpgblocks.cosim.per_block import leaf_fmus
-from cpgblocks.fmi.model_description import base_unit
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -184,7 +184,7 @@ def parameter_set(name: str, values: list[tuple[str, Any, str, str]]) -> str:
         p = ET.SubElement(params, q("ssv", "Parameter"), {"name": vname})
         if kind == "Real":
             attrs = {"value": repr(float(value))}
-            if _declarable(unit):
+            if declarable(unit):
                 attrs["unit"] = unit
                 units.add(unit)
         elif kind == "Boolean":
@@ -194,15 +194,19 @@ def parameter_set(name: str, values: list[tuple[str, Any, str, str]]) -> str:
         else:
             attrs = {"value": str(int(value))}
         ET.SubElement(p, q("ssv", kind), attrs)
-    _units(root, "ssv", units)
+    units_element(root, "ssv", units)
     return _text(root)
 
 
-def _declarable(unit: str) -> bool:
+def declarable(unit: str) -> bool:
+    """True for a unit a connector declares: not ``1``, and understood by
+    :func:`~cpgblocks.core.units.base_unit` (so its base-unit exponents can be written)."""
     return bool(unit) and unit != "1" and base_unit(unit) is not None
 
 
-def _units(parent: ET.Element, prefix: str, units: set[str]) -> None:
+def units_element(parent: ET.Element, prefix: str, units: set[str]) -> None:
+    """``<prefix:Units>`` under ``parent``: one ``ssc:Unit`` with its ``ssc:BaseUnit`` exponents
+    per unit (SSP 1.0, ``ssc:Units``); nothing when ``units`` is empty."""
     if not units:
         return
     el = ET.SubElement(parent, q(prefix, "Units"))
@@ -213,6 +217,21 @@ def _units(parent: ET.Element, prefix: str, units: set[str]) -> None:
             attrs["factor"] = repr(factor)
         ET.SubElement(ET.SubElement(el, q("ssc", "Unit"), {"name": u}), q("ssc", "BaseUnit"),
                       attrs)
+
+
+def port_unit(d: Diagram, block: str, port: str, kind: str) -> str:
+    """The unit of ``kind`` (``"input"``/``"output"``) port ``port`` of ``d``'s ``block``."""
+    blk = d.blocks[block]
+    if isinstance(blk, Diagram):
+        return blk.exposed_port(port, kind).unit
+    return (blk.input_port(port) if kind == "input" else blk.output_port(port)).unit
+
+
+def as_is(start_unit: str, end_unit: str) -> dict[str, str]:
+    """The attributes of a connection between connectors of ``start_unit`` and ``end_unit``:
+    ``suppressUnitConversion`` where they differ, a connection the diagram made
+    ``dimensionless`` on purpose (the number passes as it is; SSP 1.0, ``Connection``)."""
+    return {} if same_unit(start_unit, end_unit) else {"suppressUnitConversion": "true"}
 
 
 def default_experiment(root: ET.Element, step: float, t_end: float) -> None:
@@ -274,7 +293,7 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
         """``unit``: a Real's unit, an Enumeration's type name."""
         c = ET.SubElement(parent, q("ssd", "Connector"), {"name": name, "kind": kind})
         attrs = {}
-        if ssp_type == "Real" and _declarable(unit):
+        if ssp_type == "Real" and declarable(unit):
             attrs["unit"] = unit
             units.add(unit)
         elif ssp_type == "Enumeration":
@@ -343,12 +362,14 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
         for (dst, dport), (src, sport) in d.connections.items():
             ET.SubElement(wires, q("ssd", "Connection"), {
                 "startElement": src, "startConnector": conn_name(src, sport),
-                "endElement": dst, "endConnector": conn_name(dst, dport)})
-        for name, (_, targets) in d.inputs_exposed.items():
+                "endElement": dst, "endConnector": conn_name(dst, dport),
+                **as_is(port_unit(d, src, sport, "output"), port_unit(d, dst, dport, "input"))})
+        for name, (port, targets) in d.inputs_exposed.items():
             for dst, dport in targets:
                 ET.SubElement(wires, q("ssd", "Connection"), {
                     "startConnector": name, "endElement": dst,
-                    "endConnector": conn_name(dst, dport)})
+                    "endConnector": conn_name(dst, dport),
+                    **as_is(port.unit, port_unit(d, dst, dport, "input"))})
         for name, (src, sport) in d.outputs_exposed.items():
             ET.SubElement(wires, q("ssd", "Connection"), {
                 "startElement": src, "startConnector": conn_name(src, sport),
@@ -366,7 +387,7 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
             en = ET.SubElement(el, q("ssc", "Enumeration"), {"name": name})
             for item, value in items:
                 ET.SubElement(en, q("ssc", "Item"), {"name": item, "value": str(value)})
-    _units(root, "ssd", units)
+    units_element(root, "ssd", units)
     default_experiment(root, step, t_end)
     return _text(root)
 

@@ -13,6 +13,8 @@ import os
 import sys
 from pathlib import Path
 
+from cpgblocks.controllers.joint_cpg import ENTRAINMENT_MODES
+from cpgblocks.core import cli_options as opts
 from cpgblocks.core.errors import UsageError
 from cpgblocks.core.run import off_grid_end
 from cpgblocks.experiments.runner import run_experiment, summary
@@ -34,30 +36,27 @@ def register(subparsers) -> None:
         help="run one of the paper's interactions (or all) and write metrics, traces, figures")
     p.add_argument("name", choices=NAMES, metavar="NAME",
                    help="frequency, amplitude, movement, infinity or all")
-    p.add_argument("--out", default="out", metavar="DIR", help="output directory")
-    p.add_argument("--dt", type=float, default=0.01, metavar="S",
-                   help="integration step (s); sample periods must be multiples of it")
+    opts.add(p, "out", default="out", folder=True, help="one folder per interaction")
+    opts.add(p, "dt", help="at most 0.1 s here")
     p.add_argument("--video", nargs="?", const=True, default=None, metavar="FILE",
                    help="drive the controller from a video through the hand tracker "
                         "(without FILE: generate the scenario's synthetic video)")
     p.add_argument("--robot", choices=("servo", "pybullet", "naoqi"), default="servo",
                    help="close the loop through the servo model, PyBullet or a NAOqi robot")
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--duration", type=opts.Number(2, 3600, unit="s"), metavar="S",
                    help="length of the interaction (s), change at half (default 30)")
-    p.add_argument("--entrainment", choices=("paper", "fast"), default="paper",
-                   help="frequency learning: the paper's eq. (7), or the fast mode (eq. 7 with a "
-                        "frequency-locked loop; docs/model.md)")
+    p.add_argument("--entrainment", choices=ENTRAINMENT_MODES, default="paper",
+                   help="frequency learning: the paper's eq. (7), the fast mode (eq. 7 with a "
+                        "frequency-locked loop) or the robust mode (bounded, pauses on lost "
+                        "frames; docs/model.md §10)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_naoqi_arguments(p)
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
-    if not (math.isfinite(args.dt) and 0 < args.dt <= 0.1):
+    if not args.dt <= 0.1:
         raise UsageError(f"--dt {args.dt!r} is not allowed: expected a step in (0, 0.1] s")
-    if args.duration is not None and not (math.isfinite(args.duration)
-                                          and 2 <= args.duration <= 3600):
-        raise UsageError(f"--duration {args.duration!r} is not allowed: expected [2, 3600] s")
     problem = off_grid_end(args.duration, args.dt) if args.duration is not None else None
     if problem:
         raise UsageError(f"--duration/--dt: {problem.replace('t_end', 'duration')}; choose one "

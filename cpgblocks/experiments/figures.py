@@ -16,6 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from cpgblocks.core.atomic import atomic_path
+from cpgblocks.core.figure_style import legends_off_data
 
 COLOURS = {"LShoulderRoll": "tab:red", "LShoulderPitch": "tab:blue", "LElbowYaw": "tab:green"}
 SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
@@ -115,5 +116,6 @@ def interaction_figures(out_dir: Path, name: str, traces: dict, metrics: dict) -
 
 
 def _save(fig, path: Path) -> None:
+    legends_off_data(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)

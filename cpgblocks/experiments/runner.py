@@ -20,7 +20,9 @@ the E and F cells), ``plv`` (CPG input against the joint's measured position, eq
 joint lags), ``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
 ``time_to_lock_s`` (from the half's start), ``time_to_lock_cycles`` (the same in cycles of the
 input, f_input_hz × time_to_lock_s; null if it never locks), ``f0_wobble`` ((max − min) of
-f0 over the 5 s, relative to f_input_hz). Per joint: ``time_to_lock_s`` (from t = 0, against
+f0 over the 5 s, relative to f_input_hz), ``f0_overshoot`` (the largest excursion of f0 over
+the half outside the band between the frequency before the change and f_input_hz, relative to
+f_input_hz; :func:`f0_overshoot`). Per joint: ``time_to_lock_s`` (from t = 0, against
 the input frequency of each instant; a still input, f = 0, has nothing to lock to and counts
 as locked), ``plv_last_10s``, ``amplitude_ratio`` (second half / first half; NaN if the
 first half is still, below 1 mrad). NaN is written as null.
@@ -36,7 +38,7 @@ import logging
 import math
 import tempfile
 import time as _time
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,13 +53,13 @@ from cpgblocks.core.errors import ParameterError
 from cpgblocks.core.run_folder import RunFolder
 from cpgblocks.experiments import metrics as M
 from cpgblocks.experiments.figures import interaction_figures
-from cpgblocks.experiments.scenarios import (
+from cpgblocks.robot.backend import make_backend
+from cpgblocks.scenarios import (
     SCENARIOS,
     ScenarioOptions,
     camera_samples,
     channel_frequencies,
 )
-from cpgblocks.robot.backend import make_backend
 
 log = logging.getLogger(__name__)
 
@@ -239,6 +241,9 @@ def _run_one(name, run, exp_dir, opts, *, dt, video, robot, naoqi_url, naoqi_use
                                         **_with_camera(controller_options, frame, dt))
             compiled = ctl.compile(dt)
         inputs = {ch: zero_order_hold(samples["time"], samples[ch]) for ch in ("F_H", "F_V")}
+        if "detected" in compiled.flat.ext_inputs:  # the tracker's flag (docs/model.md §10)
+            inputs["detected"] = zero_order_hold(samples["time"],
+                                                 np.asarray(samples["detected"], float))
         t0 = _time.perf_counter()
         try:
             result = compiled.simulate(opts.duration, dt, inputs=inputs, method=method,
@@ -269,6 +274,20 @@ def _run_one(name, run, exp_dir, opts, *, dt, video, robot, naoqi_url, naoqi_use
             write_outputs(run.staging, name, metrics, traces, figures)
             run.commit({"experiment": name, "warnings": metrics.get("warnings", [])})
     return metrics
+
+
+def f0_overshoot(t: np.ndarray, f0: np.ndarray, a: float, b: float, f_in: float) -> float:
+    """Largest excursion of f0 over [a, b] outside the band between the frequency before the
+    change (f0 over the cycle before ``a``; at a = 0 its start value) and the input's ``f_in``,
+    relative to ``f_in``; 0 inside the band, NaN for a still input."""
+    if not f_in > 0:
+        return float("nan")
+    before_k = (t >= a - 1.0 / f_in - 1e-9) & (t < a - 1e-9)
+    before = float(np.mean(f0[before_k])) if np.any(before_k) else float(f0[0])
+    k = (t >= a - 1e-9) & (t <= b + 1e-9)
+    lo, hi = min(before, f_in), max(before, f_in)
+    excursion = max(float(np.max(f0[k])) - hi, lo - float(np.min(f0[k])), 0.0)
+    return excursion / f_in
 
 
 def input_quality(samples: dict, duration: float) -> dict:
@@ -307,7 +326,7 @@ def _keep_partial(exc: BaseException, run: RunFolder | None, name: str, robot: s
     if run is None or robot == "servo" or partial is None or len(partial.time) == 0:
         return _kept_previous(run.path if run is not None else None)
     recorded = float(partial.time[-1])
-    partial.to_csv(run.file("traces.csv"))
+    partial.to_csv(run.file("traces.csv"), units=False)  # as the complete traces.csv
     reason = f"interrupted at t = {recorded:.3g} s"
     write_text(run.file("metrics.json"), json.dumps(
         {"experiment": name, "partial": True, "reason": reason, "recorded_s": recorded,
@@ -374,105 +393,37 @@ def _nan_to_none(x):
     return x
 
 
+@dataclass(frozen=True)
+class _Grid:
+    """What the measurement of every joint shares: the time grid and the windows."""
+
+    t: np.ndarray
+    fs: float
+    halves: tuple[tuple[float, float], tuple[float, float]]
+    window: float  # each half is measured over its last `window` seconds
+    plv_tail: float  # the PLV over the run's last `plv_tail` seconds
+    duration: float
+
+
 def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tuple[dict, dict]:
     """Metrics (module docstring) and the traces (name → array) of one run."""
     t = result.time
-    dt = float(t[1] - t[0])
-    fs = 1.0 / dt
     tc, T = float(opts.t_change), float(opts.duration)
-    halves = [(0.0, tc), (tc, T)]
     # A run shorter than the windows measures over what it has, and says so.
-    window = min(MEASURE_S, tc, T - tc)
-    plv_tail = min(PLV_TAIL_S, T)
+    grid = _Grid(t, 1.0 / float(t[1] - t[0]), ((0.0, tc), (tc, T)), min(MEASURE_S, tc, T - tc),
+                 min(PLV_TAIL_S, T), T)
+    shrunk = bool(grid.window < MEASURE_S or grid.plv_tail < PLV_TAIL_S)
     warnings = []
-    if window < MEASURE_S or plv_tail < PLV_TAIL_S:
+    if shrunk:
         warnings.append(f"the run ({T:.3g} s, change at {tc:.3g} s) is shorter than the "
                         f"measurement windows: each half is measured over its last "
-                        f"{window:.3g} s (not {MEASURE_S:g} s), the PLV over the last "
-                        f"{plv_tail:.3g} s (not {PLV_TAIL_S:g} s); at least "
+                        f"{grid.window:.3g} s (not {MEASURE_S:g} s), the PLV over the last "
+                        f"{grid.plv_tail:.3g} s (not {PLV_TAIL_S:g} s); at least "
                         f"{max(2 * MEASURE_S, PLV_TAIL_S):g} s gives the full windows")
     traces: dict[str, np.ndarray] = {"time": t, "F_H": result["F_H"], "F_V": result["F_V"]}
     joints = {}
     for i, joint in enumerate(JOINTS, start=1):
-        rest = REST_POSTURE[joint]
-        inp = result[f"input_{joint}"]
-        pos = result[f"pos_{joint}"] - rest
-        cmd = result[f"cmd_{joint}"] - rest
-        sig = _sigma_s(result, i)
-        tau_m, tau_s, sigma_f = _cell_constants(compiled, i)
-        f0 = M.f0_from_sigma_s(sig, tau_m, tau_s, sigma_f)
-        ph_in = M.instantaneous_phase(inp) if np.ptp(inp) > 1e-9 else None
-        ph_pos = M.instantaneous_phase(pos) if np.ptp(pos) > 1e-9 else None
-
-        def plv_over(a, b, ph_in=ph_in, ph_pos=ph_pos, inp=inp):
-            k = (t >= a - 1e-9) & (t <= b + 1e-9)
-            if ph_in is None or ph_pos is None or np.ptp(inp[k]) < 1e-6:
-                return float("nan")
-            return M.plv(ph_in[k], ph_pos[k], phases=True)
-
-        def lag_over(a, b, ph_in=ph_in, ph_pos=ph_pos, inp=inp):
-            k = (t >= a - 1e-9) & (t <= b + 1e-9)
-            if ph_in is None or ph_pos is None or np.ptp(inp[k]) < 1e-6:
-                return float("nan")
-            return float(np.angle(np.mean(np.exp(1j * (ph_in[k] - ph_pos[k])))))
-
-        f_in_t = np.zeros_like(t)
-        hs = []
-        for h, (a, b) in enumerate(halves):
-            k = (t >= b - window - 1e-9) & (t <= b + 1e-9)
-            f_meas = M.dominant_frequency(inp[k], fs) if np.ptp(inp[k]) > 1e-6 else 0.0
-            f_nom = nominal[CHANNEL[joint]][h] if nominal is not None else f_meas
-            f_in_t[(t >= a - 1e-9) & (t <= b + 1e-9)] = f_nom
-            f0_mean = float(np.nanmean(f0[k]))
-            n_period = int(round(fs / f_nom)) if f_nom > 0 else int(round(fs))
-            f0_smooth = M.moving_average(f0, n_period)
-            kh = (t >= a - 1e-9) & (t <= b + 1e-9)
-            lock = (M.time_to_lock(t[kh], f0_smooth[kh], f_nom, LOCK_TOL)
-                    if f_nom > 0 else None)
-            hs.append({
-                "t_start_s": a, "t_end_s": b, "measured_from_s": b - window,
-                "measure_window_s": window,
-                "f_input_hz": f_nom,
-                "f_input_measured_hz": f_meas,
-                "f0_hz": f0_mean,
-                "f0_rel_error": (f0_mean / f_nom - 1.0) if f_nom > 0 else float("nan"),
-                "sigma_s": float(np.mean(sig[k])),
-                "plv": plv_over(b - window, b),
-                "phase_lag_rad": lag_over(b - window, b),
-                "amplitude_rad": M.amplitude(cmd[k]),
-                "amplitude_measured_rad": M.amplitude(pos[k]),
-                "input_amplitude": M.amplitude(inp[k]),
-                "time_to_lock_s": None if lock is None else lock - a,
-                "time_to_lock_cycles": None if lock is None else (lock - a) * f_nom,
-                "f0_wobble": (float(np.ptp(f0[k])) / f_nom) if f_nom > 0 else float("nan"),
-            })
-        n_period = int(round(fs / max(np.max(f_in_t), 1e-3)))
-        f0_smooth = M.moving_average(f0, n_period)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ok_t = np.where(f_in_t > 0, f0_smooth, np.nan)
-        lock_all = M.time_to_lock(t, np.where(f_in_t > 0, ok_t, 1.0),
-                                  np.where(f_in_t > 0, f_in_t, 1.0), LOCK_TOL)
-        a1, a2 = hs[0]["amplitude_rad"], hs[1]["amplitude_rad"]
-        joints[joint] = {
-            "halves": hs,
-            "time_to_lock_s": lock_all,
-            "plv_last_10s": plv_over(T - plv_tail, T),
-            "plv_window_s": plv_tail,
-            "amplitude_ratio": a2 / a1 if a1 > STILL_RAD else float("nan"),
-            "input_channel": CHANNEL[joint] if joint != "LElbowYaw" else "CPG2 output",
-        }
-        pre = f"{joint}."
-        traces.update({
-            pre + "input": inp, pre + "offset": result[f"offset_{joint}"],
-            pre + "cmd": result[f"cmd_{joint}"], pre + "pos": result[f"pos_{joint}"],
-            pre + "sigma_s_E": result[f"cpg{i}.fl_E.sigma_s"],
-            pre + "sigma_s_F": result[f"cpg{i}.fl_F.sigma_s"], pre + "f0_hz": f0,
-            pre + "eps_F": result[f"cpg{i}.wl_F.eps"], pre + "A_f_F": result[f"cpg{i}.al_F.A_f"],
-            pre + "V_E": result[f"cpg{i}.E.V"], pre + "V_F": result[f"cpg{i}.Fl.V"],
-            pre + "plv_sliding": (M.sliding_plv(inp, pos, fs, PLV_WINDOW_S)
-                                  if np.ptp(inp) > 1e-9 and np.ptp(pos) > 1e-9
-                                  else np.full(t.shape, np.nan)),
-        })
+        joints[joint] = _measure_joint(result, i, joint, grid, nominal, compiled, traces)
     all_traces_finite = bool(all(np.all(np.isfinite(v)) for k, v in result.columns.items()))
     metrics = {
         "joints": joints,
@@ -482,10 +433,109 @@ def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tu
         "all_finite": all_traces_finite,
         "duration_s": T,
         "t_change_s": tc,
-        "windows_shrunk": bool(window < MEASURE_S or plv_tail < PLV_TAIL_S),
+        "windows_shrunk": shrunk,
         "warnings": warnings,
     }
     return metrics, traces
+
+
+def _phase_stat(g: _Grid, inp, ph_in, ph_pos, a: float, b: float, stat) -> float:
+    """``stat(ph_in, ph_pos)`` over [a, b], NaN where the input or the motion is still."""
+    k = (g.t >= a - 1e-9) & (g.t <= b + 1e-9)
+    if ph_in is None or ph_pos is None or np.ptp(inp[k]) < 1e-6:
+        return float("nan")
+    return stat(ph_in[k], ph_pos[k])
+
+
+def _plv(ph_in, ph_pos) -> float:
+    return M.plv(ph_in, ph_pos, phases=True)
+
+
+def _lag(ph_in, ph_pos) -> float:
+    return float(np.angle(np.mean(np.exp(1j * (ph_in - ph_pos)))))
+
+
+def _measure_joint(result, i: int, joint: str, g: _Grid, nominal: dict | None, compiled,
+                   traces: dict) -> dict:
+    """One joint's metrics; its traces are added to ``traces``."""
+    t, fs = g.t, g.fs
+    rest = REST_POSTURE[joint]
+    inp = result[f"input_{joint}"]
+    pos = result[f"pos_{joint}"] - rest
+    cmd = result[f"cmd_{joint}"] - rest
+    sig = _sigma_s(result, i)
+    tau_m, tau_s, sigma_f = _cell_constants(compiled, i)
+    f0 = M.f0_from_sigma_s(sig, tau_m, tau_s, sigma_f)
+    ph_in = M.instantaneous_phase(inp) if np.ptp(inp) > 1e-9 else None
+    ph_pos = M.instantaneous_phase(pos) if np.ptp(pos) > 1e-9 else None
+    f_in_t = np.zeros_like(t)
+    hs = []
+    for h, (a, b) in enumerate(g.halves):
+        k = (t >= b - g.window - 1e-9) & (t <= b + 1e-9)
+        f_meas = M.dominant_frequency(inp[k], fs) if np.ptp(inp[k]) > 1e-6 else 0.0
+        f_nom = nominal[CHANNEL[joint]][h] if nominal is not None else f_meas
+        f_in_t[(t >= a - 1e-9) & (t <= b + 1e-9)] = f_nom
+        phase = (_phase_stat(g, inp, ph_in, ph_pos, b - g.window, b, _plv),
+                 _phase_stat(g, inp, ph_in, ph_pos, b - g.window, b, _lag))
+        hs.append(_measure_half(g, a, b, f_nom, f_meas, k, phase, (inp, pos, cmd, sig, f0)))
+    n_period = int(round(fs / max(np.max(f_in_t), 1e-3)))
+    f0_smooth = M.moving_average(f0, n_period)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok_t = np.where(f_in_t > 0, f0_smooth, np.nan)
+    lock_all = M.time_to_lock(t, np.where(f_in_t > 0, ok_t, 1.0),
+                              np.where(f_in_t > 0, f_in_t, 1.0), LOCK_TOL)
+    a1, a2 = hs[0]["amplitude_rad"], hs[1]["amplitude_rad"]
+    pre = f"{joint}."
+    traces.update({
+        pre + "input": inp, pre + "offset": result[f"offset_{joint}"],
+        pre + "cmd": result[f"cmd_{joint}"], pre + "pos": result[f"pos_{joint}"],
+        pre + "sigma_s_E": result[f"cpg{i}.fl_E.sigma_s"],
+        pre + "sigma_s_F": result[f"cpg{i}.fl_F.sigma_s"], pre + "f0_hz": f0,
+        pre + "eps_F": result[f"cpg{i}.wl_F.eps"], pre + "A_f_F": result[f"cpg{i}.al_F.A_f"],
+        pre + "V_E": result[f"cpg{i}.E.V"], pre + "V_F": result[f"cpg{i}.Fl.V"],
+        pre + "plv_sliding": (M.sliding_plv(inp, pos, fs, PLV_WINDOW_S)
+                              if np.ptp(inp) > 1e-9 and np.ptp(pos) > 1e-9
+                              else np.full(t.shape, np.nan)),
+    })
+    return {
+        "halves": hs,
+        "time_to_lock_s": lock_all,
+        "plv_last_10s": _phase_stat(g, inp, ph_in, ph_pos, g.duration - g.plv_tail,
+                                    g.duration, _plv),
+        "plv_window_s": g.plv_tail,
+        "amplitude_ratio": a2 / a1 if a1 > STILL_RAD else float("nan"),
+        "input_channel": CHANNEL[joint] if joint != "LElbowYaw" else "CPG2 output",
+    }
+
+
+def _measure_half(g: _Grid, a, b, f_nom, f_meas, k, phase, signals) -> dict:
+    """The metrics of one half [a, b] over its last window ``k``; ``phase``: its PLV and phase
+    lag; ``signals``: input, position, command, σs and f0 of the joint."""
+    t, fs = g.t, g.fs
+    inp, pos, cmd, sig, f0 = signals
+    f0_mean = float(np.nanmean(f0[k]))
+    n_period = int(round(fs / f_nom)) if f_nom > 0 else int(round(fs))
+    f0_smooth = M.moving_average(f0, n_period)
+    kh = (t >= a - 1e-9) & (t <= b + 1e-9)
+    lock = M.time_to_lock(t[kh], f0_smooth[kh], f_nom, LOCK_TOL) if f_nom > 0 else None
+    return {
+        "t_start_s": a, "t_end_s": b, "measured_from_s": b - g.window,
+        "measure_window_s": g.window,
+        "f_input_hz": f_nom,
+        "f_input_measured_hz": f_meas,
+        "f0_hz": f0_mean,
+        "f0_rel_error": (f0_mean / f_nom - 1.0) if f_nom > 0 else float("nan"),
+        "sigma_s": float(np.mean(sig[k])),
+        "plv": phase[0],
+        "phase_lag_rad": phase[1],
+        "amplitude_rad": M.amplitude(cmd[k]),
+        "amplitude_measured_rad": M.amplitude(pos[k]),
+        "input_amplitude": M.amplitude(inp[k]),
+        "time_to_lock_s": None if lock is None else lock - a,
+        "time_to_lock_cycles": None if lock is None else (lock - a) * f_nom,
+        "f0_wobble": (float(np.ptp(f0[k])) / f_nom) if f_nom > 0 else float("nan"),
+        "f0_overshoot": f0_overshoot(t, f0, a, b, f_nom),
+    }
 
 
 def write_outputs(exp_dir: Path, name: str, metrics: dict, traces: dict, figures: bool) -> None:

@@ -17,6 +17,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from cpgblocks.core import cache
 from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.build_description import LIBRARIES, build_description
 from cpgblocks.fmi.config_h import config_h
@@ -38,11 +39,12 @@ MINGW_CFLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-Wall", "-Wextra", "-Wped
 DEFAULT_CACHE = build_dir("fmus/build/cache", "fmus")
 
 
-#: The C twins of the sampled blocks, in every generated FMU's sources (one object for all).
-SAMPLED_SOURCES = (FMUS_DIR / "sampled" / "sampled.h", FMUS_DIR / "sampled" / "sampled.c")
+#: The primitives the sampled blocks' generated C calls (a header of inline functions), in every
+#: generated FMU's sources.
+SAMPLED_SOURCES = (FMUS_DIR / "sampled" / "sampled.h",)
 #: The C files compiled once and linked into every FMU of an FMI version: the runtime reads the
 #: model only through ``model_info`` (``fmus/runtime/model_info.h``).
-SHARED_C = ("instance.c", "sampled.c")
+SHARED_C = ("instance.c",)
 
 
 def runtime_files(fmi_version: int) -> list[Path]:
@@ -79,8 +81,7 @@ _INCLUDE = re.compile(rb'^\s*#\s*include\s+"([^"]+)"', re.M)
 def _object_key(c_file: str, files: dict[str, bytes], flags: list[str], cc: str) -> str:
     """Hash of what compiling ``c_file`` reads: the flags, the compiler, the file and the
     local headers it includes (transitively). The runtime's objects are thereby shared by
-    every FMU whose config.h is the same (FMI 2 and 3 of one model: instance.c, model.c) or
-    that it does not read (sampled.c: one object for all FMUs)."""
+    every FMU whose config.h is the same (FMI 2 and 3 of one model: instance.c, model.c)."""
     h = hashlib.sha256(repr((flags, _compiler_id(cc))).encode())
     todo, seen = [c_file], set()
     while todo:
@@ -116,9 +117,11 @@ def _compile_objects(what: str, cc: str, src: Path, c_files: list[str], obj_dir:
     for c in c_files:
         obj = obj_dir / f"{c}.o"
         if cache_dir is not None:
-            cached[c] = cache_dir / "objects" / f"{c}-{_object_key(c, files, flags, cc)}.o"
-            if cached[c].exists():
-                shutil.copyfile(cached[c], obj)
+            cached[c] = cache.entry(cache_dir / "objects", c, _object_key(c, files, flags, cc),
+                                    ".o")
+            found = cached[c].get()
+            if found is not None:
+                shutil.copyfile(found, obj)
                 continue
         procs.append((c, subprocess.Popen([cc, *flags, "-I", str(src), "-c", "-o", str(obj),
                                            str(src / c)],
@@ -129,8 +132,7 @@ def _compile_objects(what: str, cc: str, src: Path, c_files: list[str], obj_dir:
         _, err = proc.communicate()
         (errors if proc.returncode else warnings).append(err.strip())
         if not proc.returncode and not err.strip() and c in cached:  # only clean objects
-            cached[c].parent.mkdir(parents=True, exist_ok=True)
-            publish(obj_dir / f"{c}.o", cached[c])
+            cached[c].put_file(obj_dir / f"{c}.o")
     if any(errors):
         raise FmuError(f"{what}: compilation failed:\n" + "\n".join(e for e in errors if e))
     if strict and any(warnings):
@@ -140,7 +142,7 @@ def _compile_objects(what: str, cc: str, src: Path, c_files: list[str], obj_dir:
 def shared_objects(fmi_versions, *, cc: str = "gcc",
                    cache_dir: Path | str | None = DEFAULT_CACHE) -> None:
     """Compile into the object cache the objects that every FMU of ``fmi_versions`` links and
-    that the cache lacks (the runtime, the FMI glue, the sampled parts), in parallel: a
+    that the cache lacks (the runtime, the FMI glue), in parallel: a
     catalog build then compiles only each model's own ``model.c`` and ``model_info.c``."""
     if cache_dir is None:
         return
@@ -216,10 +218,11 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
     for name in sorted(files):
         h.update(name.encode() + b"\0" + files[name])
     digest = h.hexdigest()[:20]
-    cached = Path(cache_dir) / f"{spec.name}-fmi{fmi_version}-{digest}.fmu" if cache_dir else None
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if cached is not None and cached.exists():
-        shutil.copyfile(cached, out)
+    cached = cache.entry(cache_dir, f"{spec.name}-fmi{fmi_version}", digest, ".fmu") \
+        if cache_dir else None
+    found = cached.get() if cached is not None else None
+    if found is not None:
+        publish(found, out)  # whole or not at all, as a fresh build
         return out
 
     with tempfile.TemporaryDirectory(prefix=f"fmu-{spec.name}-") as tmp:
@@ -244,8 +247,7 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
             for name, data in extra.items():
                 zf.writestr(name, data)
         if cached is not None:
-            cached.parent.mkdir(parents=True, exist_ok=True)
-            publish(packed, cached)
+            cached.put_file(packed)
         publish(packed, out)
     log.info("built %s", out)
     return out

@@ -1,10 +1,11 @@
 """The registry of exportable blocks and composites, by FMU name.
 
-Every symbolic block of the library (that builds with its default arguments), the sampled
-blocks with a C twin, the composites ``JointCPG``, ``PepperLeftArm``, their
-fast-entrainment variants ``JointCPGFast`` and ``PepperLeftArmFast``, and ``PepperJointServo``,
-and the variants that need constructor arguments (the printed forms of the paper's equations,
-the unweighted output, …) under names of their own.
+Every symbolic block of the library (that builds with its default arguments), the declared
+sampled blocks (:class:`~cpgblocks.core.discrete.DiscreteBlock`), the composites ``JointCPG``,
+``PepperLeftArm``, their fast-entrainment variants ``JointCPGFast`` and ``PepperLeftArmFast``,
+the robust-entrainment ``JointCPGRobust`` (with the input ``detected``, start 1),
+and ``PepperJointServo``, and the variants that need constructor arguments (the printed forms
+of the paper's equations, the unweighted output, …) under names of their own.
 Each entry makes a :class:`~cpgblocks.core.diagram.Diagram`; a single block is wrapped in a
 diagram that exposes all its ports under their own names, so its parameters and states are
 ``NAME.param`` and ``NAME.state``.
@@ -20,11 +21,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from cpgblocks import controllers
-from cpgblocks.core.declaration import Block, SampledBlock, SymbolicBlock
+from cpgblocks.core.declaration import Block, SymbolicBlock
 from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.discrete import declared
 from cpgblocks.core.errors import CpgBlocksError, FmuError
 from cpgblocks.core.model_ref import block_diagram
-from cpgblocks.lowering.sampled_twins import SAMPLED_TWINS
 from cpgblocks.robot.servo import ALMOTION_PERIOD, CommandHold, PepperJointServo
 
 log = logging.getLogger(__name__)
@@ -48,7 +49,7 @@ DEFAULT_STEP = 1e-3
 #: ("Co-simulation", tested in tests/fmi/test_fmi_me_flags.py).
 FAST_ARM_STEP = 2.5e-4
 COMPOSITES = ("JointCPG", "PepperLeftArm", "PepperJointServo", "JointCPGFast",
-              "PepperLeftArmFast")
+              "PepperLeftArmFast", "JointCPGRobust")
 
 #: Blocks built with constructor arguments, one FMU each: name -> (module, class, arguments,
 #: what differs from the default construction). The printed forms are the paper's text as
@@ -105,8 +106,7 @@ def _block_entries() -> dict[str, Entry]:
         for cname, cls in vars(mod).items():
             if not (inspect.isclass(cls) and cls.__module__ == modname):
                 continue
-            sampled = issubclass(cls, SampledBlock)
-            if not (issubclass(cls, SymbolicBlock) or (sampled and cname in SAMPLED_TWINS)):
+            if not (issubclass(cls, SymbolicBlock) or declared(cls)):
                 continue
             try:
                 cls()
@@ -179,6 +179,8 @@ def _composite_entries() -> dict[str, Entry]:
             ("JointCPG", ("JointCPG", "joint_cpg"), {}, DEFAULT_STEP),
             ("PepperLeftArm", ("PepperLeftArm", "pepper_left_arm"), {}, DEFAULT_STEP),
             ("JointCPGFast", ("JointCPG", "joint_cpg"), {"entrainment": "fast"}, DEFAULT_STEP),
+            ("JointCPGRobust", ("JointCPG", "joint_cpg"), {"entrainment": "robust"},
+             DEFAULT_STEP),
             ("PepperLeftArmFast", ("PepperLeftArm", "pepper_left_arm"), {"entrainment": "fast"},
              FAST_ARM_STEP)):
         factory = _from_controllers(candidates)

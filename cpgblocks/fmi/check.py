@@ -20,6 +20,7 @@ import fmpy
 import numpy as np
 from fmpy.model_description import ValidationError
 
+from cpgblocks.core import archive
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.errors import FmuError
 from cpgblocks.core.run import BACKENDS
@@ -52,7 +53,8 @@ def fmu_outputs(path: Path | str, model_description=None) -> list[str]:
 def validate(path: Path | str) -> list[str]:
     """What fmpy's ``validate_fmu`` finds (file paths, the XML schema, the model structure,
     start values, variabilities, units, variable names), the names checked by
-    :mod:`cpgblocks.fmi.names` instead of fmpy's parser (the same grammar, 10⁴ times faster).
+    :mod:`cpgblocks.fmi.names` instead of fmpy's parser (the same grammar; the time it saves is
+    in docs/performance.md).
     Where the schema fails, the file paths and names are reported too (fmpy stops there)."""
     path = str(path)
     problems = []
@@ -71,7 +73,23 @@ def validate(path: Path | str) -> list[str]:
         md = md or fmpy.read_model_description(path, validate=False)
     except Exception:  # a description fmpy cannot read past its schema errors
         return problems
-    return problems + name_problems(md)
+    return problems + name_problems(md) + step_problems(md)
+
+
+def step_problems(md) -> list[str]:
+    """A start value of ``internalStepSize`` outside its own declared min .. max: such an FMU
+    starts in a state its own setter refuses, and a run at that step need not end."""
+    out = []
+    for v in md.modelVariables:
+        if v.name != "internalStepSize" or v.start is None:
+            continue
+        start = float(v.start)
+        lo = float(v.min) if v.min is not None else -np.inf
+        hi = float(v.max) if v.max is not None else np.inf
+        if not lo <= start <= hi:
+            out.append(f"internalStepSize start {start!r} is outside its declared range "
+                       f"{lo:g} .. {hi:g}")
+    return out
 
 
 def _project_column(res, name: str) -> np.ndarray:
@@ -180,7 +198,13 @@ def check_fmu(path: Path | str, compiled: CompiledDiagram | None = None, t_end: 
         return CheckResult(path.stem, version, [f"unreadable: {exc}"])
     res = CheckResult(md.modelName, int(md.fmiVersion[0]))
     res.problems += [f"validation: {p}" for p in validate(path)]
-    unzipped = fmpy.extract(str(path))  # once for every run below
+    if step_problems(md):  # a run at a step outside the FMU's own range need not end
+        return res
+    try:
+        unzipped = str(archive.extract(path, what=f"FMU {path}", prefix="cpgblocks-fmu-"))
+    except archive.ArchiveError as exc:  # a hostile or broken archive: one problem, no run
+        res.problems.append(str(exc))
+        return res
     try:
         for mode in ("cs", "me"):
             run_mode(res, unzipped, md, mode, compiled, t_end, h, tol, backend)

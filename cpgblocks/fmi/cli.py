@@ -6,14 +6,16 @@ import logging
 import sys
 from pathlib import Path
 
+from cpgblocks.core import cli_options as opts
 from cpgblocks.core.errors import UsageError
-from cpgblocks.core.model_ref import FORMS, load_model, parse_settings, split_model_ref
+from cpgblocks.core.model_ref import load_model, parse_settings, split_model_ref
 from cpgblocks.fmi import user_models
 from cpgblocks.fmi.build import build_fmu
 from cpgblocks.fmi.catalog import DEFAULT_STEP, catalog, entry
 from cpgblocks.fmi.check import check_fmu
 from cpgblocks.fmi.describe import interface_markdown
 from cpgblocks.fmi.export import DEFAULT_OUT, diagram_spec, export_catalog
+from cpgblocks.fmi.spec import STEP_RANGE
 
 log = logging.getLogger(__name__)
 
@@ -25,28 +27,36 @@ def register(subparsers) -> None:
     b.add_argument("names", nargs="*", metavar="NAME",
                    help="blocks or composites to export (default: all; see 'fmu list')")
     b.add_argument("--fmi", choices=("2", "3"), help="only this FMI version (default: both)")
-    b.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
-    b.add_argument("--step", type=float, default=None,
-                   help="co-simulation internal step (s), also the FMU's default (default: "
-                        "each catalog entry's own, 1 ms or less; 1 ms for --model)")
-    b.add_argument("--jobs", type=int, default=None, metavar="N",
+    opts.add(b, "out", default=DEFAULT_OUT, folder=True)
+    b.add_argument("--step", type=opts.Number(*STEP_RANGE, unit="s"), default=None,
+                   help="co-simulation internal step (s), also the FMU's default, within the "
+                        "range its internalStepSize declares (default: each catalog entry's "
+                        "own, 1 ms or less; 1 ms for --model)")
+    b.add_argument("--jobs", type=opts.COUNT, default=None, metavar="N",
                    help="models built at a time (default: the CPU count)")
-    b.add_argument("--model", metavar="MODEL",
-                   help=f"export a diagram of your own instead of catalog entries: {FORMS}")
+    opts.add(b, "model", help="exported instead of catalog entries")
     b.add_argument("--name", metavar="NAME",
                    help="--model only: the FMU's model identifier (default: the factory's name)")
-    b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="--model only: a factory option (name=value) or a parameter / start "
-                        "value (block.param=value); repeatable")
+    opts.add(b, "set", help="--model only")
     b.add_argument("--platform", action="append", choices=("native", "win64"), default=[],
                    help="also add this platform's binary (win64: Windows x86-64, cross-compiled "
                         "with mingw-w64); repeatable (the native binary is always built)")
     b.set_defaults(func=_build)
     c = sub.add_parser("check", help="validate and simulate every FMU in DIR (CS and ME), "
                                      "comparing with the project's own simulation")
-    c.add_argument("--out", type=Path, default=DEFAULT_OUT, help="folder written by fmu build")
-    c.add_argument("--t-end", type=float, default=1.0, help="simulated time (s)")
-    c.add_argument("--tol", type=float, default=1e-9, help="allowed max abs error")
+    opts.add(c, "out", default=DEFAULT_OUT, folder=True,
+             help="read here, not written: the folder fmu build wrote")
+    opts.add(c, "t_end", default=1.0)
+    c.add_argument("--tol", type=opts.positive(), default=1e-9,
+                   help="allowed max abs error")
+    c.add_argument("--model", action="append", default=[], metavar="MODEL",
+                   help="rebuild the FMUs DIR/models.json records as built from MODEL (as "
+                        "given to fmu build --model) and compare with them; repeatable. "
+                        "Without it a recorded model is not imported: its FMU is validated "
+                        "and simulated only")
+    c.add_argument("--rebuild-recorded", action="store_true",
+                   help="import and rebuild every model DIR/models.json names (only for a "
+                        "folder you trust: a record names code to run)")
     c.set_defaults(func=_check)
     ls = sub.add_parser("list", help="list the exportable blocks and composites")
     ls.add_argument("--markdown", action="store_true",
@@ -65,13 +75,9 @@ def _names(args) -> list[str]:
 
 
 def _build(args) -> int:
-    if args.step is not None and not args.step > 0:
-        raise UsageError(f"--step {args.step} must be > 0")
     versions = [int(args.fmi)] if args.fmi else [2, 3]
     if args.model or args.name or args.set:
         return _build_user_model(args, versions)
-    if args.jobs is not None and args.jobs < 1:
-        raise UsageError(f"--jobs {args.jobs} must be a positive integer")
     paths = export_catalog(_names(args), versions, args.out, step=args.step, jobs=args.jobs,
                            windows="win64" in args.platform)
     for path in paths.values():
@@ -109,10 +115,17 @@ def _check(args) -> int:
         return 1
     compiled = {}
     own = user_models.read(Path(args.out))
+    trusted = _trusted_records(own, args)
     rows, failed = [], 0
     for path in paths:
         name = path.stem
-        if name in own and name not in compiled:
+        if name in own and name not in trusted:
+            if name not in compiled:
+                compiled[name] = None
+                print(f"{name}: recorded as built from {own[name].model}, not imported; "
+                      f"validated and simulated only (compare with --model "
+                      f"{own[name].model})", file=sys.stderr)
+        elif name in own and name not in compiled:
             compiled[name] = own[name].diagram().compile(dt=own[name].step)
         elif name in cat and name not in compiled:
             compiled[name] = cat[name].make().compile(dt=1e-3)
@@ -128,6 +141,21 @@ def _check(args) -> int:
         print("  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)).rstrip())
     print(f"{len(rows) - failed}/{len(rows)} FMUs passed")
     return 1 if failed else 0
+
+
+def _trusted_records(own: dict, args) -> set[str]:
+    """The recorded FMU names whose model the user allowed to be imported."""
+    if args.rebuild_recorded:
+        return set(own)
+    trusted = set()
+    for ref in args.model:
+        names = {n for n, m in own.items() if m.named_by(ref)}
+        if not names:
+            known = ", ".join(sorted({m.model for m in own.values()})) or "none"
+            raise UsageError(f"--model {ref}: no FMU in {args.out} is recorded as built from "
+                             f"it (recorded models: {known})")
+        trusted |= names
+    return trusted
 
 
 def _list(args) -> int:

@@ -4,8 +4,8 @@ The fused system's ordered assignments become straight-line C: one local per sig
 its own common subexpressions eliminated. ``model_derivatives`` keeps only the assignments the
 derivatives need (it runs at every RK4 stage); ``model_evaluate`` computes everything. The exact
 Jacobian is generated in forward mode: every assignment's partial derivatives (sympy) are
-chained along the assignment order, so no expression is ever expanded. Sampled blocks map to
-the hand-written C twins in ``fmus/sampled/`` (see :data:`SAMPLED_TWINS`).
+chained along the assignment order, so no expression is ever expanded. Declared sampled blocks
+run the C generated from their declarations (:mod:`cpgblocks.lowering.discrete_c`).
 """
 
 from __future__ import annotations
@@ -18,13 +18,14 @@ import numpy as np
 import sympy as sp
 
 from cpgblocks.core.compile import CompiledDiagram, SampledInfo
+from cpgblocks.core.discrete import declared
 from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.build import SAMPLED_SOURCES
 from cpgblocks.fmi.spec import FmuSpec, Variable
 from cpgblocks.lowering.c_printer import CPrinter
+from cpgblocks.lowering.discrete_c import discrete_c, sampled_param_index
 from cpgblocks.lowering.exp_batch import ExpBatch
-from cpgblocks.lowering.hoisting import ParameterHoist
-from cpgblocks.lowering.sampled_twins import SAMPLED_TWINS, sampled_param_index
+from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
 
 
 class FmuCPrinter(CPrinter):
@@ -126,7 +127,8 @@ class _Builder:
                 f"derivative of {JUMPS_STATE} (always 0)", derivative_of=JUMPS_STATE))
         self.input_names = []
         for e in s.inputs:
-            self.add(Variable(e.name, "input", "continuous", 0.0, e.unit, e.description),
+            start = 0.0 if e.default is None else e.default  # an unconnected input's value
+            self.add(Variable(e.name, "input", "continuous", start, e.unit, e.description),
                      e.symbol)
             self.input_names.append(e.name)
         taken = {v.name for v in self.variables}
@@ -209,8 +211,8 @@ class _Builder:
              lines: list[str], hoisted: bool = False) -> None:
         """``target = expr;`` with the expression's own common subexpressions hoisted."""
         expr = sp.sympify(expr) if hoisted else self.hoist(sp.sympify(expr))
-        reps, (red,) = sp.cse([expr],
-                              symbols=sp.numbered_symbols(f"{tag}_"), optimizations=None)
+        # CSE per expression here (the native path's is per block): the FMUs' rounding kept
+        reps, (red,) = cse_pairs([expr], f"{tag}_")
         loc = dict(local)
         for sym, e in reps:
             lines.append(f"    const double {sym} = {self.c_expr(e, loc)};")
@@ -320,8 +322,7 @@ class _Builder:
         def pieces(expr: sp.Expr, tag: str) -> sp.Expr:
             """Common subexpressions as C temporaries with their own derivatives (small
             pieces keep sympy's differentiation cheap); returns the reduced expression."""
-            reps, (red,) = sp.cse([sp.sympify(expr)], symbols=sp.numbered_symbols(f"{tag}_"),
-                                  optimizations=None)
+            reps, (red,) = cse_pairs([sp.sympify(expr)], f"{tag}_")
             for sym, e in reps:
                 lines.append(f"    const double {sym} = {self.c_expr(e, local)};")
                 lines.append(f"    (void){sym};")
@@ -355,20 +356,19 @@ class _Builder:
         """DiscreteState fields, init lines, update cases, invariant checks, periods."""
         fields, init, update, checks, periods = [], [], [], [], []
         for i, info in enumerate(self.sys.sampled):
-            key = type(info.block).__name__
-            twin = SAMPLED_TWINS.get(key)
-            if twin is None:
+            key = info.block.type_name
+            if not declared(info.block):
                 raise FmuError(
-                    f"FMU {self.name}: sampled block {info.path} ({key}) has no C twin; "
-                    f"exportable sampled blocks: {', '.join(sorted(SAMPLED_TWINS))}"
+                    f"FMU {self.name}: sampled block {info.path} ({key}) is hand-written Python; "
+                    "an FMU needs C, generated from a declared sampled block (DiscreteBlock, "
+                    "docs/blocks.md)"
                 )
-            f, ini, upd, chk = twin(self, i, info)
-            fields += f
-            checks += [f"    if ({c}) return 1;" for c in chk]
-            init.append(f"    /* {info.path} ({key}) */")
-            init += ini
+            code = discrete_c(self, i, info)
+            fields += code.fields
+            checks += code.checks
+            init += code.init
             update.append(f"    case {i}: /* {info.path} ({key}) */")
-            update += upd
+            update += code.update
             update.append("        break;")
             periods.append(float(info.block.period))
         return fields, init, update, checks, periods
@@ -439,7 +439,8 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
                   "int model_check(const ModelData *m, char *msg, size_t size) {",
                   "    (void)m;", "    (void)msg;", "    (void)size;", "    return 0;", "}", "",
                   "int model_check_discrete(const ModelData *m, char *msg, size_t size) {",
-                  "    (void)m;", "    (void)msg;", "    (void)size;", *checks,
+                  "    const double *v = m->v;", "    (void)v;", "    (void)msg;",
+                  "    (void)size;", *checks,
                   "    return 0;", "}", "",
                   "void model_jacobian(const ModelData *m, double *jac) {",
                   "    const double *v = m->v;", "    (void)v;", *jac_lines, "}", ""]

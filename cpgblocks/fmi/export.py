@@ -5,13 +5,11 @@ from __future__ import annotations
 import hashlib
 import multiprocessing as mp
 import os
-import pickle
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from cpgblocks import lowering
-from cpgblocks.core import functions
-from cpgblocks.core.atomic import write_bytes
+from cpgblocks.core import cache, functions
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.fmi import codegen_c, config_h
@@ -19,8 +17,8 @@ from cpgblocks.fmi import spec as fmi_spec
 from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu, shared_objects
 from cpgblocks.fmi.catalog import Entry, catalog, entry
 from cpgblocks.fmi.codegen_c import fmu_spec
-from cpgblocks.fmi.prebuilt import prebuilt_path
-from cpgblocks.fmi.spec import FmuSpec
+from cpgblocks.fmi.prebuilt import prebuilt_entry
+from cpgblocks.fmi.spec import FmuSpec, spec_from_json, spec_to_json
 from cpgblocks.lowering.c_compiler import publish
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 
@@ -52,24 +50,27 @@ def diagram_spec(diagram: Diagram, name: str | None = None, step: float = 1e-3,
                  compiled: CompiledDiagram | None = None) -> FmuSpec:
     """The :class:`FmuSpec` of ``diagram`` (compiled here unless ``compiled`` is given) with
     internal step ``step``. Generated specs are cached in ``cache_dir`` under a hash of the
-    fused system.
+    fused system, as JSON (data only: a cache entry cannot run code when it is read).
     """
     if compiled is None:
         compiled = diagram.compile(dt=step)
     else:
         compiled.check_step(step)
     name = name or diagram.name
-    cached = None
+    kept = None
     if cache_dir is not None:
-        cached = Path(cache_dir) / f"spec-{name}-{_fingerprint(compiled, name, step)}.pickle"
-        if cached.exists():
-            try:
-                return pickle.loads(cached.read_bytes())
-            except (pickle.UnpicklingError, EOFError, AttributeError):
-                pass
+        kept = cache.entry(cache_dir, f"spec-{name}", _fingerprint(compiled, name, step),
+                           ".json")
+        found = kept.get()
+        spec = spec_from_json(found.read_bytes()) if found is not None else None
+        if spec is not None:
+            return spec
+        if found is not None:
+            kept.discard("not a spec this version reads")
     spec = fmu_spec(compiled, name, diagram.description, step)
-    if cached is not None:
-        write_bytes(cached, pickle.dumps(spec))
+    data = spec_to_json(spec)
+    if kept is not None and data is not None:
+        kept.put_bytes(data)
     return spec
 
 
@@ -154,23 +155,22 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
     cat = catalog()
     entries = {n: cat[n] if n in cat else entry(n) for n in names}  # entry(): the error
     targets = {(n, v): Path(out_dir) / f"fmi{v}" / f"{n}.fmu" for n in names for v in versions}
-    kept = {(n, v): prebuilt_path(cache_dir, n, v, step or entries[n].step, windows)
+    kept = {(n, v): prebuilt_entry(cache_dir, n, v, step or entries[n].step, windows)
             for n, v in targets} if cache_dir is not None else {}
     out: dict[tuple[str, int], Path] = {}
     todo = {}
     for name in names:
-        if not kept or not all(kept[(name, v)].exists() for v in versions):
+        found = [kept[(name, v)].get() for v in versions] if kept else [None]
+        if None in found:
             todo[name] = entries[name]
             continue
-        for v in versions:
-            targets[(name, v)].parent.mkdir(parents=True, exist_ok=True)
-            publish(kept[(name, v)], targets[(name, v)])  # whole or not at all
+        for v, path in zip(versions, found, strict=True):
+            publish(path, targets[(name, v)])  # whole or not at all
             out[(name, v)] = targets[(name, v)]
     built = _build_catalog(_largest_first(todo), versions, out_dir, step, cache_dir, jobs,
                            windows)
     for key, path in built.items():
         if kept:
-            kept[key].parent.mkdir(parents=True, exist_ok=True)
-            publish(path, kept[key])
+            kept[key].put_file(path)
     out.update(built)
     return {key: out[key] for key in targets}

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-import re
 import xml.etree.ElementTree as ET
 
 from cpgblocks.core.errors import FmuError
+from cpgblocks.core.units import base_unit
 from cpgblocks.fmi.spec import FmuSpec, Variable
 
 GENERATION_TOOL = "cpgblocks"
@@ -16,40 +16,6 @@ LOG_CATEGORIES = (
     ("logStatusDiscard", "discarded calls"),
     ("logStatusError", "errors: misuse, bad values, non-finite states"),
 )
-
-#: SI base-unit exponents of the unit names the blocks use; ``deg`` adds a factor.
-_BASE = {"s": {"s": 1}, "rad": {"rad": 1}, "m": {"m": 1}, "kg": {"kg": 1}, "A": {"A": 1},
-         "K": {"K": 1}, "Hz": {"s": -1}, "N": {"kg": 1, "m": 1, "s": -2}, "1": {}}
-_FACTOR = {"deg": (math.pi / 180.0, {"rad": 1})}
-
-
-def base_unit(unit: str) -> tuple[float, dict[str, int]] | None:
-    """(factor, exponents) of a unit such as ``rad/s``, ``1/s``, ``N.m`` or ``deg``; None if
-    the unit is not understood (it is then declared without a base unit)."""
-    if unit in _FACTOR:
-        f, e = _FACTOR[unit]
-        return f, dict(e)
-    num, _, den = unit.partition("/")
-    factor, exps = 1.0, {}
-    for part, sign in ((num, 1), (den, -1)):
-        if not part:
-            continue
-        for tok in re.split(r"[.*]", part):
-            m = re.fullmatch(r"([A-Za-z]+|1)(\d*)", tok)
-            if not m:
-                return None
-            name, power = m.group(1), int(m.group(2) or 1)
-            if name in _FACTOR:
-                f, e = _FACTOR[name]
-                factor *= f ** (sign * power)
-            elif name in _BASE:
-                e = _BASE[name]
-            else:
-                return None
-            for k, v in e.items():
-                exps[k] = exps.get(k, 0) + sign * power * v
-    return factor, {k: v for k, v in exps.items() if v}
-
 
 def _num(x: float) -> str:
     return repr(float(x))

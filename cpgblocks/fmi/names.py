@@ -10,8 +10,8 @@ grammar for every variable name, one that is regular, so one regular expression 
     arrayIndices = "[" unsignedInteger {"," unsignedInteger} "]"
 
 An escape is a backslash and one of ' " ? \ a b f n r t v. fmpy checks the same grammar with an
-Earley parser, about 10 ms a name (12 s for the catalog's FMUs; the expression takes
-microseconds), and reads the escape "\\" as one backslash, so that a lone backslash passes
+Earley parser (the catalog's checks spent most of their time there: docs/performance.md), and
+reads the escape "\\" as one backslash, so that a lone backslash passes
 there and not here.
 """
 

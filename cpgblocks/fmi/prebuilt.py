@@ -22,6 +22,7 @@ import numpy
 import sympy
 
 from cpgblocks import paths
+from cpgblocks.core import cache
 from cpgblocks.fmi.build import MINGW_CC
 from cpgblocks.lowering.c_compiler import compiler_identity
 
@@ -50,9 +51,15 @@ def source_digest(cc: str = "gcc", windows: bool = False) -> str:
     return h.hexdigest()[:20]
 
 
+def prebuilt_entry(cache_dir: Path | str, name: str, fmi_version: int, step: float,
+                   windows: bool = False) -> cache.Entry:
+    """The cache entry of the catalog FMU ``name`` built from the current files."""
+    key = hashlib.sha256(repr((source_digest(windows=windows), name, fmi_version, float(step),
+                               windows)).encode()).hexdigest()[:20]
+    return cache.entry(Path(cache_dir) / "catalog", f"{name}-fmi{fmi_version}", key, ".fmu")
+
+
 def prebuilt_path(cache_dir: Path | str, name: str, fmi_version: int, step: float,
                   windows: bool = False) -> Path:
     """Where the catalog FMU ``name`` built from the current files is kept."""
-    key = hashlib.sha256(repr((source_digest(windows=windows), name, fmi_version, float(step),
-                               windows)).encode()).hexdigest()[:20]
-    return Path(cache_dir) / "catalog" / f"{name}-fmi{fmi_version}-{key}.fmu"
+    return prebuilt_entry(cache_dir, name, fmi_version, step, windows).path

@@ -8,9 +8,10 @@ is the time and reference 1 the co-simulation internal step (the runtime relies 
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from cpgblocks import paths
@@ -18,6 +19,9 @@ from cpgblocks.core.errors import FmuError
 
 CAUSALITIES = ("independent", "parameter", "input", "output", "local")
 VARIABILITIES = ("fixed", "tunable", "discrete", "continuous")
+
+#: The range of the internal step an FMU declares (``internalStepSize`` min and max, s).
+STEP_RANGE = (1e-9, 1e3)
 
 #: The hand-written C runtime, headers and sampled parts (``fmus/``; see :mod:`cpgblocks.paths`).
 FMUS_DIR = paths.FMUS_DIR
@@ -103,11 +107,15 @@ class FmuSpec:
     def make(cls, name: str, description: str, variables: list[Variable], **kw) -> FmuSpec:
         """Build a spec, prepending ``time`` and ``internalStepSize`` to ``variables``."""
         step = float(kw.get("default_step", 1e-3))
+        lo, hi = STEP_RANGE
+        if not lo <= step <= hi:  # also NaN: the FMU would start outside its own range
+            raise FmuError(f"FMU {name}: internal step {step!r} s is outside the range "
+                           f"{lo:g} .. {hi:g} s its internalStepSize declares")
         head = [
             Variable("time", "independent", "continuous", unit="s",
                      description="simulation time"),
             Variable("internalStepSize", "parameter", "fixed", step, "s",
-                     "fixed internal step of the co-simulation RK4 integrator", 1e-9, 1e3),
+                     "fixed internal step of the co-simulation RK4 integrator", *STEP_RANGE),
         ]
         return cls(name, description, head + list(variables), **kw)
 
@@ -153,3 +161,28 @@ class FmuSpec:
         for p in self.sources:
             h.update(Path(p).read_bytes())
         return "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
+
+
+def spec_to_json(spec: FmuSpec) -> bytes | None:
+    """``spec`` as JSON (for the spec cache), or None where it does not read back exactly as it
+    is (a value JSON cannot hold): such a spec is then simply not cached."""
+    data = {f.name: getattr(spec, f.name) for f in fields(spec)}
+    data["variables"] = [asdict(v) for v in spec.variables]
+    data["sources"] = [str(p) for p in spec.sources]
+    try:
+        text = json.dumps(data).encode()
+    except (TypeError, ValueError):
+        return None
+    back = spec_from_json(text)
+    return text if back is not None and repr(back) == repr(spec) else None
+
+
+def spec_from_json(data: bytes) -> FmuSpec | None:
+    """The spec :func:`spec_to_json` wrote, or None if ``data`` is not one."""
+    try:
+        raw = json.loads(data)
+        raw["variables"] = [Variable(**v) for v in raw["variables"]]
+        raw["sources"] = [Path(p) for p in raw["sources"]]
+        return FmuSpec(**raw)
+    except (ValueError, TypeError, KeyError, AttributeError, FmuError):
+        return None

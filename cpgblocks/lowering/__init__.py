@@ -1,7 +1,7 @@
 """Lowering: from a fused system's sympy expressions to code, shared by every back end.
 
 The Python and C expression printers, parameter hoisting and common-subexpression emission, the
-integrators' tableaux, the sampled blocks' C twins, the exp waves of the C back ends and the C
+integrators' tableaux, the declared sampled blocks' C, the exp waves of the C back ends and the C
 compiler probe. It sits between ``core`` and the back ends (``python_backend``, ``native``,
 ``fmi``), which never import each other; see ``docs/architecture.md``.
 """

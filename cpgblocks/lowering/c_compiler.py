@@ -15,6 +15,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from cpgblocks.core.atomic import atomic_path
+from cpgblocks.paths import FMUS_DIR
 
 
 def find_compiler() -> str | None:
@@ -52,11 +53,8 @@ def native_target(cc: str) -> str:
     return f"{' '.join(march)}|{platform.machine()}|{platform.system()}"
 
 
-_MVEC_PROBE = """#include <emmintrin.h>
-__m128d _ZGVbN2v_exp(__m128d x);
-__m128d probe(__m128d x);
-__m128d probe(__m128d x) { return _ZGVbN2v_exp(x); }
-"""
+#: A C file that links only where libmvec's vector exp does.
+MVEC_PROBE = FMUS_DIR / "native" / "mvec_probe.c"
 
 
 @lru_cache(maxsize=4)
@@ -68,7 +66,7 @@ def vector_exp_flags(cc: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
         return (), ()
     with tempfile.TemporaryDirectory(prefix="mvec-") as tmp:
         src = Path(tmp) / "probe.c"
-        src.write_text(_MVEC_PROBE)
+        src.write_text(MVEC_PROBE.read_text())
         try:
             res = subprocess.run([cc, "-shared", "-fPIC", "-o", str(Path(tmp) / "p.so"), str(src),
                                   "-Wl,--no-undefined", "-lmvec"], capture_output=True, timeout=60)

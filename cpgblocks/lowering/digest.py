@@ -16,6 +16,7 @@ from types import ModuleType
 import sympy as sp
 
 from cpgblocks.core.compile import FusedSystem
+from cpgblocks.core.discrete import declared
 
 _SCOPES = (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)
 
@@ -34,7 +35,7 @@ def _without_docstrings(tree: ast.AST) -> ast.AST:
 
 @lru_cache(maxsize=256)
 def _module_digest(name: str, text: str) -> str:
-    # parsing and dumping a module costs ~20 ms: once per text, not once per cached artefact
+    # parsing and dumping a module is slow next to a hash: once per text, not per artefact
     tree = _without_docstrings(ast.parse(text))
     return hashlib.sha256(name.encode() + b"\0" + ast.dump(tree).encode()).hexdigest()
 
@@ -62,7 +63,9 @@ def structure_lines(system: FusedSystem) -> list[str]:
     lines += [f"{n}:{g}" for n, g in system.guards]
     lines += [p.symbol.name for p in system.params]
     lines += [s.symbol.name for s in system.states + system.inputs + system.held + system.signals]
+    # a declared sampled block by its declaration, which its C is generated from
     lines += [repr((q.path, type(q.block).__name__, getattr(q.block, "n", None),
+                    q.block.lowered.text() if declared(q.block) else None,
                     sorted((k, [str(s) for s in v]) for k, v in q.inputs.items()),
                     sorted((k, [str(s) for s in v]) for k, v in q.outputs.items())))
               for q in system.sampled]

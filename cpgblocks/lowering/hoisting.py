@@ -72,8 +72,15 @@ def cse_statements(finals: list[tuple[str, sp.Expr]], printer, tag: str, *,
     exprs = [e for _, e in finals]
     if hoist is not None:
         exprs = [hoist(e) for e in exprs]
-    reps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"c{tag}_"), optimizations=None)
+    reps, reduced = cse_pairs(exprs, f"c{tag}_")
     out = [temporary.format(name=sym, expr=printer.doprint(e)) for sym, e in reps]
     out += [final.format(name=name, expr=printer.doprint(e))
             for (name, _), e in zip(finals, reduced, strict=True)]
     return out
+
+
+def cse_pairs(exprs: list[sp.Expr], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
+                                                          list[sp.Expr]]:
+    """``sympy.cse`` of ``exprs`` as every generator runs it: temporaries ``{prefix}N`` and no
+    further optimisation (their order, and so the rounding, is the printed code's)."""
+    return sp.cse(exprs, symbols=sp.numbered_symbols(prefix), optimizations=None)

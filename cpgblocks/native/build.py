@@ -1,11 +1,11 @@
 """Build the generated C with the system compiler into a shared library, cached by content hash.
 
 The cache lives in ``$CPGBLOCKS_CACHE/native`` (default ``~/.cache/cpgblocks/native``). A
-library's key hashes the generated C, the twins' sources, the compiler's version, its flags, the
-batch's SIMD lane count (:func:`lane_flags`) and the machine, so a library built with
-``-march=native`` is never loaded on another CPU. The
-generated C itself is kept by what it is generated from (:func:`cached_source`), so a fresh
-process with a built library generates nothing.
+library's key hashes the generated C, the headers it includes, the compiler's version, its
+flags, the batch's SIMD lane count (:func:`lane_flags`) and the machine, so a library built with
+``-march=native`` is never loaded on another CPU. The generated C itself is kept by what it is
+generated from (:func:`cached_source`), so a fresh process with a built library generates
+nothing.
 """
 
 from __future__ import annotations
@@ -15,17 +15,15 @@ import hashlib
 import logging
 import shutil
 import subprocess
-import tempfile
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 
-from cpgblocks.core.atomic import write_text
+from cpgblocks.core import cache
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.lowering.c_compiler import (
     compiler_identity,
     native_target,
-    publish,
     vector_exp_flags,
 )
 from cpgblocks.paths import FMUS_DIR, cache_root
@@ -39,7 +37,10 @@ FLAG_SETS = (
     ("-O2",),
 )
 COMMON = ("-std=c99", "-fPIC", "-shared", "-fvisibility=hidden")
-C_SOURCES = (FMUS_DIR / "sampled" / "sampled.c", FMUS_DIR / "sampled" / "sampled.h",
+#: The hand-written C the generated C includes: the native loop's fixed parts (``fmus/native``),
+#: the sampled blocks' primitives and the inline math.
+C_SOURCES = (FMUS_DIR / "native" / "loop.h", FMUS_DIR / "native" / "lanes.h",
+             FMUS_DIR / "native" / "dispatch.h", FMUS_DIR / "sampled" / "sampled.h",
              FMUS_DIR / "runtime" / "cpg_math.h")
 
 
@@ -79,11 +80,14 @@ def _toolchain(cc: str) -> str:
 
 def cached_source(key: str, generate: Callable[[], str]) -> str:
     """The generated C of source key ``key``: from the cache, else ``generate()`` (and kept)."""
-    path = cache_dir() / f"src-{key}.c"
-    if path.is_file():
-        return path.read_text()
+    found = cache.entry(cache_dir(), "src", key, ".c").get()
+    if found is not None:
+        try:
+            return found.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            pass
     text = generate()
-    write_text(path, text)
+    cache.entry(cache_dir(), "src", key, ".c").put_bytes(text.encode())
     return text
 
 
@@ -105,45 +109,82 @@ def library_key(c_text: str, cc: str, single: bool = False) -> str:
     return h.hexdigest()[:24]
 
 
+#: The string every library carries before its own key (``key.c``): the loader finds its key in
+#: the file before loading it, so a library copied under another key is never loaded.
+KEY_MARK = b"cpg-library-key:"
+
+
+def _library_entry(key: str) -> cache.Entry:
+    return cache.entry(cache_dir(), "cpg", key, ".so")
+
+
+def _carries_key(key: str) -> Callable[[Path], str | None]:
+    def check(path: Path) -> str | None:
+        return None if KEY_MARK + key.encode() + b"\0" in path.read_bytes() else \
+            "a library built under another key"
+    return check
+
+
 def cached_library(key: str) -> Path | None:
-    path = cache_dir() / f"cpg-{key}.so"
-    return path if path.exists() else None
+    """The library of ``key`` if the cache holds it whole and built under this key."""
+    return _library_entry(key).get(_carries_key(key))
+
+
+def _key_source(key: str) -> str:
+    return (f'__attribute__((visibility("default"))) const char cpg_library_key[] = '
+            f'"{KEY_MARK.decode()}{key}";\n')
+
+
+def _compile(tmp: Path, c_text: str, key: str, cc: str, single: bool) -> Path:
+    src = tmp / "model.c"
+    src.write_text(c_text)
+    (tmp / "key.c").write_text(_key_source(key))
+    for p in C_SOURCES:
+        shutil.copyfile(p, tmp / p.name)
+    so = tmp / "lib.so"
+    errors = []
+    vec_flags, vec_libs = vector_exp_flags(cc)
+    fast = FLAG_SETS[0] + lane_flags(cc)
+    attempts = [(fast + vec_flags, vec_libs)] if vec_flags else []
+    attempts += [(fast, ())] if fast != FLAG_SETS[0] else []
+    attempts += [(flags, ()) for flags in FLAG_SETS]
+    for flags, libs in attempts:
+        cmd = [cc, *COMMON, *flags, *([SINGLE_DEFINE] if single else []), "-I", str(tmp),
+               "-o", str(so), str(src), str(tmp / "key.c"), "-lm",
+               *(f"-l{lib}" for lib in libs)]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode == 0:
+            return so
+        errors.append(f"{' '.join(flags)}: {res.stderr.strip()[:2000]}")
+        log.info("native build with %s failed; trying the next flags", " ".join(flags))
+    raise SimulationError("native: the C compiler rejected the generated code:\n"
+                          + "\n".join(errors))
 
 
 def build_library(c_text: str, key: str, cc: str, single: bool = False) -> Path:
-    """Compile ``c_text`` (with the twins' ``sampled.c``) to ``cache_dir()/cpg-KEY.so``;
-    ``single``: without the batch kernels (:data:`SINGLE_DEFINE`)."""
-    out = cache_dir() / f"cpg-{key}.so"
-    if out.exists():
-        return out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="cpg-native-", dir=out.parent) as tmp:
-        src = Path(tmp) / "model.c"
-        src.write_text(c_text)
-        for p in C_SOURCES:
-            shutil.copyfile(p, Path(tmp) / p.name)
-        so = Path(tmp) / "lib.so"
-        errors = []
-        vec_flags, vec_libs = vector_exp_flags(cc)
-        fast = FLAG_SETS[0] + lane_flags(cc)
-        attempts = [(fast + vec_flags, vec_libs)] if vec_flags else []
-        attempts += [(fast, ())] if fast != FLAG_SETS[0] else []
-        attempts += [(flags, ()) for flags in FLAG_SETS]
-        for flags, libs in attempts:
-            cmd = [cc, *COMMON, *flags, *([SINGLE_DEFINE] if single else []), "-I", tmp,
-                   "-o", str(so), str(src),
-                   str(Path(tmp) / "sampled.c"), "-lm", *(f"-l{lib}" for lib in libs)]
-            res = subprocess.run(cmd, capture_output=True, text=True)
-            if res.returncode == 0:
-                break
-            errors.append(f"{' '.join(flags)}: {res.stderr.strip()[:2000]}")
-            log.info("native build with %s failed; trying the next flags", " ".join(flags))
-        else:
-            raise SimulationError("native: the C compiler rejected the generated code:\n"
-                                  + "\n".join(errors))
-        publish(so, out)
+    """Compile ``c_text`` (with the headers of :data:`C_SOURCES` and the key's ``key.c``) into the
+    cache entry of ``key``; ``single``: without the batch kernels (:data:`SINGLE_DEFINE`)."""
+    found = cached_library(key)
+    if found is not None:
+        return found
+    with cache.build_folder(cache_dir(), "cpg-native") as tmp:
+        so = _compile(tmp, c_text, key, cc, single)
+        out = _library_entry(key).put_file(so)
     log.info("native: built %s", out)
     return out
+
+
+def loaded_library(c_text: str, key: str, cc: str, single: bool = False
+                   ) -> tuple[ctypes.CDLL, Path]:
+    """The library of ``key`` built (or found in the cache) and loaded; a cached library that
+    fails to load is removed and built once more."""
+    path = build_library(c_text, key, cc, single)
+    try:
+        return load(path), path
+    except SimulationError as exc:
+        _library_entry(key).discard(str(exc))
+    path = build_library(c_text, key, cc, single)
+    return load(path), path
 
 
 def load(path: Path) -> ctypes.CDLL:
@@ -153,7 +194,7 @@ def load(path: Path) -> ctypes.CDLL:
         raise SimulationError(f"native: cannot load {path}: {exc}") from None
     P = ctypes.c_void_p
     L = ctypes.c_long
-    I = ctypes.c_int  # noqa: E741
+    I = ctypes.c_int
     D = ctypes.c_double
     lib.cpg_mem_size.restype = L
     lib.cpg_lanes.restype = I

@@ -4,12 +4,16 @@ The expressions are those of the Python path (:mod:`cpgblocks.python_backend.cod
 signal, derivative and guard fully expanded, parameter-only subexpressions hoisted out of the loop
 (:class:`~cpgblocks.lowering.hoisting.ParameterHoist`) and common subexpressions eliminated
 (``sympy.cse``). They are printed with the C printer the FMUs use
-(:mod:`cpgblocks.lowering.c_printer`), and sampled blocks use the hand-written C twins
-(``fmus/sampled``) through the same twin generators (:mod:`cpgblocks.lowering.sampled_twins`).
+(:mod:`cpgblocks.lowering.c_printer`), and declared sampled blocks run the C generated from their
+declarations as in the FMUs (:mod:`cpgblocks.lowering.discrete_c`).
 
 Layout, per batch member: ``x[NX]`` states, ``p[NP]`` parameters, ``q[NQ]`` hoisted invariants,
 ``e[NE]`` external inputs (loaded per stage from the half-step grid), ``h[NH]`` held outputs of
-sampled blocks, ``sig[NSIG]`` signals and the twins' discrete state ``m->d``.
+sampled blocks, ``sig[NSIG]`` signals and the sampled blocks' discrete state ``m->d``.
+
+Only the model's functions, the integrators' steps (from their tableaux) and the switches over
+the method table are generated; the loop's fixed C is included from ``fmus/native/``
+(``loop.h``, ``lanes.h``, ``dispatch.h``).
 """
 
 from __future__ import annotations
@@ -26,20 +30,29 @@ from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.run import METHODS
 from cpgblocks.lowering.c_printer import CPrinter
 from cpgblocks.lowering.digest import generator_digest, structure_lines
+from cpgblocks.lowering.discrete_c import discrete_c, sampled_param_index
 from cpgblocks.lowering.exp_batch import ExpBatch
-from cpgblocks.lowering.hoisting import ParameterHoist, cse_statements
+from cpgblocks.lowering.hoisting import ParameterHoist
 from cpgblocks.lowering.integrators import TABLEAUX, c_step_weights
-from cpgblocks.lowering.sampled_twins import SAMPLED_TWINS, sampled_param_index
-from cpgblocks.native.lanes import LANE_RUNTIME, lane_functions, lane_run
+from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, cse_items, scalar_lines
+from cpgblocks.native.lanes import lane_functions, lane_run
 
 #: C integer code of each method in ``cpg_run``.
 METHOD_CODE = {m: i for i, m in enumerate(METHODS)}
 
 
-def source_key(system: FusedSystem, twins: bool) -> str:
+def method_switch(name: str, params: str, args: str, suffix: str = "") -> list[str]:
+    """``NAME(method, r, PARAMS)``: the step function ``run_METHOD{suffix}`` of each method's
+    code in :data:`METHOD_CODE` (``cpg_run``'s dispatch, ``fmus/native/dispatch.h``)."""
+    cases = [f"    case {code}: run_{m}{suffix}({args}); break;" for m, code in METHOD_CODE.items()]
+    return [f"static void {name}(int method, const Run *r, {params}) {{", "    switch (method) {",
+            *cases, "    default: break;", "    }", "}", ""]
+
+
+def source_key(system: FusedSystem, in_c: bool) -> str:
     """What :func:`generate_c` reads, as a digest: the fused system and the generator."""
     # this package and the lowering layer: a new generator module is covered without a list
-    parts = [generator_digest(native, lowering, functions), f"twins={twins}"]
+    parts = [generator_digest(native, lowering, functions), f"in_c={in_c}"]
     parts += structure_lines(system)
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:24]
 
@@ -49,13 +62,14 @@ class NativeSource:
     """Generated C text and what the Python side needs to drive it."""
 
     text: str
-    twins: bool  # sampled blocks run in C (their twins); else from Python between hits
+    in_c: bool  # sampled blocks run in C (from their declarations); else from Python between hits
     n_sampled: int
 
 
-class _NativeTwinHost:
-    """Where the twin generators find values, in the native layout (a :class:`TwinHost`);
-    ``lane`` = ``"[l]"``: in the lane arrays of ``twin_update_x``."""
+class _NativeHost:
+    """Where the sampled blocks' C finds values, in the native layout (a
+    :class:`~cpgblocks.lowering.discrete_c.DiscreteHost`); ``lane`` = ``"[l]"``: in the lane
+    arrays of ``discrete_update_x``."""
 
     def __init__(self, where: dict[sp.Symbol, str], system: FusedSystem, lane: str = ""):
         self.where = where
@@ -72,29 +86,23 @@ class _NativeTwinHost:
         return f"p[{j}]{self.lane}"
 
 
-def _cse_block(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
-    return cse_statements(finals, printer, tag, temporary="    const double {name} = {expr};",
-                          final="    {name} = {expr};")
-
-
-def _cse_lines(finals: list[tuple[str, sp.Expr]], printer, tag: str) -> list[str]:
-    """``finals`` as C, their exps batched in waves of ``cpg_exp_v`` (as the FMUs' of
-    ``cpg_exp_n``, but every exp from the vector exp the SIMD lanes use), then the expressions
-    themselves, common subexpressions eliminated within each block."""
+def _stage_items(finals: list[tuple[str, sp.Expr]], tag: str) -> list[Item]:
+    """The body computing ``finals``: their exps batched in waves of ``cpg_exp_v`` (as the FMUs'
+    of ``cpg_exp_n``, but every exp from the vector exp the SIMD lanes use), then the
+    expressions themselves, common subexpressions eliminated within each block."""
     batch = ExpBatch()
     items = [(name, batch.extract(e)[0]) for name, e in finals]
     waves, pos = batch.waves()
     ren = {batch.symbols[k]: sp.Symbol(f"ex{tag}[{j}]", real=True) for k, j in pos.items()}
-    out = [f"    double ea{tag}[{len(pos)}], ex{tag}[{len(pos)}];"] if pos else []
+    out: list[Item] = [ExpArrays(tag, len(pos))] if pos else []
     for w, wave in enumerate(waves):
         args = [(f"ea{tag}[{pos[k]}]", batch.args[k].xreplace(ren)) for k in wave]
-        out += _cse_block(args, printer, f"{tag}w{w}")
-        first = pos[wave[0]]
-        out.append(f"    cpg_exp_v(ea{tag} + {first}, ex{tag} + {first}, {len(wave)});")
-    return out + _cse_block([(n, e.xreplace(ren)) for n, e in items], printer, tag)
+        out += cse_items(args, f"{tag}w{w}")
+        out.append(ExpWave(tag, pos[wave[0]], len(wave)))
+    return out + cse_items([(n, e.xreplace(ren)) for n, e in items], tag)
 
 
-def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
+def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
     """The C translation unit for ``system`` (see the module docstring)."""
     printer = CPrinter()
     derivs, expanded = system.expanded
@@ -139,24 +147,22 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
     nq = len(hoist.defs)
     hoist_lines = [f"    q[{i}] = {printer.doprint(e.xreplace(rep))};"
                    for i, e in enumerate(hoist.defs)]
-    stage0_lines = _cse_lines(fin(stage0), printer, "0")
-    stage_lines = _cse_lines(fin(stage), printer, "s")
-    hit_lines = _cse_lines(fin(sampler_in), printer, "h")
+    stage0_items = _stage_items(fin(stage0), "0")
+    stage_items = _stage_items(fin(stage), "s")
+    hit_items = _stage_items(fin(sampler_in), "h")
 
     # Sampled blocks.
     ns = len(system.sampled)
     fields, init, update, update_x = [], [], [], []
-    if twins and ns:
-        ctx = _NativeTwinHost(where, system)
-        ctx_x = _NativeTwinHost(where, system, lane="[l]")
+    if in_c and ns:
+        host, host_x = _NativeHost(where, system), _NativeHost(where, system, lane="[l]")
         for i, info in enumerate(system.sampled):
-            twin = SAMPLED_TWINS[type(info.block).__name__]
             # no invariant checks: this state is never read from outside
-            f, ini, upd, _checks = twin(ctx, i, info)
-            fields += f
-            init += ini
-            update += [f"    case {i}:", *upd, "        break;"]
-            update_x += [f"    case {i}:", *twin(ctx_x, i, info)[2], "        break;"]
+            code = discrete_c(host, i, info)
+            fields += code.fields
+            init += code.init
+            update += [f"    case {i}:", *code.update, "        break;"]
+            update_x += [f"    case {i}:", *discrete_c(host_x, i, info).update, "        break;"]
     # Which earlier samplers' held outputs each sampler's inputs depend on (bit masks).
     held_owner = {sym: i for i, s in enumerate(system.sampled)
                   for syms in s.outputs.values() for sym in syms}
@@ -203,7 +209,7 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         "                   const double *h, double t, double *sig, double *dx, int *g) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig; (void)dx;",
         "    (void)g;",
-        *stage0_lines,
+        *scalar_lines(stage0_items, printer),
         "}",
         "",
         "/* Derivatives only (the later stages); inlined: a call per stage costs ~10 % of a",
@@ -211,22 +217,22 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         "static inline void stage(const double *x, const double *p, const double *q,",
         "                         const double *e, const double *h, double t, double *dx) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)dx;",
-        *stage_lines,
+        *scalar_lines(stage_items, printer),
         "}",
         "",
         "/* The signals the sampled blocks read (a sample hit's evaluation). */",
         "static void sampler_inputs(const double *x, const double *p, const double *q,",
         "                           const double *e, const double *h, double t, double *sig) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig;",
-        *hit_lines,
+        *scalar_lines(hit_items, printer),
         "}",
         "",
-        "static void twin_init(Mem *m, const double *p, double *h) {",
+        "static void discrete_init(Mem *m, const double *p, double *h) {",
         "    (void)m; (void)p; (void)h;",
         *init,
         "}",
         "",
-        "static void twin_update(int i, Mem *m, const double *x, const double *p,",
+        "static void discrete_update(int i, Mem *m, const double *x, const double *p,",
         "                        const double *e, double *h, const double *sig) {",
         "    (void)m; (void)x; (void)p; (void)e; (void)h; (void)sig;",
         "    switch (i) {",
@@ -237,110 +243,23 @@ def generate_c(system: FusedSystem, twins: bool = True) -> NativeSource:
         "}",
         "",
     ]
-    L += _RUNTIME[0] + _hits(lanes=False) + _RUNTIME[1]
+    L += ['#include "loop.h"', ""]
     for method in METHODS:
         L += _run_method(method)
+    L += method_switch("run_method", "int b", "r, b")
     # The batch kernels (two members in lockstep, SIMD lanes): about two thirds of the compile
     # time, left out of the library of single runs (built with CPG_SINGLE).
-    L += ["#ifndef CPG_SINGLE"]
-    L += lane_functions(stage0_lines, stage_lines, hit_lines, update_x) + LANE_RUNTIME
-    L += _hits(lanes=True)
+    L += ["#ifndef CPG_SINGLE", '#include "lanes.h"', ""]
+    L += lane_functions(stage0_items, stage_items, hit_items, update_x)
     for method in METHODS:
         L += _run_method(method, lanes=2) + lane_run(method, *TABLEAUX[method])
-    L += ["#endif", ""] + _DISPATCH
-    return NativeSource("\n".join(L) + "\n", twins and ns > 0, ns)
+    L += method_switch("run_method_x2", "int b_a, int b_b", "r, b_a, b_b", "_x2")
+    L += method_switch("run_method_x", "const int *b", "r, b", "_x")
+    L += ["#endif", "", '#include "dispatch.h"']
+    return NativeSource("\n".join(L) + "\n", in_c and ns > 0, ns)
 
 
 _HELPERS = ['#include "cpg_math.h"', "#define fmax cpg_max", "#define fmin cpg_min", ""]
-
-
-_RUNTIME = r"""
-typedef struct {
-    const double *E; const long *e_off; const long *e_ts; const long *e_bs;
-} Inputs;
-
-static inline void load_e(const Inputs *in, long idx, int b, double *e) {
-    for (int i = 0; i < NE; i++)
-        e[i] = in->E[in->e_off[i] + idx * in->e_ts[i] + (long)b * in->e_bs[i]];
-}
-
-""".splitlines(), r"""
-static inline void record(double *REC, long T, int nb, int b, long row, int nrec,
-                          const int *rec_idx, const double *x, const double *sig,
-                          const double *e, const double *h) {
-    double all[A1(NALL)];
-    memcpy(all, x, sizeof(double) * NX);
-    if (NSIG) memcpy(all + NX, sig, sizeof(double) * NSIG);
-    if (NE) memcpy(all + NX + NSIG, e, sizeof(double) * NE);
-    if (NH) memcpy(all + NX + NSIG + NE, h, sizeof(double) * NH);
-    for (int r = 0; r < nrec; r++) REC[((long)r * T + row) * nb + b] = all[rec_idx[r]];
-}
-
-static inline int finite_all(const double *x) {
-    double z = 0.0;
-    for (int i = 0; i < NX; i++) z += x[i] * 0.0;
-    return z == z;
-}
-
-typedef struct {
-    int nb; long k0; long k1; long n_total; double dt;
-    double *X; const double *P; double *H; Mem *M;
-    Inputs in;
-    const long *periods;
-    double *REC; long T; int nrec; const int *rec_idx; int rec_every;
-    long long *G; long *bad;
-} Run;
-
-/* After the last step: the hits at n_total, then the last row. */
-static void finish(const Run *r, int b, double *x, const double *p, const double *q,
-                   double *h, Mem *m) {
-    double sig[A1(NSIG)], e[A1(NE)], dx[A1(NX)];
-    int g[A1(NG)];
-    long k = r->n_total;
-    hits(k, r->dt, r->periods, m, x, p, q, &r->in, b, h, sig);
-    if (k % r->rec_every == 0 && r->nrec) {
-        load_e(&r->in, 2 * k, b, e);
-        stage0(x, p, q, e, h, k * r->dt, sig, dx, g);
-        record(r->REC, r->T, r->nb, b, k / r->rec_every, r->nrec, r->rec_idx, x, sig, e, h);
-    }
-}
-""".splitlines()
-
-
-def _hits(lanes: bool) -> list[str]:
-    """``hits`` (member ``b``) or, with ``lanes``, ``hits_x`` (the ``LANES`` members ``b[]``):
-    the sample hits at step k (twins in C), in diagram order; the sampled blocks' inputs are
-    evaluated again only when a sampler depends on a held output updated since the last
-    evaluation."""
-    if lanes:
-        name, x, a, arr, cast = "hits_x", "_x", "(*{})[LANES]", "[A1({})][LANES]", \
-            "(const double (*)[LANES])"
-        mem, member, update = "Mem *const *m", "const int *b", \
-            "for (int l = 0; l < LANES; l++) twin_update_x(i, m[l], l, x, p, cst e, h, cst sig);"
-    else:
-        name, x, a, arr, cast = "hits", "", "*{}", "[A1({})]", ""
-        mem, member, update = "Mem *m", "int b", "twin_update(i, m, x, p, e, h, sig);"
-    update = update.replace("cst ", cast)
-    return [f"static void {name}(long k, double dt, const long *periods, {mem},",
-            f"    const double {a.format('x')}, const double {a.format('p')}, "
-            f"const double {a.format('q')},",
-            f"    const Inputs *in, {member}, double {a.format('h')}, double {a.format('sig')}) {{",
-            "    if (NS == 0 || periods == 0) return;",
-            f"    double e{arr.format('NE')};",
-            "    int fresh = 0;",
-            "    uint64_t changed = 0;",
-            "    for (int i = 0; i < NS; i++) {",
-            "        if (k % periods[i]) continue;",
-            "        if (!fresh || (DEPS[i] & changed)) {",
-            f"            load_e{x}(in, 2 * k, b, e);",
-            f"            sampler_inputs{x}(x, p, q, {cast}e, {cast}h, k * dt, sig);",
-            "            fresh = 1;",
-            "            changed = 0;",
-            "        }",
-            f"        {update}",
-            "        changed |= (i < 63) ? (1ULL << i) : ~0ULL;",
-            "    }",
-            "}", ""]
 
 
 def _run_method(method: str, lanes: int = 1) -> list[str]:
@@ -422,89 +341,3 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
               "        }",
               "    }"]
     return L + ["}", ""]
-
-
-_DISPATCH = r"""
-EXPORT long cpg_mem_size(void) { return (long)sizeof(Mem); }
-EXPORT int cpg_sizes(int *out) {
-    out[0] = NX; out[1] = NP; out[2] = NE; out[3] = NH; out[4] = NSIG; out[5] = NG;
-    out[6] = NS; out[7] = NQ;
-    return 8;
-}
-#ifdef CPG_SINGLE
-EXPORT int cpg_lanes(void) { return 1; }
-#else
-EXPORT int cpg_lanes(void) { return LANES; }
-#endif
-
-EXPORT void cpg_init(int nb, const double *P, double *H, Mem *M) {
-    for (int b = 0; b < nb; b++) twin_init(M + b, P + (long)b * NP, H + (long)b * NH);
-}
-
-/* Steps k0..k1-1 of every member; at k1 == n_total also the final hits and row. Returns the
- * number of members that became non-finite (bad[b] = step + 1). */
-EXPORT int cpg_run(int method, int nb, long k0, long k1, long n_total, double dt,
-                   double *X, const double *P, double *H, Mem *M,
-                   const double *E, const long *e_off, const long *e_ts, const long *e_bs,
-                   const long *periods,
-                   double *REC, long T, int nrec, const int *rec_idx, int rec_every,
-                   long long *G, long *bad) {
-    Run r = {nb, k0, k1, n_total, dt, X, P, H, M, {E, e_off, e_ts, e_bs}, periods,
-             REC, T, nrec, rec_idx, rec_every, G, bad};
-    int nbad = 0;
-    int b = 0;
-    while (b < nb) {  /* LANES members at a time (run_*_x), then two by two (run_*_x2) */
-        if (bad[b]) { b++; continue; }
-#ifndef CPG_SINGLE
-        int c, group[LANES], n = 0;
-        for (c = b; c < nb && n < LANES; c++)
-            if (!bad[c]) group[n++] = c;
-        if (n == LANES) {
-            switch (method) {
-            case 0: run_rk4_x(&r, group); break;
-            case 1: run_heun_x(&r, group); break;
-            default: run_euler_x(&r, group); break;
-            }
-            for (int l = 0; l < LANES; l++) nbad += bad[group[l]] != 0;
-            b = c;
-            continue;
-        }
-        for (c = b + 1; c < nb && bad[c]; c++) {}
-        if (c < nb) {
-            switch (method) {
-            case 0: run_rk4_x2(&r, b, c); break;
-            case 1: run_heun_x2(&r, b, c); break;
-            default: run_euler_x2(&r, b, c); break;
-            }
-            nbad += (bad[b] != 0) + (bad[c] != 0);
-            b = c + 1;
-            continue;
-        }
-#endif
-        switch (method) {
-        case 0: run_rk4(&r, b); break;
-        case 1: run_heun(&r, b); break;
-        default: run_euler(&r, b); break;
-        }
-        nbad += bad[b] != 0;
-        b++;
-    }
-    return nbad;
-}
-
-/* Every signal of every member at step k (for sampled blocks run from Python). */
-EXPORT void cpg_evaluate(int nb, long k, double dt, const double *X, const double *P,
-                         const double *H, const double *E, const long *e_off,
-                         const long *e_ts, const long *e_bs, double *SIG) {
-    Inputs in = {E, e_off, e_ts, e_bs};
-    double q[A1(NQ)], e[A1(NE)], dx[A1(NX)];
-    int g[A1(NG)];
-    for (int b = 0; b < nb; b++) {
-        const double *p = P + (long)b * NP;
-        hoist(p, q);
-        load_e(&in, 2 * k, b, e);
-        stage0(X + (long)b * NX, p, q, e, H + (long)b * NH, k * dt, SIG + (long)b * A1(NSIG),
-               dx, g);
-    }
-}
-""".splitlines()

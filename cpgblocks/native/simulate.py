@@ -4,9 +4,9 @@
 simulation or a batch of parameter sets, with external inputs on the half-step grid, and returns
 the same :class:`~cpgblocks.core.results.SimResult` as the Python back end
 (:func:`cpgblocks.python_backend.simulate_python`)
-(names, guard counts, record selection, decimation). Sampled blocks with a C twin run in C;
-otherwise the C loop runs between sample hits and the blocks update from Python, as in the
-scheduler.
+(names, guard counts, record selection, decimation). Declared sampled blocks
+(:class:`~cpgblocks.core.discrete.DiscreteBlock`) run in C; with a hand-written one, the C loop
+runs between sample hits and the blocks update from Python, as in the scheduler.
 """
 
 from __future__ import annotations
@@ -23,14 +23,8 @@ from cpgblocks.core.errors import CpgBlocksError, SimulationError
 from cpgblocks.core.results import SimResult
 from cpgblocks.core.run import RunSetup, batch_size, check_method, prepare_run, value_places
 from cpgblocks.lowering.c_compiler import find_compiler
-from cpgblocks.lowering.sampled_twins import blocks_without_twin
-from cpgblocks.native.build import (
-    build_library,
-    cached_library,
-    cached_source,
-    library_key,
-    load,
-)
+from cpgblocks.lowering.discrete_c import not_declared
+from cpgblocks.native.build import cached_source, library_key, loaded_library
 from cpgblocks.native.codegen import METHOD_CODE, generate_c, source_key
 
 log = logging.getLogger(__name__)
@@ -45,7 +39,7 @@ class NativeModel:
     """A loaded native library for one fused system."""
 
     lib: ctypes.CDLL
-    twins: bool
+    in_c: bool  # the sampled blocks run in C
     mem_size: int
     path: str
 
@@ -54,29 +48,29 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto",
                  batch: bool = True) -> NativeModel:
     """Generate, build (or find in the cache) and load the library of ``compiled``.
 
-    ``sampled``: ``"c"`` runs sampled blocks through their C twins, ``"python"`` from Python
-    between hits, ``"auto"`` uses the twins when every sampled block has one. ``batch``: the
+    ``sampled``: ``"c"`` runs sampled blocks in C (from their declarations), ``"python"`` from
+    Python between hits, ``"auto"`` in C when every sampled block is declared. ``batch``: the
     library with the batch kernels (two members in lockstep, SIMD lanes); without, the library
-    of single runs, a third of the compile time (a batch library serves single runs too, with
+    of single runs, quicker to compile (a batch library serves single runs too, with
     the same results to the bit). Raises :class:`SimulationError` if there is no C compiler or
     the build fails.
     """
     if sampled not in SAMPLED_MODES:
         raise SimulationError(f"sampled = {sampled!r} is not one of {', '.join(SAMPLED_MODES)}")
-    missing = blocks_without_twin(compiled.system)
+    missing = not_declared(compiled.system)
     if sampled == "c" and missing:
-        raise SimulationError(f"native: sampled block(s) {', '.join(missing)} have no C twin; "
-                              "use sampled='python'")
-    twins = sampled == "c" or (sampled == "auto" and not missing)
+        raise SimulationError(f"native: sampled block(s) {', '.join(missing)} are hand-written "
+                              "Python, not declared (DiscreteBlock); use sampled='python'")
+    in_c = sampled == "c" or (sampled == "auto" and not missing)
     cache = compiled.__dict__.setdefault("_native_cache", {})
-    for key in [(twins, True)] + ([] if batch else [(twins, False)]):
+    for key in [(in_c, True)] + ([] if batch else [(in_c, False)]):
         if key in cache and not isinstance(cache[key], Exception):
             return cache[key]
-    key = (twins, batch)
+    key = (in_c, batch)
     if isinstance(cache.get(key), Exception):  # a failed build is not retried per call
         raise cache[key]
     try:
-        model = _build_model(compiled, twins, batch)
+        model = _build_model(compiled, in_c, batch)
     except SimulationError as exc:
         if "no C compiler" not in str(exc):  # a compiler may appear later; a bad build won't
             cache[key] = exc
@@ -85,24 +79,24 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto",
     return model
 
 
-def _build_model(compiled: CompiledDiagram, twins: bool, batch: bool) -> NativeModel:
+def _build_model(compiled: CompiledDiagram, in_c: bool, batch: bool) -> NativeModel:
     cc = find_compiler()
     if cc is None:
         raise SimulationError("native: no C compiler found (looked for $CC, cc, gcc, clang)")
-    text = cached_source(source_key(compiled.system, twins),
-                         lambda: generate_c(compiled.system, twins=twins).text)
+    text = cached_source(source_key(compiled.system, in_c),
+                         lambda: generate_c(compiled.system, in_c=in_c).text)
     key = library_key(text, cc, single=not batch)
-    path = cached_library(key) or build_library(text, key, cc, single=not batch)
-    lib = load(path)
-    model = NativeModel(lib, twins and bool(compiled.system.sampled), int(lib.cpg_mem_size()),
+    lib, path = loaded_library(text, key, cc, single=not batch)
+    model = NativeModel(lib, in_c and bool(compiled.system.sampled), int(lib.cpg_mem_size()),
                         str(path))
     sizes = (ctypes.c_int * 8)()
     lib.cpg_sizes(ctypes.cast(sizes, ctypes.c_void_p))
     s = compiled.system
     expect = [len(s.states), len(s.params), len(s.inputs), len(s.held), len(s.signals),
               len(s.guards), len(s.sampled)]
-    if list(sizes)[:7] != expect:  # pragma: no cover - a stale or foreign library
-        raise SimulationError(f"native: library {path} does not match the diagram")
+    if list(sizes)[:7] != expect:  # pragma: no cover - the key check keeps foreign ones out
+        raise SimulationError(f"native: library {path} does not match the diagram; delete "
+                              f"{path.parent} to rebuild it")
     return model
 
 
@@ -225,9 +219,9 @@ class _NativeRun:
         self.failed_at = np.zeros(nb, dtype=np.int_)  # step + 1 where a member became non-finite
         self.periods = np.array([int(round(s.block.period / setup.dt)) for s in system.sampled]
                                 or [1], dtype=np.int_)
-        self.sampled = []  # sampled blocks updated from Python (no C twins)
+        self.sampled = []  # sampled blocks updated from Python (hand-written ones)
         self.signals = None
-        if model.twins:
+        if model.in_c:
             model.lib.cpg_init(nb, self.params.ctypes.data, self.held.ctypes.data,
                                self.memory.ctypes.data)
         else:
@@ -251,7 +245,7 @@ class _NativeRun:
             self.states.ctypes.data, self.params.ctypes.data, self.held.ctypes.data,
             self.memory.ctypes.data, inp.values.ctypes.data, inp.offsets.ctypes.data,
             inp.strides.ctypes.data, inp.batched.ctypes.data,
-            self.periods.ctypes.data if self.model.twins else None,
+            self.periods.ctypes.data if self.model.in_c else None,
             self.recorded.ctypes.data, self.n_rows, len(s.recorded),
             self.record_index.ctypes.data, s.record_every, self.guards.ctypes.data,
             self.failed_at.ctypes.data)
@@ -303,7 +297,7 @@ class _NativeRun:
             state = next((s.name for i, s in enumerate(system.states)
                           if not np.isfinite(self.states[b, i])), system.states[0].name)
             raise setup.non_finite(state, first * setup.dt, partial)
-        sampled = ("c" if self.model.twins else "python") if system.sampled else None
+        sampled = ("c" if self.model.in_c else "python") if system.sampled else None
         return setup.result(*self.columns(self.n_rows), guards, dt=setup.dt,
                             method=setup.method, batch=setup.batch, backend="native",
                             sampled=sampled)
@@ -314,7 +308,7 @@ class _NativeRun:
         failed = 0
         self.done = k
         with self.setup.progress_bar(shown) as bar:
-            if not self.sampled:  # twins in C, or no sampled blocks: C runs to the end
+            if not self.sampled:  # sampled blocks in C, or none: C runs to the end
                 while k < n_steps and not failed:
                     nxt = min(n_steps, k + segment)
                     failed = self.step(k, nxt, n_steps)

@@ -119,7 +119,7 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
 
     code = "\n".join(src) + "\n"
     ns = python_namespace(flavour)
-    exec(compile(code, f"<cpgblocks-{method}-{flavour}>", "exec"), ns)  # noqa: S102
+    exec(compile(code, f"<cpgblocks-{method}-{flavour}>", "exec"), ns)
     return {"advance": ns["advance"], "evaluate": _LazyEvaluate(system, flavour),
             "source": code}
 
@@ -153,5 +153,5 @@ def _generate_evaluate(system: FusedSystem, flavour: str):
                                                   for s in system.signals], printer, "e")]
     ev.append(f"    return [{', '.join(s.symbol.name for s in system.signals)}]")
     ns = python_namespace(flavour)
-    exec(compile("\n".join(ev) + "\n", f"<cpgblocks-evaluate-{flavour}>", "exec"), ns)  # noqa: S102
+    exec(compile("\n".join(ev) + "\n", f"<cpgblocks-evaluate-{flavour}>", "exec"), ns)
     return ns["evaluate"]

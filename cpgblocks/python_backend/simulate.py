@@ -18,7 +18,7 @@ import numpy as np
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.results import SimResult
-from cpgblocks.core.run import RunSetup, held_dependencies, prepare_run, value_places
+from cpgblocks.core.run import RunSetup, held_dependencies, prepare_run, remedy, value_places
 from cpgblocks.python_backend.codegen import generate
 
 #: Steps per call of the generated loop between progress updates and finiteness checks.
@@ -144,11 +144,13 @@ class _PythonRun:
         except OverflowError:  # math.exp & co. on floats: a state grew without bound
             sizes = [float(np.max(np.abs(x))) for x in loop.states]
             name = setup.system.states[int(np.argmax(sizes))].name if sizes else "?"
+            partial = self.partial()
+            last = float(partial.time[-1]) if len(partial.time) else k * dt
             err = SimulationError(
-                f"the run overflowed after t = {k * dt:.6g} s (largest state: {name}); the "
-                f"simulation diverges with {setup.method} at dt = {dt} s: use a smaller dt or "
-                "another method (rk4) (partial result in .partial)")
-            err.partial = self.partial()
+                f"the run overflowed after t = {last:.6g} s (largest state: {name}); the "
+                f"simulation diverges with {setup.method} at dt = {dt} s: "
+                f"{remedy(setup.method, dt)} (the error's .partial holds the run so far)")
+            err.partial = partial
             raise err from None
         time, columns = self.columns()
         return setup.result(time, columns, setup.guard_counts(loop.guards), dt=dt,

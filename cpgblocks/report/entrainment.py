@@ -12,20 +12,22 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from cpgblocks.core.figure_style import legends_off_data
+from cpgblocks.core.result_views import split_header
 from cpgblocks.experiments.runner import build_controller, run_experiment
-from cpgblocks.report.html import Section
+from cpgblocks.report.html import Section, number
 
 JOINT_SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
 
 
 def _cycles(x) -> str:
-    return "never" if x is None else f"{x:.1f}"
+    return "never" if x is None else number(x)
 
 
 def _read_sigma_s(path: Path) -> dict[str, np.ndarray]:
     with path.open(newline="") as fh:
         reader = csv.reader(fh)
-        header = next(reader)
+        header = [split_header(h)[0] for h in next(reader)]  # with or without "[unit]"
         data = np.array([[float(v) for v in row] for row in reader])
     cols = {name: data[:, i] for i, name in enumerate(header)}
     out = {"time": cols["time"]}
@@ -48,7 +50,7 @@ def sigma_s_figure(name: str, paper_dir: Path, fast_dir: Path, png: Path) -> Pat
     axes[0].legend(loc="best", fontsize=8)
     axes[0].set_title(f"{name}: σs, paper rule and fast entrainment")
     axes[-1].set_xlabel("time (s)")
-    fig.tight_layout()
+    legends_off_data(fig)
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=90)
     return png
@@ -96,6 +98,8 @@ def comparison(sec: Section, paper: dict[str, dict], exp_dir: Path, out: Path, s
     sec.table(["interaction", "joint", "lock h1 paper (cycles)", "lock h1 fast",
                "lock h2 paper (cycles)", "lock h2 fast", "PLV last 10 s paper", "PLV fast",
                "f0 wobble h2 paper", "wobble fast"], rows,
-              caption=f"metrics.json of each mode: experiments/NAME/ and {fast_dir.name}/NAME/")
+              caption=f"From metrics.json of each mode: experiments/NAME/ and "
+                      f"{fast_dir.name}/NAME/; lock in input cycles")
     for png in figures:
-        sec.figure(png, f"{png.parent.name}: σs of both modes")
+        sec.figure(png, f"The {png.parent.name} interaction: σs of each joint under the "
+                        "paper's rule (eq. 7) and under fast entrainment.")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import base64
 import html
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,7 +39,8 @@ class Section:
     ok: bool = True
 
     def text(self, s: str) -> Section:
-        self.parts.append(f"<p>{html.escape(s)}</p>")
+        """A paragraph; ``code`` in backticks is shown as code."""
+        self.parts.append(f"<p>{prose(s)}</p>")
         return self
 
     def raw(self, s: str) -> Section:
@@ -58,7 +60,7 @@ class Section:
                 if isinstance(v, Cell):
                     cells.append(v.html())
                 elif isinstance(v, float):
-                    cells.append(f'<td class="num">{_fmt(v)}</td>')
+                    cells.append(f'<td class="num">{number(v)}</td>')
                 else:
                     cells.append(f"<td>{html.escape(str(v))}</td>")
             body.append("<tr>" + "".join(cells) + "</tr>")
@@ -68,12 +70,14 @@ class Section:
         return self
 
     def figure(self, png: str | Path, caption: str = "") -> Section:
+        """The PNG inlined, with ``caption`` (backticks as code) under it; the file's name is
+        kept in the image's title (the file is also beside the report)."""
         data = base64.b64encode(Path(png).read_bytes()).decode("ascii")
-        alt = html.escape(caption or Path(png).stem)
+        alt = html.escape(re.sub(r"`([^`]+)`", r"\1", caption) or Path(png).stem)
+        file_name = html.escape(Path(png).name)
         self.parts.append(
-            f'<figure><img src="data:image/png;base64,{data}" alt="{alt}">'
-            f"<figcaption>{html.escape(caption)} <span class='muted'>({Path(png).name})"
-            "</span></figcaption></figure>"
+            f'<figure><img src="data:image/png;base64,{data}" alt="{alt}" '
+            f'title="{file_name}"><figcaption>{prose(caption)}</figcaption></figure>'
         )
         return self
 
@@ -91,12 +95,19 @@ class Cell:
     css: str = ""
 
     def html(self) -> str:
-        v = _fmt(self.value) if isinstance(self.value, float) else str(self.value)
-        cls = f' class="{self.css}"' if self.css else ""
+        v = number(self.value) if isinstance(self.value, float) else str(self.value)
+        cls = f' class="{html.escape(self.css)}"' if self.css else ""
         return f"<td{cls}>{html.escape(v)}</td>"
 
 
-def _fmt(v: float) -> str:
+def prose(s: str) -> str:
+    """Escaped text with ``code`` in backticks as ``<code>`` (the report's one markup)."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(s))
+
+
+def number(v: float) -> str:
+    """The report's one rule for numbers: 4 significant digits, in scientific notation below
+    1e-3 and from 1e4 on; a zero of either sign is "0", NaN is "–"."""
     if v != v:  # NaN
         return "–"
     a = abs(v)
@@ -107,19 +118,30 @@ def _fmt(v: float) -> str:
     return f"{v:.3e}"
 
 
+def complex_number(re_: float, im: float) -> str:
+    """``-0.1234+2.5j`` by :func:`number` for each part; a zero imaginary part is left out, so
+    a real eigenvalue reads as a real number (never "-0+0j")."""
+    if im == 0 or abs(im) < 1e-12 * max(1.0, abs(re_)):
+        return number(re_)
+    real = "" if re_ == 0 else number(re_)
+    sign = "-" if im < 0 else ("+" if real else "")
+    return f"{real}{sign}{number(abs(im))}j"
+
+
 def write_report(path: str | Path, title: str, intro: str, sections: list[Section]) -> Path:
     """Write the page to ``path`` and return it."""
-    nav = " ".join(f'<a href="#{s.anchor}">{html.escape(s.title)}</a>' for s in sections)
+    nav = " ".join(f'<a href="#{html.escape(s.anchor)}">{html.escape(s.title)}</a>'
+                   for s in sections)
     body = []
     for s in sections:
         status = "" if s.ok else " <span class='fail'>(failed)</span>"
-        body.append(f'<section id="{s.anchor}"><h2>{html.escape(s.title)}{status}</h2>'
+        body.append(f'<section id="{html.escape(s.anchor)}"><h2>{html.escape(s.title)}{status}</h2>'
                     + "".join(s.parts) + "</section>")
     page = (
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
         f"<meta name='viewport' content='width=device-width, initial-scale=1'>"
         f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>"
-        f"<h1>{html.escape(title)}</h1><p class='muted'>{html.escape(intro)}</p>"
+        f"<h1>{html.escape(title)}</h1><p class='muted'>{prose(intro)}</p>"
         f"<nav>{nav}</nav>" + "".join(body) + "</body></html>"
     )
     return write_text(path, page)

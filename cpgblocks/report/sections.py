@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 
 from cpgblocks.analysis.runner import run_analysis
@@ -12,14 +13,45 @@ from cpgblocks.fmi.catalog import catalog
 from cpgblocks.fmi.check import check_fmu
 from cpgblocks.fmi.export import export_catalog
 from cpgblocks.report.entrainment import comparison
-from cpgblocks.report.html import Cell, Section
+from cpgblocks.report.html import Cell, Section, complex_number, number
+from cpgblocks.report.progress import Steps
+from cpgblocks.report.robustness import robustness_subsection
 
 log = logging.getLogger(__name__)
 
 JOINT_SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
 #: The fast-entrainment composites: the same code as JointCPG and PepperLeftArm with two more
-#: blocks; the main job leaves them out of its FMU table to keep its time.
+#: blocks. The main job validates and simulates them but leaves their comparison with the
+#: project's paths (a compile of each) to the tests, to keep its time.
 FAST_VARIANTS = ("JointCPGFast", "PepperLeftArmFast")
+
+#: Captions of the interaction figures, by file stem ({name}: the interaction).
+INTERACTION_CAPTIONS = {
+    "main": "The {name} interaction. Top left: the phase portrait of the two shoulder joints "
+            "before and after the change at 15 s; right: each shoulder joint's command and "
+            "position against its input; bottom left: {panel} per joint.",
+    "sigma_s": "The {name} interaction: σs of each joint (top) and the frequency f0 it sets "
+               "(bottom), against the input's frequency in each half (dashed).",
+}
+#: Figures an interaction writes that the report leaves out: plv.png is the PLV panel of
+#: infinity.png again.
+SKIPPED_FIGURES = ("plv",)
+#: Captions of the analysis figures, by file stem.
+ANALYSIS_CAPTIONS = {
+    "equilibria_eigenvalues": "Eigenvalues of the linearisation at the rest states (the "
+                              "table above) in the complex plane.",
+    "floquet_multipliers": "Floquet multipliers of the locked orbits against the unit circle: "
+                           "all inside, the orbit is stable.",
+    "bode_servo": "Bode diagram of the joint servo (command → position): the linearisation "
+                  "and the sine dwell of the nonlinear model.",
+    "bode_cpg": "Bode diagram of JointCPG (forcing F → output): the linearisation and the "
+                "sine dwell of the nonlinear model.",
+    "bode_open_loop": "Bode diagram of the loop opened at the sensory neuron, whose margins "
+                      "the table above gives.",
+    "bode_nyquist": "Nyquist diagram of the same open loop.",
+    "tongue_map": "Entrainment map: phase locking over input frequency × amplitude, "
+                  "plasticity off and on.",
+}
 
 
 #: Opening paragraph of the interactions section.
@@ -40,8 +72,8 @@ FMUS_INTRO = (
     "CS (RK4 at the internal step) and ME (fmpy's Euler), against the project's own "
     "simulation (its Python/numpy path, at the same step and method; the tests also compare "
     "the composites with the native path). The fast-entrainment variants JointCPGFast and "
-    "PepperLeftArmFast come from `cpgblocks fmu build` like the rest; the tests check them "
-    "the same way."
+    "PepperLeftArmFast come from `cpgblocks fmu build` like the rest; here they are "
+    "validated and simulated, and the tests compare them the same way."
 )
 #: Opening paragraph of the analysis section.
 ANALYSIS_INTRO = (
@@ -69,28 +101,29 @@ def paper_claims(name: str, m: dict) -> list[list]:
             for h, half in enumerate(j[jn]["halves"], start=1):
                 err = abs(_num(half["f0_hz"]) / _num(half["f_input_hz"]) - 1)
                 rows.append([f"{JOINT_SHORT[jn]} learns the input frequency (half {h})",
-                             f"f0 = {_num(half['f0_hz']):.3f} Hz vs input "
-                             f"{_num(half['f_input_hz']):.3f} Hz ({100 * err:.1f} %)",
+                             f"f0 = {number(_num(half['f0_hz']))} Hz vs input "
+                             f"{number(_num(half['f_input_hz']))} Hz ({number(100 * err)} %)",
                              _status(err <= 0.03)])
         s1 = _num(sr["halves"][0]["sigma_s"])
         rows.append(["σs settles near 10 for the slow motion (Fig. 4)",
-                     f"σs = {s1:.2f}", _status(abs(s1 - 10) < 2.5)])
+                     f"σs = {number(s1)}", _status(abs(s1 - 10) < 2.5)])
     elif name == "amplitude":
         for jn in ("LShoulderRoll", "LShoulderPitch"):
             r = _num(j[jn].get("amplitude_ratio"))
             rows.append([f"{JOINT_SHORT[jn]} command amplitude falls with the human's (Fig. 5)",
-                         f"second/first half = {r:.2f}", _status(r < 1)])
+                         f"second/first half = {number(r)}", _status(r < 1)])
     elif name == "movement":
         a1 = _num(sp["halves"][0]["amplitude_rad"])
         a2 = _num(sp["halves"][1]["amplitude_rad"])
         rows.append(["SP nearly still during the horizontal wave, moving in the circle (Fig. 6)",
-                     f"SP amplitude {a1:.3f} rad → {a2:.3f} rad", _status(a2 > 5 * max(a1, 1e-9))])
+                     f"SP amplitude {number(a1)} rad → {number(a2)} rad",
+                     _status(a2 > 5 * max(a1, 1e-9))])
     elif name == "infinity":
         for jn in ("LShoulderRoll", "LShoulderPitch", "LElbowYaw"):
             plv = _num(j[jn].get("plv_last_10s"))
             need = jn != "LElbowYaw"
             rows.append([f"{JOINT_SHORT[jn]} coordinated with the input (PLV, Fig. 7)",
-                         f"PLV over the last 10 s = {plv:.3f}",
+                         f"PLV over the last 10 s = {number(plv)}",
                          _status(plv >= 0.9) if need else Cell("reported", "")])
     return rows
 
@@ -101,8 +134,9 @@ def interactions(out: Path, say) -> Section:
     claims, rows, paper = [], [], {}
     controller, _ = build_controller("servo")
     compiled = controller.compile(0.01)  # one compile serves the four interactions
-    for name in EXPERIMENTS:
-        say(f"    interaction {name} (video → tracker → CPGs → servo)")
+    steps = Steps(say, len(EXPERIMENTS))
+    for i, name in enumerate(EXPERIMENTS):
+        steps(f"interaction {name} (video → tracker → CPGs → servo)")
         m = run_experiment(name, exp_dir, video=True, compiled=compiled)
         paper[name] = m
         for c in paper_claims(name, m):
@@ -116,22 +150,34 @@ def interactions(out: Path, say) -> Section:
                          _num(jm.get("time_to_lock_s"))])
         sec.heading(f"{name.capitalize()} interaction")
         guards = m.get("guards_engaged") or {}
-        sec.text(f"Tracker detection rate {100 * m.get('detected_fraction', float('nan')):.1f} %; "
-                 f"simulation {m.get('simulation_s', float('nan')):.2f} s; guards engaged: "
-                 + (", ".join(f"{k} ({v} steps)" for k, v in guards.items()) or "none") + ".")
+        # the first run builds (or loads from the cache) the native library of the controller
+        first = " incl. compilation" if i == 0 else ""
+        sec.text(f"Tracker detection rate {number(100 * m.get('detected_fraction', math.nan))} "
+                 f"%; simulation {number(m.get('simulation_s', math.nan))} s{first}; guards "
+                 "engaged: " + (", ".join(f"{k} ({v} steps)" for k, v in guards.items())
+                                or "none") + ".")
         for png in sorted((exp_dir / name).glob("*.png")):
-            sec.figure(png, f"{name}: {png.stem.replace('_', ' ')}")
+            if png.stem not in SKIPPED_FIGURES:
+                sec.figure(png, interaction_caption(name, png.stem))
     sec.heading("Against the paper's reported behaviour")
     sec.table(["interaction", "paper", "measured", "reproduced"], claims)
     sec.heading("Metrics per joint")
     sec.table(["interaction", "joint", "f_in h1 (Hz)", "f0 h1 (Hz)", "f_in h2 (Hz)",
                "f0 h2 (Hz)", "σs h1", "σs h2", "amp h1 (rad)", "amp h2 (rad)",
                "PLV last 10 s", "time to lock (s)"], rows,
-              caption="metrics.json of each interaction, in experiments/NAME/")
+              caption="From metrics.json of each interaction, in experiments/NAME/; h1, h2: "
+                      "the halves before and after the change at 15 s")
 
     comparison(sec, paper, exp_dir, out, say)
     sec.ok = all(c[-1].css != "fail" for c in claims if isinstance(c[-1], Cell))
     return sec
+
+
+def interaction_caption(name: str, stem: str) -> str:
+    panel = "the PLV (2 s window)" if name == "infinity" else "σs"
+    key = "main" if stem == name else stem
+    text = INTERACTION_CAPTIONS.get(key, f"The {name} interaction: {stem.replace('_', ' ')}.")
+    return text.format(name=name, panel=panel)
 
 
 # ------------------------------------------------------------------------ FMUs
@@ -139,22 +185,26 @@ def fmus(out: Path, say) -> Section:
     sec = Section("FMUs", "fmus").text(FMUS_INTRO)
     fmu_dir = out / "fmus"
     rows, ok = [], True
-    say(f"    building {2 * len(catalog())} FMUs")
+    say(f"    building {2 * len(catalog())} FMUs (FMI 2.0 and 3.0, in worker processes)")
     built = export_catalog(list(catalog()), (2, 3), fmu_dir)
+    steps = Steps(say, len(catalog()))
     for name, ent in catalog().items():
-        if name in FAST_VARIANTS:  # built by `cpgblocks fmu build` and checked by the tests
-            continue
-        compiled = ent.make().compile(dt=1e-3)
+        steps(f"FMU {name}: validate, simulate in CS and ME, compare")
+        # the fast variants: validated and simulated, compared with the project's paths in
+        # the tests (tests/fmi/test_fmi_me_flags.py)
+        compiled = None if name in FAST_VARIANTS else ent.make().compile(dt=1e-3)
         for v in (2, 3):
-            say(f"    FMU {name} (FMI {v}.0)")
             path = built[(name, v)]
             res = check_fmu(path, compiled)
             ok &= res.ok
             rows.append([name, f"{v}.0", _status(not res.problems),
-                         "; ".join(res.problems)[:200] or "–", res.cs_error, res.me_error,
-                         f"{path.stat().st_size / 1024:.0f} kB"])
+                         "; ".join(res.problems)[:200] or "–", _num(res.cs_error),
+                         _num(res.me_error), f"{path.stat().st_size / 1024:.0f} kB"])
     sec.table(["FMU", "FMI", "valid", "problems", "CS max |error|", "ME max |error|", "size"],
-              rows, caption=f"FMUs in {fmu_dir.name}/fmi2 and {fmu_dir.name}/fmi3")
+              rows, caption=f"Every FMU built, in {fmu_dir.name}/fmi2 and {fmu_dir.name}/fmi3: "
+              "validation, and the largest error of 1 s of co-simulation (CS) and model "
+              "exchange (ME) against the project's own run; – : simulated, compared in the "
+              f"tests only ({', '.join(FAST_VARIANTS)})")
 
     t = table_rows()
     sec.heading("Co-simulation error against the communication step")
@@ -174,15 +224,16 @@ ANALYSES = ("equilibria", "floquet", "bode", "tongue")
 
 
 def _cpx(pairs) -> str:
-    return ", ".join(f"{re:.4g}{im:+.4g}j" for re, im in pairs)
+    return ", ".join(complex_number(re, im) for re, im in pairs)
 
 
 def analysis(out: Path, say) -> Section:
     sec = Section("Analysis", "analysis").text(ANALYSIS_INTRO)
     a_dir = out / "analysis"
     res = {}
+    steps = Steps(say, len(ANALYSES))
     for kind in ANALYSES:
-        say(f"    analysis {kind}")
+        steps(f"analysis {kind}")
         res[kind] = run_analysis(kind, a_dir)
 
     eq = res["equilibria"]
@@ -196,8 +247,9 @@ def analysis(out: Path, say) -> Section:
     for e in eq.get("joint_cpg", {}).get("equilibria", [])[:2]:
         rows.append(["JointCPG (learning on)", _cpx(e["eigenvalues"]), e["classification"]])
     sec.table(["system", "eigenvalues", "class"], rows,
-              caption=f"paper's parameters; f0 = {cf.get('f0_hz', float('nan')):.4f} Hz, "
-                      f"ζ = {cf.get('zeta', float('nan')):.4f}: a damped resonator at σf = 1")
+              caption=f"At the paper's parameters; f0 = {number(cf.get('f0_hz', math.nan))} "
+                      f"Hz, ζ = {number(cf.get('zeta', math.nan))}: a damped resonator at "
+                      "σf = 1")
     note = eq.get("joint_cpg", {}).get("note")
     if note:
         sec.text(note)
@@ -211,7 +263,8 @@ def analysis(out: Path, say) -> Section:
             rows.append([orb["description"], _cpx(orb["multipliers"]),
                          max(orb["moduli"]), _status(bool(orb["stable"]))])
     sec.table(["orbit", "multipliers", "max |μ|", "stable"], rows,
-              caption=f"forced at {fq.get('input_frequency_hz')} Hz, learning frozen")
+              caption=f"Forced at {number(_num(fq.get('input_frequency_hz')))} Hz, learning "
+                      "frozen")
 
     bd = res["bode"]
     sec.heading("Frequency response and margins")
@@ -222,7 +275,8 @@ def analysis(out: Path, say) -> Section:
             rows.append([label, len(sd["freqs_hz"]), sd["max_abs_gain_error_db"],
                          sd["max_abs_phase_error_deg"]])
     sec.table(["system", "frequencies", "max |gain error| (dB)", "max |phase error| (°)"], rows,
-              caption="linear Bode against a small-amplitude sine dwell of the nonlinear model")
+              caption="The linear Bode diagram against a small-amplitude sine dwell of the "
+                      "nonlinear model")
     m = bd.get("open_loop_sn", {}).get("margins", {})
     if m:
         sec.table(["open loop through SN", "value"],
@@ -243,5 +297,8 @@ def analysis(out: Path, say) -> Section:
 
     for kind in ANALYSES:
         for png in res[kind].get("plots", []):
-            sec.figure(a_dir / png, f"{kind}: {Path(png).stem.replace('_', ' ')}")
+            stem = Path(png).stem
+            sec.figure(a_dir / png, ANALYSIS_CAPTIONS.get(stem, f"{kind}: "
+                                                          f"{stem.replace('_', ' ')}."))
+    robustness_subsection(sec, a_dir)
     return sec

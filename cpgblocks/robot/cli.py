@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
+from cpgblocks.core import cli_options as opts
 from cpgblocks.core.errors import ParameterError, UsageError
 from cpgblocks.robot.identify import format_report, identify
 from cpgblocks.robot.joints import TABLE_FILENAME, load_joint_table, models_dir, write_joint_table
@@ -25,8 +25,8 @@ def register(subparsers) -> None:
     joints.set_defaults(func=cmd_joints)
 
     ident = sub.add_parser("identify", help="fit the servo model against PyBullet physics")
-    ident.add_argument("--out", type=Path, default=None,
-                       help="output JSON (default: models/pepper_servo_fit.json)")
+    opts.add(ident, "out", suffixes=(".json",),
+             help="the servo fit (default: models/pepper_servo_fit.json)")
     ident.set_defaults(func=cmd_identify)
 
     fp = sub.add_parser("fingerprint",

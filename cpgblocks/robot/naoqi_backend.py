@@ -155,7 +155,7 @@ class _Authenticator:
     def __init__(self, user: str | None, token: str | None):
         self._data = {"user": user or "", "token": token or ""}
 
-    def initialAuthData(self):  # noqa: N802 - name required by libqi
+    def initialAuthData(self):  # the name libqi calls
         return dict(self._data)
 
 
@@ -163,7 +163,7 @@ class _AuthenticatorFactory:
     def __init__(self, user: str | None, token: str | None):
         self._user, self._token = user, token
 
-    def newAuthenticator(self):  # noqa: N802 - name required by libqi
+    def newAuthenticator(self):  # the name libqi calls
         return _Authenticator(self._user, self._token)
 
 

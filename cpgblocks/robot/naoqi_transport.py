@@ -65,7 +65,15 @@ class RobotAddress:
 
 
 def parse_url(url: str) -> RobotAddress:
-    """``tcp://HOST:PORT`` or ``tcps://HOST:PORT`` (default ports 9559 and 9503), checked."""
+    """``tcp://HOST:PORT`` or ``tcps://HOST:PORT`` (default ports 9559 and 9503), checked.
+
+    Credentials in the URL (``user:password@``) are refused and never echoed: the token comes
+    from ``NAOQI_TOKEN`` or ``naoqi_token_file``."""
+    if "@" in (url or ""):
+        shown = re.sub(r"(://)?[^/@]*@", lambda m: (m.group(1) or "") + "***@", url, count=1)
+        raise ParameterError(
+            f"NAOqi url {shown!r} carries credentials (user:password@), which are not allowed "
+            "in a URL; give the token with NAOQI_TOKEN or naoqi_token_file")
     m = re.fullmatch(r"(tcps?)://(\[[^\]]+\]|[^:/\s]+)(?::([^/\s]*))?/?", url or "")
     if m is None:
         raise ParameterError(

@@ -125,7 +125,7 @@ class SafetyLayer:
     def filter(self, cmd: Sequence[float], dt: float, t: float | None = None) -> np.ndarray:
         """Return the safe command for a raw ``cmd`` sent ``dt`` seconds after the previous one.
 
-        Plain-float loops: for three joints they are several times faster than numpy calls.
+        Plain-float loops: over three joints numpy's per-call overhead outweighs its work.
         """
         if not (dt > 0 and math.isfinite(dt)):
             raise SimulationError(f"SafetyLayer: time step dt = {dt!r} s must be > 0")

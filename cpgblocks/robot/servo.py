@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from cpgblocks.core.declaration import Equations, Param, Port, SampledBlock, State, SymbolicBlock
+from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
+from cpgblocks.core.discrete import Discrete, DiscreteBlock, Step
 from cpgblocks.core.errors import ParameterError
 from cpgblocks.core.functions import fmax2, fmin2
 from cpgblocks.robot.joints import JointSpec, joint_spec, models_dir
@@ -120,7 +121,7 @@ class PepperJointServo(SymbolicBlock):
         )
 
 
-class CommandHold(SampledBlock):
+class CommandHold(DiscreteBlock):
     """Sample-and-hold of a command (ALMotion's 20 ms cycle): ``u`` in, ``y`` out (size ``size``).
 
     Parameter ``y0`` is the output before the first sample hit.
@@ -135,18 +136,13 @@ class CommandHold(SampledBlock):
         self.inputs = (Port("u", size, "rad", "command"),)
         self.outputs = (Port("y", size, "rad", "held command"),)
         self.params = (Param("y0", y0, "rad", description="output before the first sample"),)
+        self.discrete = (Discrete("held", size, start="y0", description="the last command"),)
 
-    def initial_state(self, params: dict[str, np.ndarray], batch: int) -> np.ndarray:
-        y0 = np.asarray(params.get("y0", self.params[0].default), dtype=float)
-        return np.broadcast_to(y0.reshape(-1, 1) if y0.ndim else y0,
-                               (batch, self.outputs[0].size)).copy()
-
-    def update(self, state: np.ndarray, u: dict[str, np.ndarray], t: float,
-               params: dict[str, np.ndarray]) -> np.ndarray:
-        return np.array(u["u"], dtype=float).reshape(state.shape)
-
-    def output(self, state: np.ndarray, params: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {"y": state.copy()}
+    def step(self, s):
+        u, held = s.u.u, s.d.held
+        n = self.outputs[0].size
+        return Step(update={"held": list(u) if n > 1 else [u]},
+                    out={"y": [held[k] for k in range(n)] if n > 1 else held[0]})
 
 
 def load_fit(path: Path | None = None) -> dict[str, Any] | None:

@@ -45,7 +45,7 @@ class FakeVideoDevice:
         self._subs: dict[str, dict] = {}
         self._t0 = time.time()
 
-    def subscribeCamera(self, name, cameraIndex, resolution, colorSpace, fps):  # noqa: N802,N803
+    def subscribeCamera(self, name, cameraIndex, resolution, colorSpace, fps):
         resolution, colorSpace = int(resolution), int(colorSpace)
         if resolution not in NAOQI_RESOLUTIONS:
             raise RuntimeError(f"subscribeCamera: unsupported resolution {resolution}")
@@ -66,7 +66,7 @@ class FakeVideoDevice:
             return self._subs.pop(str(handle), None) is not None
 
     @qi.bind(returnType=ALIMAGE_SIGNATURE)
-    def getImageRemote(self, handle):  # noqa: N802
+    def getImageRemote(self, handle):
         with self._lock:
             sub = self._subs.get(str(handle))
             if sub is None:

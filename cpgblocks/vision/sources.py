@@ -79,8 +79,11 @@ class VideoFileSource(_Source):
 
     def __init__(self, path: str | Path, fps: float | None = None) -> None:
         self.path = Path(path)
-        if not self.path.is_file():
+        if not self.path.exists():
             raise FrameSourceError(f"video file {str(self.path)!r} does not exist")
+        if not self.path.is_file():  # a device (/dev/null, /dev/zero), a FIFO, a socket
+            raise FrameSourceError(f"video {str(self.path)!r} is not a regular file (a device "
+                                   "or a pipe); expected a video file or an image folder")
         self._cap = cv2.VideoCapture(str(self.path))
         if not self._cap.isOpened():
             self._cap.release()

@@ -170,36 +170,17 @@ def render_frames(
         f_h = np.clip(f_h + rng.normal(0.0, options.noise, n), -1.0, 1.0)
         f_v = np.clip(f_v + rng.normal(0.0, options.noise, n), -1.0, 1.0)
     px, py = to_pixels(f_h, f_v, size, config.edge_margin)
-    blur_px = None
-    if config.exposure_s > 0:  # sub-positions over the exposure, centred on the frame time
-        offsets = (np.arange(_SUBSAMPLES) + 0.5) / _SUBSAMPLES - 0.5
-        sub_t = times[:, None] + config.exposure_s * offsets[None, :]
-        s_h, s_v = hand_trajectory(name, sub_t, options)
-        base_h, base_v = hand_trajectory(name, times, options)
-        s_h = s_h + (f_h - base_h)[:, None]  # the same position jitter for the whole exposure
-        s_v = s_v + (f_v - base_v)[:, None]
-        blur_px = to_pixels(s_h, s_v, size, config.edge_margin)
+    blur_px = _exposure_positions(name, times, options, config, f_h, f_v)
     r_h, r_v = hand_trajectory(name, times - config.robot_delay_s, options)
     rpx, rpy = to_pixels(-0.8 * r_h, 0.35 * r_v - 0.55, size, config.edge_margin)
-    visible = np.ones(n, dtype=bool)
-    for t0, t1 in config.hidden_intervals:
-        visible &= ~((times >= t0) & (times < t1))
-    n_drop = int(round(options.dropout * n))
-    if n_drop:
-        visible[rng.choice(n, size=n_drop, replace=False)] = False
+    visible = _visible(times, options, config, rng)
     gains = 1.0 + config.flicker * (
         0.6 * np.sin(2 * np.pi * 0.7 * times) + 0.4 * rng.standard_normal(n)
     )
     bg = _background(size, config)
     radii = (config.hand_radii[0] * height, config.hand_radii[1] * height)
     robot_radii = (0.8 * radii[0], 0.6 * radii[1])
-    sleeve_w = max(2, int(round(0.9 * radii[0])))
-    bank = None
-    if config.noise_std > 0:  # Gaussian sensor noise: random windows of a small bank
-        shape = (_BANK, height + _PAD, width + _PAD, 3)
-        noise = np.round(rng.standard_normal(shape, dtype=np.float32) * config.noise_std)
-        noise = np.clip(noise, -255, 255)
-        bank = (np.maximum(noise, 0).astype(np.uint8), np.maximum(-noise, 0).astype(np.uint8))
+    bank = _noise_bank(rng, config) if config.noise_std > 0 else None
     for k in range(n):
         gain = float(gains[k])
         frame = cv2.convertScaleAbs(bg, alpha=gain)  # bg >= 0: saturating scale to uint8
@@ -212,23 +193,8 @@ def render_frames(
                 _SHIFT,
             )
         if visible[k]:
-            angle = 0.15 * math.sin(2 * math.pi * 0.3 * times[k])
-            elbow = (px[k] + 0.35 * width, height + radii[1] * 2)
-            sleeve = round(config.sleeve_level * gain)
-            cv2.line(
-                frame,
-                (int(px[k]), int(py[k] + radii[1])),
-                (int(elbow[0]), int(elbow[1])),
-                (sleeve, sleeve, sleeve),
-                sleeve_w * 2,
-                cv2.LINE_AA,
-            )
-            color = tuple(min(255, round(c * gain)) for c in config.hand_color)
-            if blur_px is None:
-                blob = _blob((px[k], py[k]), radii, angle)
-                cv2.fillPoly(frame, [blob], color, cv2.LINE_AA, _SHIFT)
-            else:
-                _draw_blurred(frame, blur_px[0][k], blur_px[1][k], radii, angle, color)
+            blur = None if blur_px is None else (blur_px[0][k], blur_px[1][k])
+            _draw_hand(frame, config, float(times[k]), (px[k], py[k]), radii, gain, blur)
         if bank is not None:  # saturating uint8 add of the positive, subtract of the negative part
             j, dy, dx = (int(v) for v in rng.integers(0, (len(bank[0]), _PAD, _PAD)))
             window = (j, slice(dy, dy + height), slice(dx, dx + width))
@@ -245,6 +211,58 @@ def render_frames(
             "robot_px_y": float(rpy[k]) if config.robot_hand else float("nan"),
         }
         yield frame, row
+
+
+def _exposure_positions(name, times, options, config, f_h, f_v):
+    """The hand's pixel positions over each frame's exposure (sub-positions centred on the
+    frame time, with the frame's position jitter), or None without motion blur."""
+    if not config.exposure_s > 0:
+        return None
+    offsets = (np.arange(_SUBSAMPLES) + 0.5) / _SUBSAMPLES - 0.5
+    sub_t = times[:, None] + config.exposure_s * offsets[None, :]
+    s_h, s_v = hand_trajectory(name, sub_t, options)
+    base_h, base_v = hand_trajectory(name, times, options)
+    s_h = s_h + (f_h - base_h)[:, None]  # the same position jitter for the whole exposure
+    s_v = s_v + (f_v - base_v)[:, None]
+    return to_pixels(s_h, s_v, config.size, config.edge_margin)
+
+
+def _visible(times, options, config, rng) -> np.ndarray:
+    """Whether the hand shows in each frame: not in a hidden interval nor a drop-out."""
+    n = len(times)
+    visible = np.ones(n, dtype=bool)
+    for t0, t1 in config.hidden_intervals:
+        visible &= ~((times >= t0) & (times < t1))
+    n_drop = int(round(options.dropout * n))
+    if n_drop:
+        visible[rng.choice(n, size=n_drop, replace=False)] = False
+    return visible
+
+
+def _noise_bank(rng, config) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian sensor noise as a small bank of frames (positive and negative parts as uint8)
+    whose random windows are added to the frames."""
+    width, height = config.size
+    shape = (_BANK, height + _PAD, width + _PAD, 3)
+    noise = np.round(rng.standard_normal(shape, dtype=np.float32) * config.noise_std)
+    noise = np.clip(noise, -255, 255)
+    return np.maximum(noise, 0).astype(np.uint8), np.maximum(-noise, 0).astype(np.uint8)
+
+
+def _draw_hand(frame, config, time_s: float, at, radii, gain: float, blur) -> None:
+    """The sleeve and the hand at pixel position ``at`` (``blur``: its exposure positions)."""
+    width, height = config.size
+    angle = 0.15 * math.sin(2 * math.pi * 0.3 * time_s)
+    elbow = (at[0] + 0.35 * width, height + radii[1] * 2)
+    sleeve = round(config.sleeve_level * gain)
+    sleeve_w = max(2, int(round(0.9 * radii[0])))
+    cv2.line(frame, (int(at[0]), int(at[1] + radii[1])), (int(elbow[0]), int(elbow[1])),
+             (sleeve, sleeve, sleeve), sleeve_w * 2, cv2.LINE_AA)
+    color = tuple(min(255, round(c * gain)) for c in config.hand_color)
+    if blur is None:
+        cv2.fillPoly(frame, [_blob(at, radii, angle)], color, cv2.LINE_AA, _SHIFT)
+    else:
+        _draw_blurred(frame, blur[0], blur[1], radii, angle, color)
 
 
 def _fmt(v):

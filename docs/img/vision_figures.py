@@ -15,7 +15,7 @@ from pathlib import Path
 
 import cv2
 
-from cpgblocks.experiments.scenarios import ScenarioOptions
+from cpgblocks.scenarios import ScenarioOptions
 from cpgblocks.vision.synthetic import SyntheticConfig, render_frames
 from cpgblocks.vision.tracker import HandTracker
 

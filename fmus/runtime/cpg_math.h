@@ -32,7 +32,7 @@ static inline double cpg_tanh(double x) {
 /* y[i] = exp(x[i]): libmvec's vector exp (two lanes, four with AVX2; within 4 ulp of glibc's
  * exp) when built with CPG_LIBMVEC (and -lmvec), else scalar exp. */
 #if defined(CPG_LIBMVEC) && defined(__x86_64__)
-/* <immintrin.h> (every intrinsic up to AVX-512) costs ~0.3 s of compile time per file;
+/* <immintrin.h> (every intrinsic up to AVX-512) is slow to parse in every file;
  * without AVX2 only the SSE2 types and loads are used. */
 #ifdef __AVX2__
 #include <immintrin.h>

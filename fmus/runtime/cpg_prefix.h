@@ -1,8 +1,9 @@
 /* Source-code FMUs linked into one program: with FMI2_FUNCTION_PREFIX or FMI3_FUNCTION_PREFIX
  * defined (FMI 2.0 section 2.1.1, FMI 3.0 section 2.2.1), the standard's headers prefix the
- * FMI functions, and this header prefixes every other external name of the runtime, the model
- * and the sampled parts, so that two FMUs never define the same symbol. Without a prefix the
- * names are unchanged. A test checks that every external symbol carries the prefix. */
+ * FMI functions, and this header prefixes every other external name of the runtime and the
+ * model (the sampled blocks' primitives are static inline, no external names), so that two
+ * FMUs never define the same symbol. Without a prefix the names are unchanged. A test checks
+ * that every external symbol carries the prefix. */
 #ifndef CPG_PREFIX_H
 #define CPG_PREFIX_H
 
@@ -16,9 +17,6 @@
 #define CPG_PASTE_(a, b) a##b
 #define CPG_PASTE(a, b) CPG_PASTE_(a, b)
 #define CPG_NAME(name) CPG_PASTE(CPG_PREFIX, name)
-#define hold_check CPG_NAME(hold_check)
-#define hold_init CPG_NAME(hold_init)
-#define hold_update CPG_NAME(hold_update)
 #define inst_alive CPG_NAME(inst_alive)
 #define inst_allowed CPG_NAME(inst_allowed)
 #define inst_begin CPG_NAME(inst_begin)
@@ -58,10 +56,6 @@
 #define model_outputs CPG_NAME(model_outputs)
 #define model_prepare CPG_NAME(model_prepare)
 #define model_sample CPG_NAME(model_sample)
-#define window_range_check CPG_NAME(window_range_check)
-#define window_range_init CPG_NAME(window_range_init)
-#define window_range_output CPG_NAME(window_range_output)
-#define window_range_update CPG_NAME(window_range_update)
 #endif
 
 #endif

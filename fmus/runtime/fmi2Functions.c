@@ -20,7 +20,8 @@
 #define FMI_QUERIES_ME_ONLY 1
 #include "fmi_glue.h"
 
-static void log_fmi2(const Instance *inst, Status status, const char *category, const char *msg) {
+static void glue_log(const Instance *inst, Status status, const char *category,
+                     const char *msg) {
     fmi2CallbackLogger logger = (fmi2CallbackLogger)inst->logger;
     if (logger) logger(inst->env, inst->name, (fmi2Status)status, category, "%s", msg);
 }
@@ -39,7 +40,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)visible;
     if (fmuType != fmi2ModelExchange && fmuType != fmi2CoSimulation) return NULL;
     return inst_new(instanceName, fmuGUID, fmuType == fmi2CoSimulation ? IFACE_CS : IFACE_ME,
-                    loggingOn != fmi2False, log_fmi2, logger, env);
+                    loggingOn != fmi2False, glue_log, logger, env);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component instance, fmi2Boolean toleranceDefined,
@@ -129,7 +130,7 @@ fmi2Status fmi2CancelStep(fmi2Component instance) {
 
 /* The status queries: doStep is never asynchronous. */
 static fmi2Status no_status(fmi2Component instance, const char *fn) {
-    Instance *inst = inst_begin(instance, fn, MODE_STEP, 0);
+    Instance *inst = inst_begin(instance, fn, MODE_STEP, 0, glue_log);
     if (!inst) return fmi2Error;
     inst_log(inst, ST_DISCARD, "logStatusDiscard", "%s: no asynchronous step to report on", fn);
     return fmi2Discard;
@@ -173,7 +174,7 @@ NO_STATUS(fmi2GetStringStatus, fmi2String)
 /* Input and output derivatives, which the model description does not offer (why). */
 static fmi2Status no_derivatives(fmi2Component instance, const char *fn, const char *why,
                                  const fmi2ValueReference vr[], size_t nvr) {
-    Instance *inst = inst_begin(instance, fn, MODES_ANY, 0);
+    Instance *inst = inst_begin(instance, fn, MODES_ANY, 0, glue_log);
     if (!inst) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     inst_log(inst, ST_ERROR, "logStatusError", "%s: not supported (%s), vr %u", fn, why,

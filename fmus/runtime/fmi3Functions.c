@@ -19,7 +19,8 @@
 #define FMI_QUERIES_ME_ONLY 0
 #include "fmi_glue.h"
 
-static void log_fmi3(const Instance *inst, Status status, const char *category, const char *msg) {
+static void glue_log(const Instance *inst, Status status, const char *category,
+                     const char *msg) {
     fmi3LogMessageCallback logger = (fmi3LogMessageCallback)inst->logger;
     if (logger) logger(inst->env, (fmi3Status)status, category, msg);
 }
@@ -34,7 +35,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3LogMessageCallback logMessage) {
     (void)resourcePath;
     (void)visible;
-    return inst_new(instanceName, instantiationToken, IFACE_ME, loggingOn != fmi3False, log_fmi3,
+    return inst_new(instanceName, instantiationToken, IFACE_ME, loggingOn != fmi3False, glue_log,
                     (Callback)logMessage, instanceEnvironment);
 }
 
@@ -83,7 +84,7 @@ static fmi3Status partials(fmi3Instance instance, const char *fn,
                            const fmi3ValueReference knowns[], size_t nKnowns,
                            const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[],
                            size_t nSensitivity, int adjoint) {
-    Instance *inst = inst_begin(instance, fn, MODES_AFTER_INSTANTIATED, 0);
+    Instance *inst = inst_begin(instance, fn, MODES_AFTER_INSTANTIATED, 0, glue_log);
     if (!inst) return fmi3Error;
     if (nSeed != (adjoint ? nUnknowns : nKnowns) ||
         nSensitivity != (adjoint ? nKnowns : nUnknowns)) {
@@ -167,7 +168,7 @@ fmi3Instance fmi3InstantiateCoSimulation(
     (void)requiredIntermediateVariables;
     (void)nRequiredIntermediateVariables;
     (void)intermediateUpdate;
-    return inst_new(instanceName, instantiationToken, IFACE_CS, loggingOn != fmi3False, log_fmi3,
+    return inst_new(instanceName, instantiationToken, IFACE_CS, loggingOn != fmi3False, glue_log,
                     (Callback)logMessage, instanceEnvironment);
 }
 
@@ -246,7 +247,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(
 }
 
 static fmi3Status unsupported(fmi3Instance instance, const char *fn) {
-    Instance *inst = inst_begin(instance, fn, MODES_ANY, 0);
+    Instance *inst = inst_begin(instance, fn, MODES_ANY, 0, glue_log);
     if (inst) inst_log(inst, ST_ERROR, "logStatusError", "%s: not supported by this FMU", fn);
     return fmi3Error;
 }

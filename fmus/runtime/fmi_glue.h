@@ -17,20 +17,25 @@
 
 #define ME_MODES (MODE_EVENT | MODE_CONTINUOUS)
 
+/* The version's log function (fmi2Functions.c, fmi3Functions.c), handed to the runtime by
+ * every call (inst_begin). */
+static void glue_log(const Instance *inst, Status status, const char *category,
+                     const char *message);
+
 /* Reject a freed/foreign pointer, then a call in a mode outside M (BEGIN_ME: or for an
  * instance that is not for model exchange). */
 #define BEGIN(M)                                                                           \
-    Instance *inst = inst_begin(instance, __func__, (M), 0);                               \
+    Instance *inst = inst_begin(instance, __func__, (M), 0, glue_log);                     \
     if (!inst) return (FMI_STATUS)ST_ERROR
 #define BEGIN_ME(M)                                                                        \
-    Instance *inst = inst_begin(instance, __func__, (M), 1);                               \
+    Instance *inst = inst_begin(instance, __func__, (M), 1, glue_log);                     \
     if (!inst) return (FMI_STATUS)ST_ERROR
 
 /* Get and set of a type this FMU has no variables of: an error naming the first value
  * reference (NO_SUCH_TYPE: where the arguments are declared unused). */
 static FMI_STATUS no_such_type(FMI_INSTANCE instance, const char *fn, const FMI_VR vr[],
                                size_t nvr) {
-    Instance *inst = inst_begin(instance, fn, MODES_ANY, 0);
+    Instance *inst = inst_begin(instance, fn, MODES_ANY, 0, glue_log);
     return inst ? (FMI_STATUS)inst_no_such_type(inst, fn, vr, nvr) : (FMI_STATUS)ST_ERROR;
 }
 #define NO_SUCH_TYPE(NAME, T)                                                              \
@@ -155,7 +160,7 @@ FMI_STATUS FMI_NAME(fmi2GetEventIndicators, fmi3GetEventIndicators)(FMI_INSTANCE
                                                                   FMI_FLOAT64 indicators[],
                                                                   size_t ni) {
     Instance *inst = inst_begin(instance, __func__, MODE_INIT | ME_MODES | MODE_TERMINATED,
-                                FMI_QUERIES_ME_ONLY);
+                                FMI_QUERIES_ME_ONLY, glue_log);
     if (!inst) return (FMI_STATUS)ST_ERROR;
     (void)indicators;
     return (FMI_STATUS)inst_check_count(inst, __func__, "event indicators", ni, 0);
@@ -163,7 +168,8 @@ FMI_STATUS FMI_NAME(fmi2GetEventIndicators, fmi3GetEventIndicators)(FMI_INSTANCE
 
 FMI_STATUS FMI_NAME(fmi2GetNominalsOfContinuousStates, fmi3GetNominalsOfContinuousStates)(
     FMI_INSTANCE instance, FMI_FLOAT64 nominals[], size_t nx) {
-    Instance *inst = inst_begin(instance, __func__, MODES_ANY & ~MODE_STEP, FMI_QUERIES_ME_ONLY);
+    Instance *inst = inst_begin(instance, __func__, MODES_ANY & ~MODE_STEP, FMI_QUERIES_ME_ONLY,
+                                glue_log);
     if (!inst) return (FMI_STATUS)ST_ERROR;
     return (FMI_STATUS)inst_get_nominals(inst, __func__, nominals, nx);
 }

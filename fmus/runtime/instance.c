@@ -26,54 +26,65 @@
 /* A field of a ModelData at its offset in model_info. */
 #define FIELD(m, type, offset) ((type *)(void *)((char *)(m) + MI.offset))
 
-/* ---- registry of live instances: lets every call reject a freed or foreign pointer ---- */
+/* ---- which pointers are live instances ---- */
 
-/* The registry lock: a slim reader/writer lock on Windows, a POSIX mutex elsewhere. */
+/* No process-wide registry: an importer may unload and reload the library between two calls
+ * on one instance (the new copy's static data knows nothing of it), and a registry costs a
+ * lock and a scan on every call. An instance carries a magic number and a pointer to itself,
+ * as the Reference FMUs' instances do; a freed instance keeps its header, marked dead, on a
+ * list of headers for the next instantiation, so that a call on a freed pointer reads
+ * allocated memory and is refused. That list is touched only by instantiate and free. */
+#define INSTANCE_MAGIC 0x63706762u /* "cpgb" */
+#define INSTANCE_DEAD 0x64656164u  /* "dead" */
+
 #if defined(_WIN32)
-static SRWLOCK registry_lock = SRWLOCK_INIT;
-#define LOCK_REGISTRY() AcquireSRWLockExclusive(&registry_lock)
-#define UNLOCK_REGISTRY() ReleaseSRWLockExclusive(&registry_lock)
+static SRWLOCK spare_lock = SRWLOCK_INIT;
+#define LOCK_SPARE() AcquireSRWLockExclusive(&spare_lock)
+#define UNLOCK_SPARE() ReleaseSRWLockExclusive(&spare_lock)
 #else
-static pthread_mutex_t registry_lock = PTHREAD_MUTEX_INITIALIZER;
-#define LOCK_REGISTRY() pthread_mutex_lock(&registry_lock)
-#define UNLOCK_REGISTRY() pthread_mutex_unlock(&registry_lock)
+static pthread_mutex_t spare_lock = PTHREAD_MUTEX_INITIALIZER;
+#define LOCK_SPARE() pthread_mutex_lock(&spare_lock)
+#define UNLOCK_SPARE() pthread_mutex_unlock(&spare_lock)
 #endif
-static Instance *registry = NULL;
+static Instance *spare = NULL; /* dead headers, linked through next_spare */
 
 int inst_alive(const Instance *inst) {
-    int found = 0;
-    if (!inst) return 0;
-    LOCK_REGISTRY();
-    for (const Instance *p = registry; p; p = p->next_live) {
-        if (p == inst) {
-            found = 1;
-            break;
-        }
-    }
-    UNLOCK_REGISTRY();
-    return found;
+    return inst && inst->magic == INSTANCE_MAGIC && inst->self == inst;
 }
 
-static void registry_add(Instance *inst) {
-    LOCK_REGISTRY();
-    inst->next_live = registry;
-    registry = inst;
-    UNLOCK_REGISTRY();
+static Instance *header_new(void) {
+    Instance *inst;
+    LOCK_SPARE();
+    inst = spare;
+    if (inst) spare = inst->next_spare;
+    UNLOCK_SPARE();
+    if (inst) {
+        memset(inst, 0, sizeof *inst);
+        return inst;
+    }
+    return calloc(1, sizeof *inst);
 }
 
-static int registry_remove(Instance *inst) {
-    int found = 0;
-    LOCK_REGISTRY();
-    for (Instance **p = &registry; *p; p = &(*p)->next_live) {
-        if (*p == inst) {
-            *p = inst->next_live;
-            found = 1;
-            break;
-        }
-    }
-    UNLOCK_REGISTRY();
-    return found;
+static void header_free(Instance *inst) {
+    memset(inst, 0, sizeof *inst);
+    inst->magic = INSTANCE_DEAD;
+    LOCK_SPARE();
+    inst->next_spare = spare;
+    spare = inst;
+    UNLOCK_SPARE();
 }
+
+#if defined(__GNUC__)
+/* The dead headers go with the library (dlclose, exit); the live instances are the
+ * importer's. */
+__attribute__((destructor)) static void spare_release(void) {
+    while (spare) {
+        Instance *next = spare->next_spare;
+        free(spare);
+        spare = next;
+    }
+}
+#endif
 
 /* ---- logging and the state machine ---- */
 
@@ -108,9 +119,11 @@ int inst_allowed(const Instance *inst, const char *fn, int allowed) {
     return 0;
 }
 
-Instance *inst_begin(void *p, const char *fn, int allowed, int me_only) {
+Instance *inst_begin(void *p, const char *fn, int allowed, int me_only, LogFunction log) {
     Instance *inst = p;
-    if (!inst_alive(inst) || !inst_allowed(inst, fn, allowed)) return NULL;
+    if (!inst_alive(inst)) return NULL;
+    inst->log = log; /* this copy of the library's, should the importer have reloaded it */
+    if (!inst_allowed(inst, fn, allowed)) return NULL;
     if (me_only && inst->iface != IFACE_ME) {
         LOG_ERROR(inst, "%s: not available for co-simulation", fn);
         return NULL;
@@ -157,7 +170,7 @@ static void release(Instance *inst) {
     free(inst->m);
     free(inst->jac);
     free(inst->name);
-    free(inst);
+    header_free(inst);
 }
 
 Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
@@ -178,7 +191,7 @@ Instance *inst_new(const char *name, const char *token, Interface iface, int log
                   token ? token : "(null)", MI.token);
         return NULL;
     }
-    inst = calloc(1, sizeof *inst);
+    inst = header_new();
     if (!inst || !(inst->name = malloc(strlen(name) + 1)) || !allocate(inst)) {
         if (inst) release(inst);
         LOG_ERROR(&probe, "instantiate: out of memory");
@@ -191,12 +204,13 @@ Instance *inst_new(const char *name, const char *token, Interface iface, int log
     inst->logger = logger;
     inst->env = env;
     set_defaults(inst);
-    registry_add(inst);
+    inst->self = inst;
+    inst->magic = INSTANCE_MAGIC;
     return inst;
 }
 
 void inst_free(Instance *inst) {
-    if (!registry_remove(inst)) return; /* not live: a double free or a foreign pointer */
+    if (!inst_alive(inst)) return; /* not live: a double free or a foreign pointer */
     while (inst->states) {
         FmuStateNode *next = inst->states->next;
         free(inst->states);
@@ -423,15 +437,15 @@ Status inst_exit_init(Instance *inst, const char *fn) {
 #define DX_AT(inst, i) ((inst)->v[MI.derivative_vrs[i]])
 
 /* Counts the guards engaged at the start of a step on the internal grid (the flags of the
- * step's first derivative evaluation), as the project's scheduler counts them per step; the
- * first engagement of each guard is logged as a warning. */
+ * step's first derivative evaluation), as the project's scheduler counts them per step. A
+ * guard is a safeguard doing its job (a floor, a clip), not a fault: its first engagement is
+ * logged as information (status OK, category logEvents, only with logging on). */
 static void count_guards(Instance *inst) {
     for (int i = 0; i < MI.ng; i++) {
         double *count = &inst->v[MI.guard_vrs[i]];
         if (inst->g[i] == 0.0) continue;
         if (*count == 0.0)
-            inst_log(inst, ST_WARNING, "logStatusWarning",
-                     "%s: engaged for the first time at t = %.17g",
+            inst_log(inst, ST_OK, "logEvents", "%s: engaged for the first time at t = %g",
                      MI.variables[MI.guard_vrs[i]].name, inst->v[VR_TIME]);
         *count += 1.0;
     }
@@ -533,11 +547,15 @@ static int states_finite(Instance *inst, const char *fn) {
     return 1;
 }
 
+/* At most this many internal steps per doStep: a communication step far beyond the internal
+ * step (doStep(0, 1e300)) is an error status, not a call that never returns. */
+#define CPG_MAX_INTERNAL_STEPS 10000000L
+
 Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
     double *v = inst->v;
     const double step = v[VR_STEP];
     double t_end;
-    long n = 0;
+    long n = 0, iterations = 0;
     int on_grid;
     if (!inst_allowed(inst, fn, MODE_STEP)) return ST_ERROR;
     if (!(h > 0.0) || !isfinite(h)) {
@@ -549,10 +567,21 @@ Status inst_do_step(Instance *inst, const char *fn, double t, double h) {
                   v[VR_TIME]);
         return ST_ERROR;
     }
+    if (h / step > (double)CPG_MAX_INTERNAL_STEPS) {
+        LOG_ERROR(inst, "%s: communicationStepSize = %g needs %.3g internal steps of %g s; at "
+                  "most %ld are taken per doStep (use shorter communication steps or a larger "
+                  "internalStepSize)", fn, h, h / step, step, CPG_MAX_INTERNAL_STEPS);
+        return ST_ERROR;
+    }
     prepare(inst);
     t_end = t + h;
     /* Internal grid t + n*step, shortened to land on sample hits and on t_end. */
     while (t_end - v[VR_TIME] > hit_tolerance(t_end)) {
+        if (++iterations > 2 * CPG_MAX_INTERNAL_STEPS) { /* sample hits cannot take this many */
+            LOG_ERROR(inst, "%s: no progress at t = %.17g towards %.17g (internal step %g s)",
+                      fn, v[VR_TIME], t_end, step);
+            return ST_ERROR;
+        }
         double t_next = t + (double)(n + 1) * step;
         double t_hit = next_sample_time(inst);
         if (t_next > t_end - hit_tolerance(t_end)) t_next = t_end;

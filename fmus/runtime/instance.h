@@ -40,7 +40,7 @@ typedef enum { IFACE_ME, IFACE_CS } Interface;
 typedef void (*Callback)(void);
 
 struct Instance;
-/* Hands one formatted message to the importer's logger. */
+/* Hands one formatted message to the importer's logger (the FMI version's glue). */
 typedef void (*LogFunction)(const struct Instance *inst, Status status, const char *category,
                             const char *message);
 
@@ -52,6 +52,10 @@ typedef struct FmuStateNode {
 } FmuStateNode;
 
 typedef struct Instance {
+    /* A live instance: magic is INSTANCE_MAGIC and self points to it (inst_alive); first, so
+     * that the check reads the start of whatever the importer passed. */
+    uint32_t magic;
+    struct Instance *self;
     ModelData *m;      /* the model's data, model_info.size bytes */
     /* The fields of *m the runtime uses (model_info's offsets), set once by inst_new. */
     double *v;         /* every variable, by value reference */
@@ -69,18 +73,21 @@ typedef struct Instance {
     int logging_on; /* debug logging of events; errors are always logged */
     int guards_armed; /* ME: the next derivative evaluation starts a step (guards counted) */
     char *name;
+    /* The glue's log function, set again by every call's inst_begin: an instance outlives an
+     * unload and reload of the library by the importer, and then points to the copy loaded. */
     LogFunction log;
     void *env;      /* the importer's environment pointer */
     Callback logger; /* the importer's logger callback */
     FmuStateNode *states; /* FMU states allocated by this instance */
-    struct Instance *next_live; /* registry of live instances, see inst_alive */
+    struct Instance *next_spare; /* a freed header kept for reuse, see inst_alive */
 } Instance;
 
 /* Life cycle. inst_new returns NULL (after logging through log) on a bad token or no memory. */
 Instance *inst_new(const char *name, const char *token, Interface iface, int logging_on,
                    LogFunction log, Callback logger, void *env);
 void inst_free(Instance *inst);
-/* Returns 1 if inst is a live instance made by inst_new (guards against double frees). */
+/* Returns 1 if inst is a live instance made by inst_new: its magic and its pointer to itself,
+ * no lock and no process-wide list (a freed instance's header stays allocated, marked dead). */
 int inst_alive(const Instance *inst);
 void inst_reset(Instance *inst);
 
@@ -93,10 +100,10 @@ void inst_log(const Instance *inst, Status status, const char *category, const c
     ;
 /* Returns 0 (after logging "fn: illegal call ...") if inst->mode is not in allowed. */
 int inst_allowed(const Instance *inst, const char *fn, int allowed);
-/* The start of every FMI function: the instance behind the importer's pointer p, or NULL if
- * p is not a live instance, or (after logging) the call is in a mode outside allowed, or
- * me_only and the instance is not for model exchange. */
-Instance *inst_begin(void *p, const char *fn, int allowed, int me_only);
+/* The start of every FMI function: the instance behind the importer's pointer p (its log
+ * function set to log), or NULL if p is not a live instance, or (after logging) the call is in
+ * a mode outside allowed, or me_only and the instance is not for model exchange. */
+Instance *inst_begin(void *p, const char *fn, int allowed, int me_only, LogFunction log);
 
 /* Variables. */
 Status inst_get(Instance *inst, const char *fn, const unsigned int vr[], size_t nvr,

@@ -7,8 +7,11 @@ import pytest
 from cpgblocks.cli import main
 
 
-def test_analyze_equilibria_contract(tmp_path):
+def test_analyze_equilibria_contract(tmp_path, capsys):
     assert main(["analyze", "equilibria", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err  # the human summary beside the JSON line
+    assert "RS cell: 1 rest state(s), stable" in err
+    assert f"wrote {tmp_path / 'equilibria.json'} and " in err
     data = json.loads((tmp_path / "equilibria.json").read_text())
     for key in ("rs_cell", "joint_cpg"):
         eqs = data[key]["equilibria"]
@@ -34,7 +37,7 @@ def test_analyze_floquet_contract(tmp_path):
 
 def test_analyze_usage_errors(tmp_path, capsys):
     assert main(["analyze", "bode", "--out", str(tmp_path), "--freqs", "1,2"]) == 2
-    assert "'analyze tongue' only" in capsys.readouterr().err
+    assert "unrecognized arguments: --freqs" in capsys.readouterr().err
     f = tmp_path / "file"
     f.write_text("x")
     assert main(["analyze", "tongue", "--out", str(f)]) == 2

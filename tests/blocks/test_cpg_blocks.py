@@ -27,7 +27,7 @@ def run_block(block, inputs, t_end=0.1, dt=0.01, start=None, **params):
     d = Diagram("t")
     d.add("b", block, start=start, **params)
     for name, value in inputs.items():
-        d.add(f"c_{name}", Constant(), value=value)
+        d.add(f"c_{name}", Constant(block.input_port(name).unit), value=value)
         d.connect(f"c_{name}.y", f"b.{name}")
     return d.compile().simulate(t_end, dt)
 

@@ -25,7 +25,7 @@ DT = 0.01
 def fast_cpg():
     d = Diagram("top")
     d.add("cpg", joint_cpg("cpg", entrainment="fast"))
-    d.add("p", Constant(), value=0.0)
+    d.add("p", Constant("rad"), value=0.0)
     d.connect("p.y", "cpg.pos_mes")
     d.expose_input("F", "cpg.F")
     return d.compile(DT)

@@ -22,7 +22,7 @@ from cpgblocks.experiments.runner import run_experiment
 def _cpg_run(t_end=40.0, f=0.45, pos=0.6, **kw):
     d = Diagram("top")
     d.add("cpg", joint_cpg("cpg", **kw))
-    d.add("p", Constant(), value=pos)
+    d.add("p", Constant("rad"), value=pos)
     d.connect("p.y", "cpg.pos_mes")
     d.expose_input("F", "cpg.F")
     return d.compile().simulate(t_end, 0.01, inputs={"F": lambda t: np.sin(2 * np.pi * f * t)})
@@ -120,8 +120,8 @@ def test_default_servo_follows_the_identified_model():
 class _EchoArm(SampledBlock):
     """A stand-in for the PyBullet/NAOqi units: the position is the last command."""
 
-    inputs = tuple(Port(f"cmd_{j}") for j in JOINTS)
-    outputs = tuple(Port(f"pos_{j}") for j in JOINTS)
+    inputs = tuple(Port(f"cmd_{j}", unit="rad") for j in JOINTS)
+    outputs = tuple(Port(f"pos_{j}", unit="rad") for j in JOINTS)
 
     def initial_state(self, params, batch):
         return np.array([[REST_POSTURE[j] for j in JOINTS]] * batch)

@@ -91,7 +91,7 @@ def test_results_structured_array_and_csv(tmp_path, backend):
     np.testing.assert_array_equal(arr["b.y"], r["b.y"])
     path = r.to_csv(tmp_path / "out.csv")
     lines = path.read_text().splitlines()
-    assert lines[0].split(",")[0] == "time" and len(lines) == 11 + 1
+    assert lines[0].split(",")[0] == "time [s]" and len(lines) == 11 + 1  # units in brackets
 
 
 def test_record_selection_and_decimation(backend):

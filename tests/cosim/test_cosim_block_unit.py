@@ -22,8 +22,8 @@ def _mixed() -> Diagram:
     d.add("servo", simple_servo_for("LShoulderPitch"))
     d.add("E", RSCell(), start={"V": 0.1})
     d.expose_input("ao", "E.A_f", "E.eps", "E.sigma_s")
-    d.connect("src.y", "servo.cmd")
-    d.connect("servo.pos", "E.F")
+    d.connect("src.y", "servo.cmd", dimensionless=True)  # a sine as the command, in rad
+    d.connect("servo.pos", "E.F", dimensionless=True)
     d.connect("E.y", "E.y_other")
     d.expose_output("V", "E.V")
     return d
@@ -57,7 +57,7 @@ def test_sampled_blocks_inside_are_refused():
     d.add("h", SampleHold(0.1))
     d.add("servo", simple_servo_for("LShoulderPitch"))
     d.expose_input("u", "h.u")
-    d.connect("h.y", "servo.cmd")
+    d.connect("h.y", "servo.cmd", dimensionless=True)
     with pytest.raises(DiagramError, match="BlockUnit held: sampled block"):
         BlockUnit(d, 0.01)
 

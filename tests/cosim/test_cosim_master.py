@@ -51,12 +51,14 @@ def test_jacobi_delays_every_connection_by_one_step(chain_fmus):
     t = res.time
     np.testing.assert_allclose(res["g1.y"][1:], 2.0 * ramp(t[:-1]), atol=1e-12)
     np.testing.assert_allclose(res["y"][2:], 6.0 * ramp(t[:-2]), atol=1e-12)
-    # the first exchange uses g1's initial output (0 before any input was set) …
-    assert res["y"][1] == 0.0
-    # … and initial="zero" gives the same here, since g1 starts at 0
+    # the first exchange uses g1's output at t = 0, from its input at t = 0 (direct
+    # feedthrough settled before the first record) …
+    assert res["g1.y"][0] == 2.0 * ramp(0.0) and res["y"][1] == 6.0 * ramp(0.0)
+    # … where initial="zero" feeds 0 (fmpy's SSP simulator); from the second point on the same
     z = cosimulate(fmu_system(_chain(), h, fmus=chain_fmus), 0.1, h, inputs={"F": ramp},
                    ordering="jacobi", initial="zero")
-    np.testing.assert_allclose(z["y"], res["y"], atol=0)
+    assert z["y"][1] == 0.0
+    np.testing.assert_allclose(z["y"][2:], res["y"][2:], atol=0)
 
 
 def test_gauss_seidel_in_diagram_order_upstream_last_acts_like_jacobi(chain_fmus):

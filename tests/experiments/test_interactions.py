@@ -14,7 +14,7 @@ from cpgblocks.experiments.runner import (
     run_experiment,
     zero_order_hold,
 )
-from cpgblocks.experiments.scenarios import ScenarioOptions, camera_samples
+from cpgblocks.scenarios import ScenarioOptions, camera_samples
 
 JOINTS = ("LShoulderRoll", "LShoulderPitch", "LElbowYaw")
 

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cpgblocks.core.errors import ParameterError
-from cpgblocks.experiments.scenarios import (
+from cpgblocks.scenarios import (
     SCENARIOS,
     ScenarioOptions,
     camera_samples,

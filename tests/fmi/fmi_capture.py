@@ -7,7 +7,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 
-from cpgblocks.cosim.fmu_unit import instantiate_logged
+from cpgblocks.cosim.fmi_ops import instantiate_logged
 
 __all__ = ["open_fmu", "FMICallException", "initialise"]
 
@@ -28,7 +28,8 @@ class Opened:
         return self.messages[-1] if self.messages else ""
 
 
-def open_fmu(path, version: int, kind: str = "cs", name: str = "inst") -> Opened:
+def open_fmu(path, version: int, kind: str = "cs", name: str = "inst",
+             logging_on: bool = False) -> Opened:
     md = fmpy.read_model_description(str(path))
     unzip = fmpy.extract(str(path))
     cls = {(2, "cs"): FMU2Slave, (2, "me"): FMU2Model, (3, "cs"): FMU3Slave,
@@ -36,7 +37,7 @@ def open_fmu(path, version: int, kind: str = "cs", name: str = "inst") -> Opened
     ident = (md.coSimulation if kind == "cs" else md.modelExchange).modelIdentifier
     f = cls(guid=md.guid, unzipDirectory=unzip, modelIdentifier=ident, instanceName=name)
     messages: list[str] = []
-    instantiate_logged(f, version, lambda _status, text: messages.append(text))
+    instantiate_logged(f, version, lambda _status, text: messages.append(text), logging_on)
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     return Opened(f, vrs, messages, version)
 

@@ -188,7 +188,9 @@ def main(path: str, version: int, n_calls: int, seed: int, library: str | None =
     d1 = C.c_double()
 
     def step(c):
-        h = rng.choice(STEPS)
+        # one step in twenty drawn log-uniformly from [1e-320, 1e300] (denormals to far beyond
+        # the runtime's cap on internal steps per doStep), the others from STEPS (NaN included)
+        h = 10.0 ** rng.uniform(-320, 300) if rng.random() < 0.05 else rng.choice(STEPS)
         tc = t["now"] if rng.random() < 0.9 else t["now"] + 1.0
         if version == 3:
             st = do("DoStep", c, tc, h, True, C.byref(b[0]), C.byref(b[1]), C.byref(b[2]),

@@ -99,6 +99,6 @@ class StateLayout:
         return out
 
     def windows(self) -> list[tuple[str, int]]:
-        """(field prefix, buffer length) of every ring buffer (``winK_buf``/count/head)."""
+        """(field prefix, buffer length) of every ring buffer (``sK_buf``/count/head)."""
         return [(name[: -len("_buf")], t._length_) for name, t in self.discrete._fields_
                 if name.endswith("_buf")]

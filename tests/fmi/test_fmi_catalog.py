@@ -58,13 +58,12 @@ def test_archive_contents(fmu, version):
         plat = "linux64" if version == 2 else "x86_64-linux"
         assert f"binaries/{plat}/JointCPG.so" in names
         for f in ("model.c", "config.h", "instance.c", "model.h", "model_info.c", "model_info.h",
-                  f"fmi{version}Functions.c", "sampled.c", f"fmi{version}Functions.h"):
+                  f"fmi{version}Functions.c", "sampled.h", f"fmi{version}Functions.h"):
             assert f"sources/{f}" in names
         if version == 3:
             bd = ET.fromstring(zf.read("sources/buildDescription.xml"))
             srcs = {e.get("name") for e in bd.iter("SourceFile")}
-            assert srcs == {"fmi3Functions.c", "instance.c", "model.c", "model_info.c",
-                            "sampled.c"}
+            assert srcs == {"fmi3Functions.c", "instance.c", "model.c", "model_info.c"}
         md = ET.fromstring(zf.read("modelDescription.xml"))
     if version == 3:
         assert md.find("CoSimulation").get("fixedInternalStepSize") == "0.001"

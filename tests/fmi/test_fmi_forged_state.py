@@ -74,17 +74,17 @@ def test_forged_ring_buffer_is_refused(fmu, name, version):
         for head in (n, -1, n + 1000, -(2**31)):
             forged = layout.decode(blob)
             setattr(forged.d, f"{prefix}_head", head)
-            _refused(o, layout.encode(blob, forged), f"head = {head} outside [0, {n})")
+            _refused(o, layout.encode(blob, forged), f"head = {head} outside [0, {n - 1}]")
         for count in (n + 1, -1):
             forged = layout.decode(blob)
             setattr(forged.d, f"{prefix}_count", count)
             _refused(o, layout.encode(blob, forged), f"count = {count} outside [0, {n}]")
         forged = layout.decode(blob)
         setattr(forged.d, f"{prefix}_head", 3)  # not full (count 6) but head elsewhere
-        _refused(o, layout.encode(blob, forged), "head = 3 but count = 6")
+        _refused(o, layout.encode(blob, forged), "count = 6, head = 3 breaks the invariant")
         forged = layout.decode(blob)
         getattr(forged.d, f"{prefix}_buf")[n - 1] = math.nan
-        _refused(o, layout.encode(blob, forged), f"sample [{n - 1}] = nan")
+        _refused(o, layout.encode(blob, forged), f"buf[{n - 1}] = nan")
         # A full buffer may have its head anywhere: accepted, restored and stepped.
         full = layout.decode(blob)
         setattr(full.d, f"{prefix}_count", n)
@@ -102,10 +102,10 @@ def test_forged_held_value_is_refused(fmu, version):
     layout = StateLayout.of_fmu(fmu("PepperLeftArm", version))
     o = _stepped("PepperLeftArm", version, fmu)
     blob = _serialize(o)
-    holds = [f for f in layout.discrete_fields(C.c_double) if f[0].startswith("hold")]
+    holds = [f for f in layout.discrete_fields(C.c_double) if f[0].endswith("_held")]
     assert holds
     for field, _offset, _n in holds:
         forged = layout.decode(blob)
         getattr(forged.d, field)[0] = math.inf
-        _refused(o, layout.encode(blob, forged), "held value [0] = inf")
+        _refused(o, layout.encode(blob, forged), "held[0] = inf")
     o.fmu.freeInstance()

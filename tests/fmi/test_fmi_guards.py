@@ -28,7 +28,7 @@ def noisy(compiled):
 
 
 def _first_engagements(o, run) -> None:
-    """The FMU logs each engaged guard's first engagement once, as a warning."""
+    """The FMU logs each engaged guard's first engagement once (information, logging on)."""
     warnings = [m for m in o.messages if "engaged for the first time" in m]
     engaged = [g for g, c in run.guards.items() if c]
     assert sorted(m.split(":")[0] for m in warnings) == sorted(f"guard.{g}" for g in engaged)
@@ -37,7 +37,7 @@ def _first_engagements(o, run) -> None:
 def test_guard_counts_equal_the_python_run_on_ten_noisy_minutes(fmu, noisy):
     """Co-simulation: every guard engages on as many steps in the FMU as in SimResult.guards."""
     frames, run = noisy
-    o = open_fmu(fmu("PepperLeftArm", 3), 3, "cs")
+    o = open_fmu(fmu("PepperLeftArm", 3), 3, "cs", logging_on=True)
     o.set(["internalStepSize", "F_H", "F_V"], [DT, frames["F_H"][0], frames["F_V"][0]])
     initialise(o)
     n = int(round(DURATION / FRAME))
@@ -61,7 +61,7 @@ def test_model_exchange_counts_per_completed_step_as_the_python_run(fmu, noisy, 
     frames, run = noisy
     path = fmu("PepperLeftArm", version)
     md = fmpy.read_model_description(str(path))
-    o = open_fmu(path, version, "me")
+    o = open_fmu(path, version, "me", logging_on=True)
     o.set(["F_H", "F_V"], [frames["F_H"][0], frames["F_V"][0]])
     initialise(o)
     me = ModelExchange(o.fmu, version, md.numberOfContinuousStates,

@@ -1,6 +1,6 @@
 """FMI tools no one here wrote: the Open Simulation Platform's libcosim runs the FMI 2 FMUs as
-fmpy does, and FMU Manipulation Toolbox's checker (XSD and the standard's semantic rules)
-passes every FMU of the catalog."""
+fmpy does, ecos runs two instances of one FMU as fmpy does, and FMU Manipulation Toolbox's
+checker (XSD and the standard's semantic rules) passes every FMU of the catalog."""
 
 from __future__ import annotations
 
@@ -51,6 +51,66 @@ def test_libcosim_agrees_with_fmpy(fmu, name):
               for i, v in enumerate(outputs))
     assert gap <= 1e-12
     assert max(np.ptp(osp[:, i]) for i in range(len(outputs))) > 0.01  # the outputs move
+
+
+def _fmpy_rows(path, name, inputs, pos, outputs) -> np.ndarray:
+    """fmpy's FMI 2 co-simulation of ``path``, inputs set at each communication point."""
+    from fmpy.fmi2 import FMU2Slave
+
+    md = fmpy.read_model_description(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    f = FMU2Slave(guid=md.guid, unzipDirectory=fmpy.extract(path), instanceName=name,
+                  modelIdentifier=md.coSimulation.modelIdentifier)
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.setReal([vr["F"], vr["pos_mes"]], [inputs(0.0), pos])
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    rows = []
+    for k in range(STEPS):
+        f.setReal([vr["F"]], [inputs(k * H)])
+        f.doStep(k * H, H)
+        rows.append(f.getReal([vr[o] for o in outputs]))
+    f.terminate()
+    f.freeInstance()
+    return np.array(rows)
+
+
+def test_ecos_runs_two_instances_of_one_fmu_as_fmpy_does(fmu):
+    """ecos unloads and reloads an FMU's library between the instantiations of its models;
+    both instances of one FMU must still answer (the runtime keeps no process-wide list of
+    instances that the reload would wipe)."""
+    try:
+        from ecospy import EcosSimulation, EcosSimulationStructure
+    except (ImportError, OSError) as exc:  # OSError: its library's libtbb.so.12 is missing
+        pytest.skip(f"ecospy (dev extra) does not load: {exc}")
+
+    path = str(fmu("JointCPG", 2))
+    outputs = ("offset", "range", "sigma_s")
+    hands = {"a": lambda t: 0.8 * np.sin(2 * np.pi * 0.5 * t),
+             "b": lambda t: 0.5 * np.sin(2 * np.pi * 0.3 * t)}
+    pos = {"a": 0.1, "b": -0.2}
+    structure = EcosSimulationStructure()
+    for n in hands:
+        structure.add_model(n, path)
+    sim = EcosSimulation(structure=structure, step_size=H)
+    for n in hands:
+        sim.set_real(f"{n}::F", hands[n](0.0))
+        sim.set_real(f"{n}::pos_mes", pos[n])
+    sim.init()
+    rows = {n: [] for n in hands}
+    for k in range(STEPS):
+        for n in hands:
+            sim.set_real(f"{n}::F", hands[n](k * H))
+        sim.step()
+        for n in hands:
+            rows[n].append([sim.get_real(f"{n}::{o}") for o in outputs])
+    sim.terminate()
+    sim.free()
+    for n in hands:
+        ref = _fmpy_rows(path, n, hands[n], pos[n], outputs)
+        assert np.max(np.abs(np.array(rows[n]) - ref)) <= 1e-12, n
+        assert min(np.ptp(ref, axis=0)) > 0.05  # every output moves: a real comparison
 
 
 def _check(path) -> list[str]:

@@ -26,7 +26,8 @@ def _hold_chain():
     d.add("hold", SampleHold(0.05), y0=0.7)
     d.add("cmd", CommandHold(0.02), y0=-0.1)
     d.add("lag", Lag(), tau=0.05)
-    d.connect("src.y", "hold.u", "cmd.u")
+    d.connect("src.y", "hold.u")
+    d.connect("src.y", "cmd.u", dimensionless=True)  # the sine as a command in rad
     d.connect("hold.y", "lag.u")
     d.expose_output("held", "hold.y")
     d.expose_output("cmd", "cmd.y")

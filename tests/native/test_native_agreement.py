@@ -15,8 +15,8 @@ from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
 from cpgblocks.controllers.reference import forced_rs_pair
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import ParameterError, SimulationError
-from cpgblocks.experiments.scenarios import hand_trajectory
 from cpgblocks.native import compiler_available, native_model, simulate_native
+from cpgblocks.scenarios import hand_trajectory
 
 pytestmark = pytest.mark.skipif(not compiler_available(), reason="no C compiler")
 
@@ -131,7 +131,7 @@ def test_sampled_batch_and_decimation():
 @pytest.mark.parametrize("servo", ["simple", None])
 def test_pepper_left_arm_matches_python(servo):
     from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
-    from cpgblocks.experiments.scenarios import hand_trajectory
+    from cpgblocks.scenarios import hand_trajectory
 
     c = pepper_left_arm(servo).compile()
     t = np.arange(0, 3.0001, 0.001)

@@ -81,11 +81,11 @@ def test_single_runs_build_the_library_without_the_batch_kernels(tmp_path, monke
     c = forced_rs_pair().compile()
     kw = dict(inputs={"F": lambda t: np.sin(2 * np.pi * 0.5 * t)}, backend="native")
     one = c.simulate(2.0, 1e-3, **kw)["E.V"]
-    libraries = sorted((tmp_path / "native").glob("cpg-*.so"))
+    libraries = sorted((tmp_path / "native").glob("cpg-*/cpg.so"))
     assert len(libraries) == 1 and native_model(c, batch=False).lib.cpg_lanes() == 1
     tau = np.full(11, 0.35)  # lane groups, a pair and one alone: each as the single run
     batch = c.simulate(2.0, 1e-3, params={"E.tau_m": tau}, **kw)["E.V"]
-    assert len(list((tmp_path / "native").glob("cpg-*.so"))) == 2
+    assert len(list((tmp_path / "native").glob("cpg-*/cpg.so"))) == 2
     assert native_model(c, batch=False).lib.cpg_lanes() >= 2  # the batch library serves both
     for i in range(len(tau)):
         np.testing.assert_array_equal(batch[:, i], one)

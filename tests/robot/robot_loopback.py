@@ -56,16 +56,16 @@ class FakeALMotion:
         with self._lock:
             self.calls.append((name, time.monotonic(), args))
 
-    def wakeUp(self):  # noqa: N802
+    def wakeUp(self):
         self._record("wakeUp")
 
     def rest(self):
         self._record("rest")
 
-    def setStiffnesses(self, names, stiffness):  # noqa: N802
+    def setStiffnesses(self, names, stiffness):
         self._record("setStiffnesses", list(names), stiffness)
 
-    def setAngles(self, names, angles, fraction):  # noqa: N802
+    def setAngles(self, names, angles, fraction):
         self._record("setAngles", list(names), list(angles), fraction)
         with self._lock:
             self._advance()
@@ -73,7 +73,7 @@ class FakeALMotion:
             self.target = np.array([angles[i] for i in order], dtype=float)
             self.frac = float(fraction)
 
-    def getAngles(self, names, use_sensors):  # noqa: N802
+    def getAngles(self, names, use_sensors):
         if self.reply_delay:
             time.sleep(self.reply_delay)
         self._record("getAngles", list(names), use_sensors)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
-from cpgblocks.experiments.scenarios import hand_trajectory
 from cpgblocks.robot.backend import make_backend
 from cpgblocks.robot.joints import DRIVEN_JOINTS
+from cpgblocks.scenarios import hand_trajectory
 
 pytest.importorskip("pybullet")  # the optional 'pybullet' extra
 

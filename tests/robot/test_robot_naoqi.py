@@ -15,14 +15,14 @@ import pytest
 
 pytest.importorskip("qi")
 
-from robot_loopback import ALLOWED, LoopbackRobot, Proxy, self_signed  # noqa: E402
+from robot_loopback import ALLOWED, LoopbackRobot, Proxy, self_signed
 
-from cpgblocks.core.diagram import Diagram  # noqa: E402
-from cpgblocks.core.errors import Interrupted, ParameterError, SimulationError  # noqa: E402
-from cpgblocks.robot.backend import CMD_PORTS, POS_PORTS, make_backend  # noqa: E402
-from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE  # noqa: E402
-from cpgblocks.robot.naoqi_backend import NaoqiArm, NaoqiOptions, RobotConnectionError  # noqa: E402
-from cpgblocks.robot.safety import SafetyLimits  # noqa: E402
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import Interrupted, ParameterError, SimulationError
+from cpgblocks.robot.backend import CMD_PORTS, POS_PORTS, make_backend
+from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE
+from cpgblocks.robot.naoqi_backend import NaoqiArm, NaoqiOptions, RobotConnectionError
+from cpgblocks.robot.safety import SafetyLimits
 
 REST = np.array([REST_POSTURE[n] for n in DRIVEN_JOINTS])
 BOUND = 0.100  # watchdog requirement (s)

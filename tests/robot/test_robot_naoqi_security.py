@@ -23,17 +23,17 @@ import pytest
 
 pytest.importorskip("qi")
 
-from robot_loopback import LoopbackRobot, Proxy, make_ca, self_signed, signed_by  # noqa: E402
+from robot_loopback import LoopbackRobot, Proxy, make_ca, self_signed, signed_by
 
-from cpgblocks.core.errors import ParameterError  # noqa: E402
-from cpgblocks.robot.backend import CMD_PORTS  # noqa: E402
-from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE  # noqa: E402
-from cpgblocks.robot.naoqi_backend import (  # noqa: E402
+from cpgblocks.core.errors import ParameterError
+from cpgblocks.robot.backend import CMD_PORTS
+from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE
+from cpgblocks.robot.naoqi_backend import (
     NaoqiArm,
     NaoqiOptions,
     RobotConnectionError,
 )
-from cpgblocks.robot.naoqi_transport import KNOWN_ROBOTS, parse_url  # noqa: E402
+from cpgblocks.robot.naoqi_transport import KNOWN_ROBOTS, parse_url
 
 TOKEN = "tok-7f3a9c"  # what must never arrive where it should not
 REST = [REST_POSTURE[n] for n in DRIVEN_JOINTS]
@@ -296,7 +296,7 @@ def test_one_trust_option_at_a_time(tmp_path):
 def camera(tmp_path_factory):
     """A loopback ALVideoDevice serving a short synthetic clip; yields its port."""
     pytest.importorskip("cv2")
-    from cpgblocks.experiments.scenarios import ScenarioOptions
+    from cpgblocks.scenarios import ScenarioOptions
     from cpgblocks.vision.naoqi_sim import serve_video_device
     from cpgblocks.vision.synthetic import write_video
 

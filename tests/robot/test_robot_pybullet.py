@@ -12,18 +12,18 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("qibullet")
 
-from cpgblocks.core.diagram import Diagram  # noqa: E402
-from cpgblocks.core.errors import ParameterError  # noqa: E402
-from cpgblocks.robot import identify as ident  # noqa: E402
-from cpgblocks.robot.backend import CMD_PORTS, POS_PORTS, make_backend  # noqa: E402
-from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE  # noqa: E402
-from cpgblocks.robot.pybullet_backend import (  # noqa: E402
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.core.errors import ParameterError
+from cpgblocks.robot import identify as ident
+from cpgblocks.robot.backend import CMD_PORTS, POS_PORTS, make_backend
+from cpgblocks.robot.joints import DRIVEN_JOINTS, REST_POSTURE
+from cpgblocks.robot.pybullet_backend import (
     PyBulletArm,
     open_arm_physics,
     stripped_urdf,
 )
-from cpgblocks.robot.safety import SafetyLimits  # noqa: E402
-from cpgblocks.robot.servo import load_fit, servo_for  # noqa: E402
+from cpgblocks.robot.safety import SafetyLimits
+from cpgblocks.robot.servo import load_fit, servo_for
 
 REST = np.array([REST_POSTURE[n] for n in DRIVEN_JOINTS])
 

@@ -82,7 +82,7 @@ def test_command_hold_samples_every_20_ms():
 def test_command_hold_block_directly():
     h = CommandHold(size=2, y0=0.5)
     st = h.initial_state({}, 3)
-    assert st.shape == (3, 2) and np.all(st == 0.5)
+    assert st["held"].shape == (3, 2) and np.all(st["held"] == 0.5)
     st = h.update(st, {"u": np.ones((3, 2))}, 0.0, {})
     assert np.all(h.output(st, {})["y"] == 1.0)
     with pytest.raises(ParameterError, match="period"):

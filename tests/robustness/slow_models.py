@@ -23,6 +23,6 @@ def slow_rs_pair():
     d.add("force", Constant(), value=0.3)
     d.add("hold", SlowHold(period=0.05))
     d.connect("force.y", "pair.F")
-    d.connect("pair.VE", "hold.u")
+    d.connect("pair.VE", "hold.u", dimensionless=True)  # a stand-in: units do not matter
     d.expose_output("held", "hold.y")
     return d

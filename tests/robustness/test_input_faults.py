@@ -59,16 +59,14 @@ def test_non_utf8_config_file(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("backend", ["python", "native"])
-def test_t_end_not_a_multiple_of_dt_is_said_with_the_real_end(backend, caplog):
+def test_t_end_not_a_multiple_of_dt_is_refused_as_on_the_command_line(backend, caplog):
     compiled = forced_rs_pair().compile()
+    with pytest.raises(SimulationError, match=r"t_end = 1\.0 s is not a whole number of steps "
+                       r"dt = 0\.3 s \(the nearest ends are 0\.9 and 1\.2 s\); choose one"):
+        compiled.simulate(1.0, 0.3, inputs={"F": 0.3}, backend=backend)
     with caplog.at_level(logging.WARNING, "cpgblocks.core.run"):
-        res = compiled.simulate(1.0, 0.3, inputs={"F": 0.3}, backend=backend)
+        res = compiled.simulate(0.9, 0.3, inputs={"F": 0.3}, backend=backend)
     assert res.time[-1] == pytest.approx(0.9)  # 3 steps
-    assert ("t_end = 1.0 s is not a whole number of steps dt = 0.3 s (the nearest ends are "
-            "0.9 and 1.2 s); this run ends at t = 0.9 s (3 steps)") in caplog.text
-    caplog.clear()
-    with caplog.at_level(logging.WARNING, "cpgblocks.core.run"):
-        compiled.simulate(0.9, 0.3, inputs={"F": 0.3}, backend=backend)
     assert "whole number of steps" not in caplog.text
 
 
@@ -107,7 +105,8 @@ def test_an_overflowing_scalar_run_is_a_clear_error():
     compiled = forced_rs_pair().compile()
     fast = {"E.tau_m": 0.05, "Fl.tau_m": 0.05, "E.tau_s": 0.05, "Fl.tau_s": 0.05}
     with pytest.raises(SimulationError, match=r"overflowed.*largest state: .*euler at dt = "
-                                              r"0\.05 s: use a smaller dt or another method"):
+                                              r"0\.05 s: try a smaller dt \(e\.g\. 0\.005 s\), "
+                                              r"or method rk4"):
         compiled.simulate(10.0, 0.05, inputs={"F": 0.3}, method="euler", params=fast,
                           backend="python")
 

@@ -25,7 +25,7 @@ def test_sweep_cli_usage_errors(capsys):
     assert main(["sweep", "--model", "rs_pair", "--param", "E.tau_m=0.3:0.4"]) == 2
     assert "expected NAME=LO:HI:N" in capsys.readouterr().err
     assert main(["sweep", "--model", "nope"]) == 2
-    assert "--model 'nope'" in capsys.readouterr().err
+    assert "--model: invalid value 'nope'" in capsys.readouterr().err
     assert main(["sweep", "--scenario", "walking", "--param", "cpg1.E.tau_m=0.3:0.4:2"]) == 2
     assert "--scenario walking" in capsys.readouterr().err
     assert main(["sweep", "--model", "rs_pair", "--random", "0"]) == 2

@@ -93,7 +93,7 @@ def test_scenario_points_equal_single_runs_on_their_own_inputs():
     every column gridded together); each point still equals its single run on inputs built
     point by point from ``hand_trajectory``."""
     from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
-    from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+    from cpgblocks.scenarios import ScenarioOptions, hand_trajectory
 
     spec = ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm", {})
     pts = random_points(6, {"cpg1.E.tau_m": (0.3, 0.4), "scenario.frequency_hz": (0.3, 0.6)},
@@ -115,7 +115,7 @@ def test_scenario_points_equal_single_runs_on_their_own_inputs():
 
 def test_points_of_one_motion_share_one_input_and_equal_single_runs():
     from cpgblocks.controllers.pepper_left_arm import pepper_left_arm
-    from cpgblocks.experiments.scenarios import ScenarioOptions, hand_trajectory
+    from cpgblocks.scenarios import ScenarioOptions, hand_trajectory
     from cpgblocks.sweep import scenario_inputs
 
     spec = ModelSpec("cpgblocks.controllers.pepper_left_arm:pepper_left_arm", {})

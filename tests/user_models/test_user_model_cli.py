@@ -10,6 +10,7 @@ import pytest
 
 from cpgblocks.cli import main
 from cpgblocks.core.model_ref import load_model
+from cpgblocks.core.result_views import split_header
 
 K, C, M, W = 4.0, 0.4, 1.0, 0.5
 
@@ -43,8 +44,10 @@ def test_simulate_matches_the_api(user_package, capsys, suffix):
     if suffix == ".npz":
         got = dict(np.load(out))
     else:
-        data = np.genfromtxt(out, delimiter=",", names=True, deletechars="")
-        got = {n: data[n] for n in data.dtype.names}
+        header = out.read_text().splitlines()[0].split(",")  # "s.x [m]": name and unit
+        data = np.loadtxt(out, delimiter=",", skiprows=1, ndmin=2)
+        got = {split_header(h)[0]: data[:, i] for i, h in enumerate(header)}
+        assert split_header(header[0]) == ("time", "s")
     assert np.max(np.abs(got["time"] - res.time)) == 0
     assert got["s.x"][0] == 0.2
     for name in ("s.x", "s.v", "f[0]", "f[1]"):
@@ -77,7 +80,7 @@ def test_a_bare_block_and_a_file_path(user_package, capsys):
                       "--out", str(out), "--backend", "python"], capsys)
     assert rc == 0, err
     assert "inputs held at 0: f" in err
-    header = out.read_text().splitlines()[0].split(",")
+    header = [split_header(h)[0] for h in out.read_text().splitlines()[0].split(",")]
     assert header[:3] == ["time", "Spring.x", "Spring.v"]
 
 
@@ -88,9 +91,10 @@ def test_fmu_build_and_check_a_user_model(user_package, capsys):
     assert rc == 0, err
     paths = [out / "fmi2" / "UserSpring.fmu", out / "fmi3" / "UserSpring.fmu"]
     assert stdout.split() == [str(p) for p in paths]
-    rc, stdout, err = cli(["fmu", "check", "--out", str(out)], capsys)
+    rc, stdout, err = cli(["fmu", "check", "--out", str(out), "--model",
+                           "usermods.spring:spring"], capsys)
     assert rc == 0, stdout + err
-    assert "2/2 FMUs passed" in stdout
+    assert "2/2 FMUs passed" in stdout and "not imported" not in err
     # A sine through fmpy's co-simulation: the FMU holds each input over a communication
     # step h, the project's RK4 reads it at every stage; the gap is bounded by
     # h · max|u'| · max|G(jω)| (the peak of the closed-form transfer function).
@@ -200,7 +204,7 @@ ERRORS = [
     (["analyze", "bode", "--model", SPRING, "--input", "u", "--output", "x"],
      "no input of that name"),
     (["analyze", "hopf", "--model", SPRING, "--param", "s.c", "--range", "1,0"], "LO < HI"),
-    (["analyze", "equilibria", "--input", "f[0]"], "go with --model"),
+    (["analyze", "floquet", "--input", "f[0]"], "go with --model"),
 ]
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cpgblocks.experiments.scenarios import SCENARIOS, ScenarioOptions, camera_samples
+from cpgblocks.scenarios import SCENARIOS, ScenarioOptions, camera_samples
 from cpgblocks.vision.synthetic import (
     SIZES,
     SyntheticConfig,
@@ -144,7 +144,7 @@ def _dominant_hz(x, fps):
 def test_tracked_input_keeps_frequency_and_phase(tmp_path):
     """What the controller sees from video vs. from the generator: the same input frequency per
     half (within 1 %) and a phase-locking value above 0.99 (the CPG metrics' inputs)."""
-    from cpgblocks.experiments.scenarios import input_frequencies
+    from cpgblocks.scenarios import input_frequencies
 
     opts = ScenarioOptions(duration=20.0, t_change=10.0, seed=5)
     video, truth_csv = scenario_video("frequency", opts, tmp_path, size=(320, 240))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cpgblocks.cli import main
-from cpgblocks.experiments.scenarios import ScenarioOptions
+from cpgblocks.scenarios import ScenarioOptions
 from cpgblocks.vision.synthetic import read_truth, scenario_video
 
 COLUMNS = ["frame", "time_s", "x", "y", "px_x", "px_y", "detected"]

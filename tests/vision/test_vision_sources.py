@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from cpgblocks.experiments.scenarios import ScenarioOptions
+from cpgblocks.scenarios import ScenarioOptions
 from cpgblocks.vision.sources import (
     CameraSource,
     FrameSourceError,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cpgblocks.core.errors import ParameterError
-from cpgblocks.experiments.scenarios import ScenarioOptions
+from cpgblocks.scenarios import ScenarioOptions
 from cpgblocks.vision.config import TrackerConfig, load_config
 from cpgblocks.vision.geometry import to_normalised, to_pixels
 from cpgblocks.vision.synthetic import SyntheticConfig, render_frames

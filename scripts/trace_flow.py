@@ -1,0 +1,193 @@
+"""Follow a flow call by call and count how far a reader travels through the package's files.
+
+    python scripts/trace_flow.py simulate      # cpgblocks.simulation.simulate of the joint CPG
+    python scripts/trace_flow.py fmu-build     # cpgblocks fmu build RSCell --fmi 2, to the zip
+    python scripts/trace_flow.py all [--edges]
+
+Every Python call is seen through ``sys.setprofile``; a call is attributed to the nearest
+``cpgblocks`` frame on each side (calls through numpy, sympy or the standard library count as
+the package code that made them; what a module body does while it is imported is left out).
+A call between two files of the package is an *edge*; each
+distinct edge is counted once, in the order the flow first takes it (a loop over nine blocks
+crosses its edge once). Counted over the distinct edges:
+
+* files: the package files the flow passes through;
+* climbs: edges from a module of a lower layer into one of a higher layer (the layer table
+  of ``tests/test_layers.py``; a module of the same package or layer is no climb);
+* re-entries: edges into a file the flow had already entered by another edge (a reader who
+  left it has to come back).
+
+Both flows run with an empty build cache (a temporary ``CPGBLOCKS_CACHE``), so the code
+generation and the C compiler's call are on the path. The C loop itself is not Python: the
+simulation's flow ends at the ``ctypes`` call into it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "cpgblocks"
+sys.path.insert(0, str(ROOT))
+
+
+def _levels() -> dict[str, int]:
+    """Package -> layer index (0 = base), from the one layer table, ``tests/test_layers.py``."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_layers import LAYERS
+    return {pkg: i for i, (_, pkgs) in enumerate(LAYERS) for pkg in pkgs}
+
+
+LEVEL = _levels()
+
+
+def layer_of(rel: str) -> int:
+    """The layer index (0 = base) of a package file ``cpgblocks/...`` (relative path)."""
+    parts = Path(rel).with_suffix("").parts
+    pkg = parts[1] if len(parts) > 1 and parts[1] != "__init__" else "cpgblocks"
+    return LEVEL[pkg]
+
+
+@dataclass
+class Trace:
+    """The distinct edges of one flow, in the order first taken."""
+
+    edges: list[tuple[str, str]] = field(default_factory=list)
+    seen: set[tuple[str, str]] = field(default_factory=set)
+
+    def add(self, caller: str, callee: str) -> None:
+        if caller != callee and (caller, callee) not in self.seen:
+            self.seen.add((caller, callee))
+            self.edges.append((caller, callee))
+
+    def files(self) -> list[str]:
+        return list(dict.fromkeys(f for edge in self.edges for f in edge))
+
+    def climbs(self) -> list[tuple[str, str]]:
+        return [(a, b) for a, b in self.edges if layer_of(b) > layer_of(a)]
+
+    def reentries(self) -> list[tuple[str, str]]:
+        entered, out = set(), []
+        if self.edges:
+            entered.add(self.edges[0][0])
+        for a, b in self.edges:
+            if b in entered:
+                out.append((a, b))
+            entered.add(b)
+        return out
+
+
+def _package_file(frame) -> str | None:
+    while frame is not None:
+        name = frame.f_code.co_filename
+        if name.startswith(str(PACKAGE)):
+            return str(Path(name).relative_to(ROOT))
+        frame = frame.f_back
+    return None
+
+
+def trace(run: Callable[[], object]) -> Trace:
+    """The edges ``run()`` takes between the package's files."""
+    found = Trace()
+    importing: list = []  # module bodies running: an import's work is not the flow's
+
+    def profile(frame, event, arg):
+        if frame.f_code.co_name == "<module>":
+            if event == "call":
+                importing.append(frame)
+            elif event == "return" and importing and importing[-1] is frame:
+                importing.pop()
+            return
+        if event != "call" or importing:
+            return
+        callee = frame.f_code.co_filename
+        if not callee.startswith(str(PACKAGE)):
+            return
+        caller = _package_file(frame.f_back)
+        if caller is not None:
+            found.add(caller, str(Path(callee).relative_to(ROOT)))
+
+    sys.setprofile(profile)
+    try:
+        run()
+    finally:
+        sys.setprofile(None)
+    return found
+
+
+def simulate_flow() -> Callable[[], object]:
+    """``cpgblocks.simulation.simulate`` of the paper's joint CPG, forced, on the native path."""
+    import numpy as np
+
+    from cpgblocks.controllers.joint_cpg import joint_cpg
+    from cpgblocks.simulation import simulate
+
+    compiled = joint_cpg("cpg").compile(dt=0.01)  # before the flow: a diagram is its input
+
+    def run():
+        return simulate(compiled, 1.0, 0.01, backend="native", progress=False,
+                        inputs={"F": lambda t: np.sin(2 * np.pi * 0.5 * t), "pos_mes": 0.0})
+    return run
+
+
+def fmu_build_flow(out: Path, cache: Path) -> Callable[[], object]:
+    """``cpgblocks fmu build RSCell --fmi 2`` from the command line to the zip.
+
+    In a checkout the FMU caches sit in the repository (``fmus/build/cache``, bound as default
+    arguments at import): every default argument holding that folder is pointed at ``cache``
+    so that the build runs whole."""
+    import importlib
+
+    from cpgblocks.cli import main
+    from cpgblocks.fmi import build
+
+    old = build.DEFAULT_CACHE
+    for name in [m for m in sys.modules if m.startswith("cpgblocks.fmi")] + [
+            "cpgblocks.fmi.export", "cpgblocks.fmi.prebuilt"]:
+        module = importlib.import_module(name)
+        for fn in vars(module).values():
+            if getattr(fn, "__kwdefaults__", None):
+                fn.__kwdefaults__.update({k: cache for k, v in fn.__kwdefaults__.items()
+                                          if v == old})
+            if getattr(fn, "__defaults__", None):
+                fn.__defaults__ = tuple(cache if v == old else v for v in fn.__defaults__)
+
+    def run():
+        return main(["fmu", "build", "RSCell", "--fmi", "2", "--jobs", "1", "--out", str(out)])
+    return run
+
+
+def report(name: str, found: Trace, edges: bool) -> None:
+    print(f"{name}: {len(found.files())} files, {len(found.climbs())} climbs, "
+          f"{len(found.reentries())} re-entries ({len(found.edges)} distinct edges)")
+    if edges:
+        climbs, back = set(found.climbs()), set(found.reentries())
+        for a, b in found.edges:
+            marks = ("climb " if (a, b) in climbs else "") + ("re-entry" if (a, b) in back
+                                                              else "")
+            print(f"    {a} -> {b}  {marks}".rstrip())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n", 1)[0])
+    ap.add_argument("flow", choices=("simulate", "fmu-build", "all"))
+    ap.add_argument("--edges", action="store_true", help="list every edge, climbs marked")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["CPGBLOCKS_CACHE"] = str(Path(tmp) / "cache")
+        if args.flow in ("simulate", "all"):
+            report("simulate", trace(simulate_flow()), args.edges)
+        if args.flow in ("fmu-build", "all"):
+            flow = fmu_build_flow(Path(tmp) / "fmus", Path(tmp) / "fmu-cache")
+            report("fmu build", trace(flow), args.edges)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

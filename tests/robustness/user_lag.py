@@ -1,0 +1,34 @@
+"""A user's models outside the package for the robustness probes (found on the probes'
+PYTHONPATH): a first-order lag, and a block of the same sizes with other equations."""
+
+from cpgblocks.blocks.basic import Lag
+from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
+from cpgblocks.core.diagram import Diagram
+
+
+class Decay(SymbolicBlock):
+    """dy/dt = u − y²/τ: the lag's sizes, other numbers."""
+
+    params = (Param("tau", 0.3, "s", (1e-9, 1e6), "time constant"),)
+    states = (State("y", 0.0),)
+    inputs = (Port("u"),)
+    outputs = (Port("y"),)
+
+    def equations(self, s):
+        return Equations(der={"y": s.u.u - s.x.y ** 2 / s.p.tau}, out={"y": s.x.y})
+
+
+def _wrap(name, block, tau):
+    d = Diagram(name, f"a user's {name}")
+    d.add("lag", block, tau=tau)
+    d.expose_input("u", "lag.u")
+    d.expose_output("y", "lag.y")
+    return d
+
+
+def user_lag(tau=0.3):
+    return _wrap("user_lag", Lag(), tau)
+
+
+def user_decay(tau=0.3):
+    return _wrap("user_decay", Decay(), tau)

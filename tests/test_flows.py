@@ -1,0 +1,48 @@
+"""``scripts/trace_flow.py`` counts what it says: distinct edges between files, climbs from a
+lower layer into a higher one and re-entries into a file already entered (docs/architecture.md
+draws the two flows it follows)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tracer():
+    spec = importlib.util.spec_from_file_location("trace_flow", ROOT / "scripts" / "trace_flow.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("trace_flow", module)  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_counts_see_a_climb_and_a_re_entry():
+    tf = _tracer()
+    found = tf.Trace()
+    for edge in [("cpgblocks/simulation/__init__.py", "cpgblocks/native/simulate.py"),
+                 ("cpgblocks/native/simulate.py", "cpgblocks/core/run.py"),
+                 ("cpgblocks/native/simulate.py", "cpgblocks/core/run.py"),  # counted once
+                 ("cpgblocks/core/run.py", "cpgblocks/cli.py"),
+                 ("cpgblocks/cli.py", "cpgblocks/native/simulate.py")]:
+        found.add(*edge)
+    assert len(found.edges) == 4 and len(found.files()) == 4
+    assert found.climbs() == [("cpgblocks/core/run.py", "cpgblocks/cli.py")]
+    assert found.reentries() == [("cpgblocks/cli.py", "cpgblocks/native/simulate.py")]
+
+
+def test_the_tracer_follows_calls_between_files():
+    from cpgblocks.blocks.basic import Gain
+    from cpgblocks.core.diagram import Diagram
+
+    d = Diagram("d")
+    d.add("g", Gain())
+    d.expose_input("u", "g.u")
+    d.expose_output("y", "g.y")
+    found = _tracer().trace(lambda: d.compile(dt=0.1))
+    assert ("cpgblocks/core/diagram.py", "cpgblocks/core/compile.py") in found.edges
+    assert all(f.startswith("cpgblocks/") for f in found.files())
+    # the one climb: the base class calling the block's own equations
+    assert found.climbs() == [("cpgblocks/core/declaration.py", "cpgblocks/blocks/basic.py")]

@@ -319,6 +319,7 @@ class FmuUnit(SampledBlock):
         returns the inputs the host knows at any τ of the step (port -> one row per batch
         member); in model exchange those of :attr:`stage_inputs` are set at every RK4 stage.
         If an instance asks to end the simulation, :attr:`FmuState.terminated` says when."""
+        state.check_open(f"update at t = {t:.6g} s")
         n = len(state.instances)
         cols = [np.asarray(u[p.name], dtype=float).reshape(n, -1) for p in self.inputs]
         y = np.empty((n, sum(p.size for p in self.outputs)))
@@ -338,6 +339,7 @@ class FmuUnit(SampledBlock):
         """Set the inputs ``u`` at the current point ``t`` without stepping, and re-read the
         outputs (direct feedthrough, FMI 2.0 §4.2.1 / FMI 3.0 §4.2.1: inputs may be set and
         outputs read between steps)."""
+        state.check_open(f"settle at t = {t:.6g} s")
         n = len(state.instances)
         cols = [np.asarray(u[p.name], dtype=float).reshape(n, -1) for p in self.inputs]
         for b, inst in enumerate(state.instances):
@@ -350,12 +352,14 @@ class FmuUnit(SampledBlock):
     def read_values(self, state: FmuState, ports: list[str]) -> dict[str, list[list]]:
         """The value outputs ``ports`` (String, Binary): port -> one list of values (its
         scalars) per instance."""
+        state.check_open("reading " + ", ".join(ports))
         return {q: [inst.read_variable(self.value_variables[q].name) for inst in state.instances]
                 for q in ports}
 
     def put_values(self, state: FmuState, values: Mapping[str, list[list]], t: float) -> None:
         """Set the value inputs ``values`` (port -> one list per instance) at ``t``, before
         the step or settle at ``t`` (model exchange: in event mode where one changed)."""
+        state.check_open(f"setting {', '.join(values)} at t = {t:.6g} s")
         items = {self.value_variables[q].name: v for q, v in values.items()}
         for b, inst in enumerate(state.instances):
             if inst.terminated is None:
@@ -399,7 +403,21 @@ class FmuState:
         if vname not in self.unit.variables:
             raise FmuError(f"FMU unit {self.unit.name}: no variable {vname!r}; allowed: "
                            f"{_names(self.unit.variables)}")
+        self.check_open(f"reading {vname}")
         return [inst.read_variable(vname) for inst in self.instances]
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` freed the instances."""
+        return not self._finalizer.alive
+
+    def check_open(self, what: str) -> None:
+        """Raise :class:`FmuError` naming ``what`` if the instances were freed (no FMI call
+        is allowed on a freed instance)."""
+        if self.closed:
+            raise FmuError(f"FMU unit {self.unit.name}: {what} after close(): the FMU "
+                           "instance is closed (freed); allowed: a new state from "
+                           "initial_state()")
 
     def note_termination(self) -> None:
         times = [i.terminated for i in self.instances if i.terminated is not None]

@@ -142,10 +142,8 @@ def parse_input(item: str, ports: dict) -> tuple[str, object]:
         t0, v, v0 = (_numbers(a, what)[0] for a in [*args, "0"][:3])
         return name, _per_element(lambda t: np.where(np.asarray(t) >= t0, v, v0), size)
     if kind == "csv":
-        path, column = rest, None
-        if not (rest.lower().endswith(".csv") or Path(rest).is_file()) and ":" in rest:
-            path, _, column = rest.rpartition(":")
-        t, v = _csv_column(Path(path), column or None, what)
+        path, column = _csv_source(rest)
+        t, v = _csv_column(path, column, what)
         if size > 1:
             v = np.repeat(v[:, None], size, axis=1)
         return name, (t, v)
@@ -156,9 +154,34 @@ def parse_input(item: str, ports: dict) -> tuple[str, object]:
     return name, (vals[0] if len(vals) == 1 else np.array(vals))
 
 
-def table_coverage(name: str, value, t_end: float) -> str | None:
-    """A warning when a table input (a CSV's times and values) does not cover the run
-    [0, ``t_end``]: outside its times the scheduler holds the first or last value."""
+def _csv_source(rest: str) -> tuple[Path, str | None]:
+    """``FILE[:COLUMN]`` of ``csv:FILE[:COLUMN]`` (a file name may itself hold a colon)."""
+    path, column = rest, None
+    if not (rest.lower().endswith(".csv") or Path(rest).is_file()) and ":" in rest:
+        path, _, column = rest.rpartition(":")
+    return Path(path), column or None
+
+
+def coverage_warnings(items, inputs: dict, t_end: float) -> list[str]:
+    """One line for each ``--input NAME=csv:FILE`` of ``items`` (parsed into ``inputs``, name
+    -> value) whose times do not cover the run [0, ``t_end``], naming the input, the file, the
+    span covered and the run's: outside its times the scheduler holds the first or last value.
+    ``simulate`` and ``sweep`` print them."""
+    notes = []
+    for item in items:
+        name, _, expr = item.partition("=")
+        kind, _, rest = expr.strip().partition(":")
+        if kind == "csv":
+            note = table_coverage(name.strip(), inputs[name.strip()], t_end,
+                                  _csv_source(rest)[0])
+            notes += [note] if note else []
+    return notes
+
+
+def table_coverage(name: str, value, t_end: float, source: Path | None = None) -> str | None:
+    """A warning when a table input (a CSV's times and values, read from ``source``) does not
+    cover the run [0, ``t_end``]: outside its times the scheduler holds the first or last
+    value."""
     if not (isinstance(value, tuple) and len(value) == 2):
         return None
     t = np.asarray(value[0])
@@ -169,7 +192,8 @@ def table_coverage(name: str, value, t_end: float) -> str | None:
         gaps.append(f"after {t[-1]:g} s its last value is held")
     if not gaps:
         return None
-    return (f"warning: input {name!r}: the table covers t = {t[0]:g} … {t[-1]:g} s of a run "
+    table = f"the table {source}" if source is not None else "the table"
+    return (f"warning: input {name!r}: {table} covers t = {t[0]:g} … {t[-1]:g} s of a run "
             f"of 0 … {t_end:g} s; {' and '.join(gaps)}")
 
 
@@ -260,10 +284,8 @@ def _run(args) -> int:
     diagram = load_model(args.model, parse_settings(args.set))
     ports = {p.name: p for p in diagram.inputs}
     inputs = dict(parse_input(item, ports) for item in args.input)
-    for name, value in inputs.items():
-        note = table_coverage(name, value, args.t_end)
-        if note:
-            print(f"cpgblocks simulate: {note}", file=sys.stderr)
+    for note in coverage_warnings(args.input, inputs, args.t_end):
+        print(f"cpgblocks simulate: {note}", file=sys.stderr)
     held = [n for n in ports if n not in inputs]
     if held:
         print(f"cpgblocks simulate: inputs held at 0: {', '.join(held)}", file=sys.stderr)

@@ -9,7 +9,7 @@ from collections.abc import Mapping, Sequence
 
 from cpgblocks.core.errors import UsageError
 from cpgblocks.core.run import unknown_name
-from cpgblocks.simulation.cli import check_record, parse_input
+from cpgblocks.simulation.cli import check_record, coverage_warnings, parse_input
 
 
 def _listed(names: Sequence[str], limit: int = 16) -> str:
@@ -48,14 +48,19 @@ def check_keys(compiled, specs: Mapping[str, list[float]], extra: Sequence[str] 
                     f"{b_hi:g}]{_unit(params[name].unit)})")
 
 
-def input_expressions(diagram, items: Sequence[str], command: str) -> dict[str, object]:
+def input_expressions(diagram, items: Sequence[str], command: str,
+                      t_end: float) -> dict[str, object]:
     """``--input NAME=EXPR`` items checked with ``simulate``'s grammar, as ``{name: EXPR}``;
-    the inputs not given are held at 0, which is said on stderr as ``simulate`` says it."""
+    the inputs not given are held at 0 and CSV tables that do not cover [0, ``t_end``] are
+    warned about, both said on stderr as ``simulate`` says them."""
     ports = {p.name: p for p in diagram.inputs}
     exprs: dict[str, object] = {}
+    values: dict[str, object] = {}
     for item in items:
-        name, _ = parse_input(item, ports)  # raises the usage error of simulate
+        name, values[name] = parse_input(item, ports)  # raises the usage error of simulate
         exprs[name] = item.partition("=")[2].strip()
+    for note in coverage_warnings(items, values, t_end):
+        print(f"cpgblocks {command}: {note}", file=sys.stderr)
     held = [n for n in ports if n not in exprs]
     if held:
         print(f"cpgblocks {command}: inputs held at 0: {', '.join(held)}", file=sys.stderr)

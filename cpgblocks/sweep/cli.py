@@ -157,5 +157,5 @@ def _checked(args, spec: ModelSpec, specs: dict, record, builder) -> dict:
             raise UsageError(f"--input: the inputs of {args.model} come from its scenario or "
                              "forcing keys; --input drives a model of your own")
         return {}
-    return input_expressions(compiled.diagram, args.input, "sweep")
+    return input_expressions(compiled.diagram, args.input, "sweep", args.t_end)
 

@@ -95,12 +95,29 @@ def test_a_csv_with_a_bom_reads_as_without(tmp_path, capsys):
     assert abs(last - (1 - math.exp(-1 / 0.3))) < 1e-8  # the lag's step response
 
 
-@pytest.mark.parametrize("text,said", [
-    ("time,u\n0,1\n0.2,1\n", "after 0.2 s its last value is held"),
-    ("time,u\n-2,1\n-1,3\n", "after -1 s its last value is held"),
-    ("time,u\n0.5,1\n1,1\n", "before 0.5 s its first value is held"),
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+@pytest.mark.parametrize("text,span,said", [
+    ("time,u\n0,1\n0.2,1\n", "0 … 0.2 s", "after 0.2 s its last value is held"),
+    ("time,u\n-2,1\n-1,3\n", "-2 … -1 s", "after -1 s its last value is held"),
+    ("time,u\n0.5,1\n1,1\n", "0.5 … 1 s", "before 0.5 s its first value is held"),
 ])
-def test_a_csv_that_does_not_cover_the_run_is_warned_about(tmp_path, capsys, text, said):
+def test_a_csv_that_does_not_cover_the_run_is_warned_about(tmp_path, capsys, command, text,
+                                                           span, said):
     src = _table(tmp_path / "short.csv", text)
-    code, _, err = run(capsys, [*SIM, "--input", f"u=csv:{src}", "--out", tmp_path / "r.csv"])
-    assert code == 0 and said in err, err
+    args = ([*SIM, "--out", tmp_path / "r.csv"] if command == "simulate" else
+            ["sweep", "--model", "user_lag:user_lag", "--param", "lag.tau=0.2:0.4:2",
+             "--t-end", "1", "--dt", "0.01", "--workers", "1", "--no-progress",
+             "--out", tmp_path / "r.npz"])
+    code, _, err = run(capsys, [*args, "--input", f"u=csv:{src}"])
+    (line,) = [ln for ln in err.splitlines() if "covers" in ln]
+    assert code == 0 and line.startswith(f"cpgblocks {command}: warning: input 'u'"), err
+    assert f"the table {src} covers t = {span} of a run of 0 … 1 s; {said}" in line
+
+
+def test_a_csv_that_covers_the_run_is_not_warned_about_by_sweep(tmp_path, capsys):
+    src = _table(tmp_path / "full.csv", "time,u\n0,1\n1,1\n")
+    code, _, err = run(capsys, ["sweep", "--model", "user_lag:user_lag", "--param",
+                                "lag.tau=0.2:0.4:2", "--t-end", "1", "--dt", "0.01",
+                                "--workers", "1", "--no-progress", "--input", f"u=csv:{src}",
+                                "--out", tmp_path / "r.npz"])
+    assert code == 0 and "covers" not in err, err

@@ -50,9 +50,11 @@ class FmuInstance:
         return self.log.messages
 
     # -- life cycle -------------------------------------------------------------------------------
-    def start(self, values: Mapping[str, Any]) -> None:
+    def start(self, values: Mapping[str, Any],
+              inputs: Mapping[int, np.ndarray] | None = None) -> None:
         """Instantiate, set ``values`` (structural parameters in Configuration Mode), initialise
-        at t = 0 (model exchange: then the first event iteration)."""
+        at t = 0 with the inputs known there (``inputs``: input port index -> its values), then
+        (model exchange) the first event iteration."""
         u = self.unit
         self.ops = ops_class(u.fmi_version).create(u.md, u.unzip_dir(), u.model_exchange,
                                                    self.instance_name, self.log)
@@ -64,6 +66,12 @@ class FmuInstance:
         self.ops.setup(0.0)
         self.set_values({k: v for k, v in values.items() if k not in structural})
         self.ops.enter_initialization(0.0)
+        # inputs may be set in Initialization Mode (FMI 2.0 §4.2.4, FMI 3.0 §3.2.2): what the
+        # FMU computes there (its t = 0 sample hits, initial equations) sees u(0), not the start
+        for k, x in (inputs or {}).items():
+            p = u.in_ports[k]
+            self.write(p, to_fmu(p, np.asarray(x, dtype=float).reshape(-1), u.name, 0.0),
+                       f"setting input {p.var.name} at t = 0 s")
         self.ops.exit_initialization()
         if u.model_exchange:
             self.me = ModelExchange(self.ops, u.fmi_version, u.n_states, u.n_indicators, u.name)

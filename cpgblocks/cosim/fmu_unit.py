@@ -290,21 +290,33 @@ class FmuUnit(SampledBlock):
             weakref.finalize(self, shutil.rmtree, self._unzipdir, True)
         return self._unzipdir
 
-    def _instance(self, index: int, params: Mapping[str, np.ndarray]) -> FmuInstance:
+    def _instance(self, index: int, params: Mapping[str, np.ndarray],
+                  inputs: Mapping[int, np.ndarray]) -> FmuInstance:
         inst = FmuInstance(self, f"{self.name}_{index}" if index else self.name)
         values: dict[str, Any] = dict(self.start_values)
         for p, v in zip(self.params, self.param_variables, strict=True):
             arr = np.asarray(params.get(p.name, p.default), dtype=float)
             values[v.name] = float(arr if arr.ndim == 0 else arr[index])
-        inst.start(values)
+        inst.start(values, inputs)
         return inst
 
-    def initial_state(self, params: Mapping[str, np.ndarray], batch: int) -> FmuState:
+    #: :meth:`initial_state` takes the inputs known at t = 0 (the co-simulation master gives
+    #: them), set in Initialization Mode
+    inputs_at_init = True
+
+    def initial_state(self, params: Mapping[str, np.ndarray], batch: int,
+                      inputs: Mapping[str, np.ndarray] | None = None) -> FmuState:
+        """Every instance initialised at t = 0; ``inputs`` (port -> one row per batch member,
+        or one row for all) are the inputs known there, the others keep their start values."""
         self.unzip_dir()
+        rows = {k: np.broadcast_to(np.asarray(inputs[p.name], dtype=float).reshape(-1, p.size),
+                                   (batch, p.size))
+                for k, p in enumerate(self.inputs) if p.name in (inputs or {})}
         state = FmuState(self, [])
         try:
             for b in range(batch):
-                state.instances.append(self._instance(b, params))
+                state.instances.append(self._instance(b, params,
+                                                      {k: r[b] for k, r in rows.items()}))
         except Exception:
             state.close()
             raise

@@ -36,8 +36,11 @@ continuous part: every unit integrates itself between points.
   reaches its readers within the point, with no delay, as OMSimulator's Jacobi master does;
   only units whose outputs depend on their state delay a connection by one step.
 
-``initial="outputs"`` (default) starts the exchange from the units' outputs after their
-initialisation, with the direct-feedthrough units settled on the inputs at ``t = 0`` (so a
+``initial="outputs"`` (default) initialises the units in ``order``, each FMU unit with the
+inputs known at ``t = 0`` set in Initialization Mode (the external inputs and the outputs of the
+units initialised before it; FMI 2.0 §4.2.4, FMI 3.0 §3.2.2), so what an FMU computes there
+(a sample hit at ``t = 0``, initial equations) sees them; it then starts the exchange from the
+units' outputs, with the direct-feedthrough units settled on the inputs at ``t = 0`` (so a
 gain FMU fed 5 outputs 5 at ``t = 0``); ``initial="zero"`` feeds 0 to every connected input in
 the first exchange, as fmpy's SSP simulator does (its connectors start at 0). The record at
 ``t_0 = 0`` holds the outputs after initialisation, the record at ``t_{k+1}`` those after the
@@ -155,7 +158,7 @@ def cosimulate(
     paths = unit_order(diagram, order)
     ex = _Exchange(flat, paths, _external_inputs(flat, inputs), batch or 1, step)
     try:
-        ex.start(_overrides(flat, paths, params))
+        ex.start(_overrides(flat, paths, params), initial)
         stopped = ex.run(int(round(t_end / step)), ordering, initial)
     finally:
         ex.close()
@@ -256,7 +259,9 @@ class _Exchange:
         return int(round(ratio))
 
     # -- start ----------------------------------------------------------------------------------
-    def start(self, overrides: Mapping[str, Mapping[str, Any]]) -> None:
+    def start(self, overrides: Mapping[str, Mapping[str, Any]], initial: str) -> None:
+        """Every unit initialised, in order; under ``initial="outputs"`` a unit that takes them
+        (``inputs_at_init``: an FMU unit) gets the inputs known at t = 0 at its initialisation."""
         for p in self.paths:
             leaf, blk = self.flat.leaves[p], self.blocks[p]
             given = {**leaf.values, **overrides[p]}
@@ -266,10 +271,27 @@ class _Exchange:
                 if v.ndim == 1 and v.shape[0] != self.nb:
                     raise SimulationError(f"parameter {p}.{q} has {v.shape[0]} values for a "
                                           f"batch of {self.nb}")
-            self.states[p] = blk.initial_state(self.values[p], self.nb)
+            if initial == "outputs" and getattr(blk, "inputs_at_init", False):
+                self.states[p] = blk.initial_state(self.values[p], self.nb,
+                                                   inputs=self.known_at_start(p))
+            else:
+                self.states[p] = blk.initial_state(self.values[p], self.nb)
             self.Y[p] = self._read(p)
             self.V[p] = self._read_values(p)
             self.along[p] = self._along(p)
+
+    def known_at_start(self, p: str) -> dict[str, np.ndarray]:
+        """Unit ``p``'s inputs at t = 0 known before its initialisation: the external ones and
+        those of units initialised before it (a driver later in the order, which a feedback
+        loop has, is not yet known: that input keeps its start value)."""
+        u = {}
+        for port in self.blocks[p].inputs:
+            drv = self.flat.drivers[(p, port.name)]
+            if drv[0] == "ext":
+                u[port.name] = self.ext_value(drv[1], 0.0)
+            elif drv[1] in self.Y:
+                u[port.name] = self.Y[drv[1]][drv[2]]
+        return u
 
     def _along(self, p: str) -> Callable | None:
         """For a unit that reads inputs along its step (a model-exchange FMU): the external

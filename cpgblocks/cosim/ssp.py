@@ -28,12 +28,14 @@ from fmpy.ssp.simulation import simulate_ssp
 from cpgblocks.core.atomic import atomic_path
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError
+from cpgblocks.cosim.fmu_unit import FmuUnit
 from cpgblocks.cosim.master import cosimulate, external_input_function
 from cpgblocks.cosim.per_block import leaf_fmus, unit_name
 from cpgblocks.cosim.ssp_import import bound_values, import_ssp
 from cpgblocks.cosim.ssp_import import ssp_step as recorded_step
 from cpgblocks.cosim.ssp_nested import (
     NS,
+    SSP_TYPE,
     declarable,
     default_experiment,
     nested_archive,
@@ -128,6 +130,7 @@ def export_ssp(diagram: Diagram, path: Path | str, *, step: float = 0.01, t_end:
     ``System`` per subsystem, parameter values as SSV bindings, units declared.
     """
     path = Path(path)
+    check_exportable(diagram, nested)
     if nested:
         files = nested_archive(diagram, step, t_end, internal_step=internal_step,
                                out_dir=out_dir, reuse=reuse)
@@ -140,6 +143,41 @@ def export_ssp(diagram: Diagram, path: Path | str, *, step: float = 0.01, t_end:
     n_fmu = sum(1 for k in files if k.endswith(".fmu"))
     log.info("wrote %s (%d FMUs, %d files)", path, n_fmu, len(files))
     return path
+
+
+def check_exportable(diagram: Diagram, nested: bool) -> None:
+    """Refuse, in one line naming the connection or port, what this export cannot write: a
+    String or Binary connection or exposure (its connectors are numeric; SSP 1.0 has String
+    and Binary connectors, but the export writes none), an FMU unit's port of a type without an
+    SSP 1.0 connector type (64-bit integers: ``ssc:Integer`` is 32-bit), and, in the flat form
+    (one FMU built per symbolic block), an FMU unit."""
+    flat = diagram.flatten()
+    for (dst, port), drv in flat.value_drivers.items():
+        kind = flat.leaves[dst].block.input_port(port).type
+        src = f"external input {drv[1]}" if drv[0] == "ext" else f"{drv[1]}.{drv[2]}"
+        raise FmuError(f"SSP export of {diagram.name}: connection {src} -> {dst}.{port} joins "
+                       f"{kind} ports; String and Binary connections are not exportable to "
+                       "SSP; allowed: numeric connections (leave the value ports unconnected)")
+    for name, (p, port) in flat.ext_outputs.items():
+        kind = flat.leaves[p].block.output_port(port).type
+        if kind != "Real":
+            raise FmuError(f"SSP export of {diagram.name}: output {name} exposes {p}.{port}, a "
+                           f"{kind} port; String and Binary ports are not exportable to SSP; "
+                           "allowed: numeric outputs")
+    for p, leaf in flat.leaves.items():
+        if not isinstance(leaf.block, FmuUnit):
+            continue
+        if not nested:
+            raise FmuError(f"SSP export of {diagram.name}: {p} is an FMU unit "
+                           f"({leaf.block.path.name}); the flat form builds one FMU per "
+                           "symbolic block; allowed: the nested form (nested=True, --nested), "
+                           "which references the unit's FMU")
+        for item in leaf.block.inputs + leaf.block.outputs:
+            v = leaf.block.port_variables[item.name]
+            if v.type not in SSP_TYPE:
+                raise FmuError(f"SSP export of {diagram.name}: {p}.{item.name} has type {v.type}, "
+                               "which has no SSP 1.0 connector type; allowed: Real, Float32, "
+                               "Integer types up to 32 bits, Boolean, Enumeration")
 
 
 def write_archive(path: Path, files: dict[str, str | Path]) -> None:

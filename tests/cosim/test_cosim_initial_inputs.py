@@ -1,0 +1,56 @@
+"""Inputs set in Initialization Mode: the master initialises the units in order and gives each
+FMU unit the inputs known at t = 0 (external inputs, outputs of the units initialised before
+it) before it leaves initialisation, as fmusim does. A zero-order hold FMU takes its first
+sample at t = 0 during initialisation, so it holds u(0) over [0, T): y(t) = u(⌊t/T⌋·T)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cpgblocks.blocks.basic import Gain
+from cpgblocks.blocks.conditioning import SampleHold
+from cpgblocks.core.diagram import Diagram
+from cpgblocks.cosim.master import cosimulate
+from cpgblocks.cosim.per_block import fmu_system, leaf_fmus
+
+T_HOLD, STEP = 0.1, 0.05
+
+
+def gain_hold() -> Diagram:
+    """u → gain (k = 2) → hold (period T_HOLD); the hold's input at t = 0 is 2·u(0)."""
+    d = Diagram("gain_hold")
+    d.add("g", Gain(), k=2.0)
+    d.add("hold", SampleHold(T_HOLD))
+    d.expose_input("u", "g.u")
+    d.connect("g.y", "hold.u")
+    d.expose_output("y", "hold.y")
+    return d
+
+
+@pytest.fixture(scope="module", params=[2, 3])
+def system(request, cosim_out):
+    fmus = leaf_fmus(gain_hold(), request.param, cosim_out)
+    return fmu_system(gain_hold(), STEP, fmus=fmus)
+
+
+@pytest.mark.parametrize("ordering", ["gauss-seidel", "jacobi", "jacobi-feedthrough"])
+def test_a_sample_hit_at_t0_sees_the_input_at_t0(system, ordering):
+    res = cosimulate(system, 0.2, STEP, inputs={"u": lambda t: 3.0 + t}, ordering=ordering)
+    # the hold took 2·u(0) = 6 at its t = 0 hit and holds it until t = T_HOLD
+    first = res["y"][res.time < T_HOLD - 1e-12]
+    assert len(first) == 2 and np.all(first == 6.0), first
+    assert res["g.y"][0] == 6.0  # the gain's output at t = 0 from u(0)
+
+
+def test_initial_zero_leaves_the_inputs_at_their_start(system):
+    # initial="zero" (fmpy's SSP simulator) feeds 0 to the first exchange: the t = 0 hit
+    # takes the gain's input start, 0
+    res = cosimulate(system, 0.2, STEP, inputs={"u": 3.0}, initial="zero")
+    assert res["y"][0] == 0.0
+
+
+def test_a_batch_gives_each_instance_its_own_input(system):
+    res = cosimulate(system, 0.1, STEP, inputs={"u": lambda t: np.array([[1.0], [2.0]])},
+                     batch=2)
+    np.testing.assert_array_equal(res["y"][0], [2.0, 4.0])

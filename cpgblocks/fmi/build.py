@@ -23,7 +23,12 @@ from cpgblocks.fmi.build_description import LIBRARIES, build_description
 from cpgblocks.fmi.config_h import config_h
 from cpgblocks.fmi.model_description import model_description
 from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec
-from cpgblocks.lowering.c_compiler import compiler_identity, publish, vector_exp_flags
+from cpgblocks.lowering.c_compiler import (
+    compiler_env,
+    compiler_identity,
+    publish,
+    vector_exp_flags,
+)
 from cpgblocks.paths import build_dir, fmi_headers_dir
 
 log = logging.getLogger(__name__)
@@ -37,6 +42,10 @@ MINGW_CC = "x86_64-w64-mingw32-gcc"
 MINGW_CFLAGS = ("-std=c99", "-O2", "-fno-math-errno", "-Wall", "-Wextra", "-Wpedantic",
                 "-Wshadow", "-Wmissing-prototypes")
 DEFAULT_CACHE = build_dir("fmus/build/cache", "fmus")
+#: Prefix of a build's own folder in the cache, ``fmu-build-<pid>-*`` (:func:`cache.build_folder`):
+#: one build's sources, objects and compiler temporaries, removed after it and, when a killed
+#: build left it, by the next.
+BUILD_PREFIX = "fmu-build"
 
 
 #: The primitives the sampled blocks' generated C calls (a header of inline functions), in every
@@ -111,8 +120,10 @@ def _compile_flags(cc: str) -> list[str]:
 def _compile_objects(what: str, cc: str, src: Path, c_files: list[str], obj_dir: Path,
                      strict: bool, files: dict[str, bytes], cache_dir: Path | None) -> None:
     """``obj_dir/C.o`` for every C file in ``src``: from the object cache, or compiled in
-    parallel (one process each) and, if clean, published to the cache."""
+    parallel (one process each) and, if clean, published to the cache. The compiler's
+    temporaries go beside ``src``, in the build's folder (:func:`compiler_env`)."""
     flags = _compile_flags(cc)
+    env = compiler_env(src.parent)
     procs, cached = [], {}
     for c in c_files:
         obj = obj_dir / f"{c}.o"
@@ -126,7 +137,7 @@ def _compile_objects(what: str, cc: str, src: Path, c_files: list[str], obj_dir:
         procs.append((c, subprocess.Popen([cc, *flags, "-I", str(src), "-c", "-o", str(obj),
                                            str(src / c)],
                                           stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                          text=True)))
+                                          text=True, env=env)))
     errors, warnings = [], []
     for c, proc in procs:
         _, err = proc.communicate()
@@ -146,9 +157,9 @@ def shared_objects(fmi_versions, *, cc: str = "gcc",
     catalog build then compiles only each model's own ``model.c`` and ``model_info.c``."""
     if cache_dir is None:
         return
-    with tempfile.TemporaryDirectory(prefix="fmu-runtime-") as tmp:
+    with cache.build_folder(cache_dir, BUILD_PREFIX) as tmp:
         for v in fmi_versions:
-            src = Path(tmp) / f"fmi{v}"
+            src = tmp / f"fmi{v}"
             src.mkdir()
             files = {p.name: p.read_bytes() for p in runtime_files(v) + list(SAMPLED_SOURCES)}
             for name, data in files.items():
@@ -166,7 +177,7 @@ def _compile(spec: FmuSpec, fmi_version: int, cc: str, src: Path, c_files: list[
     res = subprocess.run([cc, "-shared", "-o", str(so),
                           *(str(so.with_name(c + ".o")) for c in c_files),
                           *(f"-l{lib}" for lib in LIBRARIES + vector_exp_flags(cc)[1])],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, env=compiler_env(so.parent))
     if res.returncode != 0:
         raise FmuError(f"FMU {spec.name} (FMI {fmi_version}): linking failed:\n"
                        f"{res.stderr.strip()}")
@@ -181,7 +192,7 @@ def compile_windows(name: str, fmi_version: int, src: Path, c_files: list[str], 
                        f"{cc!r}, which is not installed (Debian: gcc-mingw-w64-x86-64)")
     res = subprocess.run([cc, *MINGW_CFLAGS, "-shared", "-static-libgcc", "-I", str(src),
                           "-o", str(dll), *(str(src / c) for c in c_files), "-lm"],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, env=compiler_env(dll.parent))
     if res.returncode != 0:
         raise FmuError(f"FMU {name} (FMI {fmi_version}, win64): compilation failed:\n"
                        f"{res.stderr.strip()}")
@@ -220,23 +231,26 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
     digest = h.hexdigest()[:20]
     cached = cache.entry(cache_dir, f"{spec.name}-fmi{fmi_version}", digest, ".fmu") \
         if cache_dir else None
+    # without a cache, the build's folder is a folder of its own in the system's temporary one
+    builds = Path(cache_dir) if cache_dir else Path(tempfile.gettempdir()) / "cpgblocks-builds"
+    cache.clean_stale(builds, BUILD_PREFIX)  # also when this build is found in the cache
     found = cached.get() if cached is not None else None
     if found is not None:
         publish(found, out)  # whole or not at all, as a fresh build
         return out
 
-    with tempfile.TemporaryDirectory(prefix=f"fmu-{spec.name}-") as tmp:
-        src = Path(tmp) / "sources"
+    with cache.build_folder(builds, BUILD_PREFIX) as tmp:
+        src = tmp / "sources"
         src.mkdir()
         for name, data in files.items():
             (src / name).write_bytes(data)
-        so = Path(tmp) / f"{spec.name}.so"
+        so = tmp / f"{spec.name}.so"
         _compile(spec, fmi_version, cc, src, c_files, so, strict, files,
                  Path(cache_dir) if cache_dir else None)
-        dll = Path(tmp) / f"{spec.name}.dll"
+        dll = tmp / f"{spec.name}.dll"
         if windows:
             compile_windows(spec.name, fmi_version, src, c_files, dll, strict=strict)
-        packed = Path(tmp) / "out.fmu"
+        packed = tmp / "out.fmu"
         with zipfile.ZipFile(packed, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", md)
             zf.write(so, f"binaries/{PLATFORM[fmi_version]}/{spec.name}.so")

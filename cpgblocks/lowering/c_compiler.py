@@ -57,6 +57,17 @@ def native_target(cc: str) -> str:
 MVEC_PROBE = FMUS_DIR / "native" / "mvec_probe.c"
 
 
+def compiler_env(folder: Path | str) -> dict[str, str]:
+    """The environment of a compiler run inside a build's own ``folder``: gcc and its
+    assembler and linker put their temporaries (``ccXXXXXX.s``, ``.o``, ``.res``) in
+    ``$TMPDIR``, here ``folder/tmp``, so a killed build leaves them in its folder, which the
+    build removes and the next one removes if the owner is gone
+    (:func:`cpgblocks.core.cache.clean_stale`), never in the system's temporary folder."""
+    tmp = Path(folder) / "tmp"
+    tmp.mkdir(exist_ok=True)
+    return dict(os.environ, TMPDIR=str(tmp))
+
+
 @lru_cache(maxsize=4)
 def vector_exp_flags(cc: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """(compile flags, libraries) for libmvec's vector exp in the shipped binary (x86-64 glibc),
@@ -69,7 +80,8 @@ def vector_exp_flags(cc: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
         src.write_text(MVEC_PROBE.read_text())
         try:
             res = subprocess.run([cc, "-shared", "-fPIC", "-o", str(Path(tmp) / "p.so"), str(src),
-                                  "-Wl,--no-undefined", "-lmvec"], capture_output=True, timeout=60)
+                                  "-Wl,--no-undefined", "-lmvec"], capture_output=True, timeout=60,
+                                 env=compiler_env(tmp))
         except (OSError, subprocess.SubprocessError):
             return (), ()
     return (("-DCPG_LIBMVEC",), ("mvec",)) if res.returncode == 0 else ((), ())

@@ -22,6 +22,7 @@ from pathlib import Path
 from cpgblocks.core import cache
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.lowering.c_compiler import (
+    compiler_env,
     compiler_identity,
     native_target,
     vector_exp_flags,
@@ -152,7 +153,7 @@ def _compile(tmp: Path, c_text: str, key: str, cc: str, single: bool) -> Path:
         cmd = [cc, *COMMON, *flags, *([SINGLE_DEFINE] if single else []), "-I", str(tmp),
                "-o", str(so), str(src), str(tmp / "key.c"), "-lm",
                *(f"-l{lib}" for lib in libs)]
-        res = subprocess.run(cmd, capture_output=True, text=True)
+        res = subprocess.run(cmd, capture_output=True, text=True, env=compiler_env(tmp))
         if res.returncode == 0:
             return so
         errors.append(f"{' '.join(flags)}: {res.stderr.strip()[:2000]}")

@@ -206,3 +206,64 @@ def test_a_damaged_or_planted_spec_is_regenerated_and_runs_nothing(tmp_path, con
     m.update(size=payload.stat().st_size, sha256=hashlib.sha256(payload.read_bytes()).hexdigest())
     meta.write_text(json.dumps(m))
     assert repr(diagram_spec(e.make(), "Gain", e.step, cache_dir=cache)) == repr(good)
+
+
+#: An assembler that sleeps when it assembles a C file's object (``-o NAME.c.o``), so that a
+#: kill lands while gcc's own temporaries (cc1's ``ccXXXXXX.s``) exist; else the real one.
+SLOW_AS = """#!/bin/sh
+case "$*" in *.c.o*) touch "$MARK"; sleep 120;; esac
+exec {real} "$@"
+"""
+
+
+@needs_cc
+@pytest.mark.timeout_s(150)
+def test_a_killed_fmu_build_leaves_no_compiler_temporaries(tmp_path):
+    import shutil
+    import signal
+    import time
+    import uuid
+
+    from probes import alive
+
+    from cpgblocks.fmi.build import BUILD_PREFIX, DEFAULT_CACHE
+    real = shutil.which("as")
+    probe = subprocess.run(["gcc", "-print-prog-name=as"], capture_output=True, text=True)
+    if real is None or probe.stdout.strip() != "as":
+        pytest.skip("gcc does not take its assembler from PATH here")
+    bindir, tmpdir, mark = tmp_path / "bin", tmp_path / "TMPDIR", tmp_path / "assembling"
+    bindir.mkdir()
+    tmpdir.mkdir()
+    (bindir / "as").write_text(SLOW_AS.format(real=real))
+    (bindir / "as").chmod(0o755)
+    name = f"Killed{uuid.uuid4().hex[:12]}"  # its own config.h: nothing comes from the cache
+    args = [sys.executable, "-m", "cpgblocks.cli", "fmu", "build", "--model",
+            "user_lag:user_lag", "--name", name, "--fmi", "2", "--out", str(tmp_path / "out")]
+    env = cli_env(TMPDIR=str(tmpdir))
+    proc = subprocess.Popen(args, env=dict(env, PATH=f"{bindir}:{env['PATH']}", MARK=str(mark)),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not mark.exists():
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the build never reached the assembler"
+            time.sleep(0.02)
+        owned = list(Path(DEFAULT_CACHE).glob(f"{BUILD_PREFIX}-{proc.pid}-*"))
+        # gcc's temporaries are in the build's folder, none in $TMPDIR
+        assert len(owned) == 1 and list(owned[0].glob("tmp/cc*")), owned
+        assert list(tmpdir.iterdir()) == []
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+    assert owned[0].is_dir()  # a kill runs no clean-up: the folder stays
+    try:
+        res = subprocess.run(args, env=env, capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        assert (tmp_path / "out" / "fmi2" / f"{name}.fmu").stat().st_size > 0
+        assert not alive(proc.pid) and not owned[0].exists()
+        assert not list(Path(DEFAULT_CACHE).glob(f"{BUILD_PREFIX}-{proc.pid}-*"))
+        assert list(tmpdir.iterdir()) == []
+    finally:
+        for entry in Path(DEFAULT_CACHE).glob(f"{name}-fmi2-*"):
+            shutil.rmtree(entry)

@@ -56,8 +56,10 @@ def describe(res: SimResult) -> str:
                                                                     else "")
     parts = [_span(res), f"{len(names)} signals: {shown}" if names else "no signals"]
     if res.guards_engaged:
-        parts.append("guards engaged: " + ", ".join(f"{k} ({v})"
-                                                   for k, v in res.guards_engaged.items()))
+        first = res.guards_first
+        parts.append("guards engaged: " + ", ".join(
+            f"{k} ({v}" + (f", first at t = {first[k]:g} s)" if k in first else ")")
+            for k, v in res.guards_engaged.items()))
     return f"SimResult({', '.join(parts)})"
 
 

@@ -21,8 +21,9 @@ class SimResult:
 
     ``columns`` maps each scalar signal name to an array of shape ``(T,)`` (single run) or
     ``(T, B)`` (batch). A vector port ``"b.p"`` is also reachable as a whole, shape ``(T, n)``
-    or ``(T, B, n)``. ``guards`` counts, per numeric guard, the recorded steps where it engaged
-    (summed over the batch).
+    or ``(T, B, n)``. ``guards`` counts, per numeric guard, the steps where it engaged
+    (summed over the batch); ``guards_first`` gives each engaged guard's first such step as a
+    time (s), the earliest member's in a batch.
     """
 
     time: np.ndarray
@@ -32,6 +33,8 @@ class SimResult:
     meta: dict = field(default_factory=dict)
     #: Each column's unit (as its port or state declares it); ``time`` is in s.
     units: dict[str, str] = field(default_factory=dict)
+    #: The time (s) of the first step on which each engaged guard engaged.
+    guards_first: dict[str, float] = field(default_factory=dict)
 
     @property
     def names(self) -> list[str]:

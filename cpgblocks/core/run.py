@@ -412,24 +412,32 @@ class RunSetup:
         finally:
             bar.close()
 
-    def guard_counts(self, counts) -> dict[str, int]:
-        return {name: int(c) for (name, _), c in zip(self.system.guards, counts, strict=False)}
+    def guard_counters(self) -> list[int]:
+        """The back ends' guard counters (:meth:`result` reads them): per guard the steps on
+        which it engaged, summed over members, then per guard its first such step + 1 (0:
+        never), the earliest of any member."""
+        return [0] * (2 * len(self.system.guards))
 
-    def result(self, time: np.ndarray, columns: dict[str, np.ndarray], guards: dict[str, int],
-               **meta) -> SimResult:
-        engaged = {k: v for k, v in guards.items() if v}
-        if engaged and meta.get("dt") is not None:  # a safeguard at work: information
+    def result(self, time: np.ndarray, columns: dict[str, np.ndarray], counters, **meta
+               ) -> SimResult:
+        names = [name for name, _ in self.system.guards]
+        guards = {name: int(c) for name, c in zip(names, counters, strict=False)}
+        first = {name: (int(f) - 1) * self.dt
+                 for name, f in zip(names, counters[len(names):2 * len(names)], strict=False)
+                 if f}
+        if first and meta.get("dt") is not None:  # a safeguard at work: information
             log.info("%s: guards engaged (steps of %d): %s", self.compiled.diagram.name,
-                     self.n_steps, ", ".join(f"{k} {v}" for k, v in engaged.items()))
+                     self.n_steps, ", ".join(f"{k} {guards[k]} (first at t = {t:g} s)"
+                                             for k, t in first.items()))
         units = {s.name: s.unit for s in self.system.states}
         units.update((s.name, s.unit) for s in
                      self.system.signals + self.system.inputs + self.system.held)
         return SimResult(time, columns, guards, dict(self.system.aliases), meta,
-                         {n: units[n] for n in columns if n in units})
+                         {n: units[n] for n in columns if n in units}, first)
 
-    def partial_result(self, time, columns, guards) -> SimResult:
+    def partial_result(self, time, columns, counters) -> SimResult:
         """What was recorded before a failure (the run's meta left empty)."""
-        return self.result(time, columns, guards, dt=None, method=None, batch=None)
+        return self.result(time, columns, counters, dt=None, method=None, batch=None)
 
     def non_finite(self, state: str, t: float, partial: SimResult) -> SimulationError:
         """The error of a state that became non-finite by ``t``, with the partial result."""

@@ -284,9 +284,9 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
          *each("    double q{s}[A1(NQ)], sig{s}[A1(NSIG)], e{s}[A1(NE)], xs{s}[A1(NX)];"),
          *each(f"    double d{{s}}[{ns}][A1(NX)];"),
          *each("    int g{s}[A1(NG)];"),
-         "    long long gc[A1(NG)];",
+         "    long long gc[A1(NG)], gf[A1(NG)];  /* counts, first step + 1 */",
          *each("    (void)xs{s};"),
-         "    for (int j = 0; j < NG; j++) gc[j] = 0;",
+         "    for (int j = 0; j < NG; j++) gc[j] = gf[j] = 0;",
          *each("    hoist(p{s}, q{s});")]
     L += c_step_weights(method)
     L += ["    long k;",
@@ -303,6 +303,7 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
             L += [*each("        stage0(X{s}, p{s}, q{s}, e{s}, h{s}, k * dt, sig{s}, d{s}[0], "
                         "g{s});"),
                   *each("        for (int j = 0; j < NG; j++) gc[j] += g{s}[j] != 0;"),
+                  "        for (int j = 0; j < NG; j++) if (!gf[j] && gc[j]) gf[j] = k + 1;",
                   "        if (r->nrec && k % r->rec_every == 0) {",
                   *each("            record(r->REC, r->T, r->nb, b{s}, k / r->rec_every, "
                         "r->nrec, r->rec_idx, X{s}, sig{s}, e{s}, h{s});"),
@@ -318,6 +319,7 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
         L += ["        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
               "    }",
               "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
+              "    merge_first_guards(r, gf);",
               "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
               "}", ""]
         return L
@@ -329,7 +331,8 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
           "            break;",
           "        }",
           "    }",
-          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];"]
+          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
+          "    merge_first_guards(r, gf);"]
     for x in sfx:
         L += [f"    if (!r->bad[b{x}]) {{",
               "        if (k < r->k1) {",

@@ -215,7 +215,7 @@ class _NativeRun:
         self.recorded = np.zeros((max(len(setup.recorded), 1), self.n_rows, nb))
         self.held = np.zeros((nb, max(len(system.held), 1)))
         self.memory = np.zeros(max(model.mem_size, 8) * nb, dtype=np.uint8)
-        self.guards = np.zeros(max(len(system.guards), 1), dtype=np.int64)
+        self.guards = np.array(setup.guard_counters() or [0], dtype=np.int64)
         self.failed_at = np.zeros(nb, dtype=np.int_)  # step + 1 where a member became non-finite
         self.periods = np.array([int(round(s.block.period / setup.dt)) for s in system.sampled]
                                 or [1], dtype=np.int_)
@@ -284,11 +284,10 @@ class _NativeRun:
         except KeyboardInterrupt as exc:  # what was recorded so far goes with the interrupt
             done = getattr(self, "done", 0)
             rows = (done - 1) // setup.record_every + 1 if done > 0 else 0
-            exc.partial = setup.partial_result(*self.columns(rows),
-                                               setup.guard_counts(self.guards))
+            exc.partial = setup.partial_result(*self.columns(rows), self.guards)
             raise
         system = setup.system
-        guards = setup.guard_counts(self.guards)
+        guards = self.guards
         if failed:
             first = int(self.failed_at[self.failed_at > 0].min())  # steps done + 1
             rows = (first - 1) // setup.record_every + 1 if first > 1 else 0

@@ -30,7 +30,7 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     es = [s.symbol.name for s in system.inputs]
     hs = [s.symbol.name for s in system.held]
     sig = [s.symbol.name for s in system.signals]
-    n = len(xs)
+    n, ng = len(xs), len(system.guards)
     stages, weights = TABLEAUX[method]
 
     def unpack(names, src, indent):
@@ -80,12 +80,15 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
             if not uses_t:
                 body.append(f"{ind}    t = k * dt")
             body.append(f"{ind}    rec_append(({', '.join(['t'] + rec_main)},))")
+            # G: the counts, then each guard's first step + 1 (RunSetup.guard_counters)
             for name, _ in gfin:
-                i = name[2:]
+                i, f = int(name[2:]), ng + int(name[2:])
                 if flavour == "scalar":
                     body += [f"{ind}if {name}:", f"{ind}    G[{i}] += 1"]
                 else:
-                    body.append(f"{ind}G[{i}] += count_engaged({name}, members)")
+                    body += [f"{ind}c_{i} = count_engaged({name}, members)",
+                             f"{ind}if c_{i}:", f"{ind}    G[{i}] += c_{i}"]
+                body += [f"{ind}    if not G[{f}]:", f"{ind}        G[{f}] = k + 1"]
         else:
             for i, x in enumerate(xs):
                 inc = " + ".join(f"w{s}_{si} * d{s}_{i}" for s, w in incs)
@@ -114,7 +117,8 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     for i, ge in invariant_guards:  # parameter-only guards: engaged on every step or none
         flags = printer.doprint(ge)
         cnt = f"bool({flags})" if flavour == "scalar" else f"count_engaged({flags}, members)"
-        src.append(f"    G[{i}] += (k1 - k0) * int({cnt})")
+        src += [f"    c_{i} = (k1 - k0) * int({cnt})", f"    if c_{i}:", f"        G[{i}] += c_{i}",
+                f"        if not G[{ng + i}]:", f"            G[{ng + i}] = k0 + 1"]
     src.append(f"    return [{', '.join(f'X{i}' for i in range(n))}]")
 
     code = "\n".join(src) + "\n"

@@ -79,7 +79,7 @@ class _PythonRun:
                       for x in setup.start_values]
             inputs = setup.input_columns
         self.loop = _LoopState(states, params, inputs, [0.0] * len(system.held),
-                               guards=[0] * len(system.guards))
+                               guards=setup.guard_counters())
         sym_of = {s.name: s.symbol.name
                   for s in system.states + system.signals + system.inputs + system.held}
         code = compiled_code(setup.compiled, setup.method, self.flavour,
@@ -153,13 +153,13 @@ class _PythonRun:
             err.partial = partial
             raise err from None
         time, columns = self.columns()
-        return setup.result(time, columns, setup.guard_counts(loop.guards), dt=dt,
+        return setup.result(time, columns, loop.guards, dt=dt,
                             method=setup.method, batch=setup.batch)
 
     def partial(self) -> SimResult:
         """What was recorded so far."""
         time, columns = self.columns()
-        return self.setup.partial_result(time, columns, self.setup.guard_counts(self.loop.guards))
+        return self.setup.partial_result(time, columns, self.loop.guards)
 
     def check_finite(self, t: float) -> None:
         states = self.loop.states
@@ -170,7 +170,7 @@ class _PythonRun:
             if not np.all(np.isfinite(x)):
                 time, columns = self.columns()
                 partial = self.setup.partial_result(
-                    time, columns, self.setup.guard_counts(self.loop.guards))
+                    time, columns, self.loop.guards)
                 raise self.setup.non_finite(self.setup.system.states[i].name, t, partial)
 
     def columns(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -64,6 +64,16 @@ typedef struct {
     long long *G; long *bad;
 } Run;
 
+/* G holds NG counts (steps on which each guard engaged, summed over members), then NG first
+ * steps + 1 (0: never engaged): gf of one call, steps k0..k1-1 of some members, merged as the
+ * earliest over calls and members. */
+static inline void merge_first_guards(const Run *r, const long long *gf) {
+    for (int j = 0; j < NG; j++) {
+        long long *f = r->G + NG + j;
+        if (gf[j] && (!*f || gf[j] < *f)) *f = gf[j];
+    }
+}
+
 /* After the last step: the hits at n_total, then the last row. */
 static void finish(const Run *r, int b, double *x, const double *p, const double *q,
                    double *h, Mem *m) {

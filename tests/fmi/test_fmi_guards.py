@@ -28,10 +28,15 @@ def noisy(compiled):
 
 
 def _first_engagements(o, run) -> None:
-    """The FMU logs each engaged guard's first engagement once (information, logging on)."""
+    """The FMU logs each engaged guard's first engagement once (information, logging on), at
+    the time the scheduler's run gives (``SimResult.guards_first``: another implementation)."""
     warnings = [m for m in o.messages if "engaged for the first time" in m]
     engaged = [g for g, c in run.guards.items() if c]
     assert sorted(m.split(":")[0] for m in warnings) == sorted(f"guard.{g}" for g in engaged)
+    logged = {m.split(":")[0][len("guard."):]: float(m.rsplit("t = ", 1)[1]) for m in warnings}
+    assert sorted(run.guards_first) == sorted(engaged)
+    for g, t in logged.items():  # the FMU prints %g: six significant digits
+        assert t == pytest.approx(run.guards_first[g], rel=1e-5, abs=1e-9), g
 
 
 def test_guard_counts_equal_the_python_run_on_ten_noisy_minutes(fmu, noisy):

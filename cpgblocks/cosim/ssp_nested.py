@@ -282,104 +282,118 @@ def _output_type(d: Diagram, prefix: str, name: str, entries: dict[str, _Leaf]
     return entries[f"{prefix}{src}"].connector_type(sport)
 
 
-def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
-                     t_end: float) -> str:
-    """The hierarchical ``SystemStructure.ssd`` text."""
-    units: set[str] = set()
-    used_top = {drv[1] for drv in diagram.flatten().drivers.values() if drv[0] == "ext"}
+class _Structure:
+    """Writes the systems of one diagram's SSD, collecting the units its connectors name."""
 
-    def connector(parent: ET.Element, name: str, kind: str, ssp_type: str = "Real",
+    def __init__(self, diagram: Diagram, entries: dict[str, _Leaf]) -> None:
+        self.diagram, self.entries = diagram, entries
+        self.units: set[str] = set()
+        self.used_top = {drv[1] for drv in diagram.flatten().drivers.values()
+                         if drv[0] == "ext"}
+
+    def connector(self, parent: ET.Element, name: str, kind: str, ssp_type: str = "Real",
                   unit: str = "") -> None:
         """``unit``: a Real's unit, an Enumeration's type name."""
         c = ET.SubElement(parent, q("ssd", "Connector"), {"name": name, "kind": kind})
         attrs = {}
         if ssp_type == "Real" and declarable(unit):
             attrs["unit"] = unit
-            units.add(unit)
+            self.units.add(unit)
         elif ssp_type == "Enumeration":
             attrs["name"] = unit
         ET.SubElement(c, q("ssc", ssp_type), attrs)
 
-    def typed(types: set[tuple[str, str]], unit: str, where: str) -> tuple[str, str]:
+    def typed(self, types: set[tuple[str, str]], unit: str, where: str) -> tuple[str, str]:
         if len(types) > 1:
-            raise FmuError(f"SSP export of {diagram.name}: {where} leads to connectors of "
+            raise FmuError(f"SSP export of {self.diagram.name}: {where} leads to connectors of "
                            f"types {', '.join(sorted(t for t, _ in types))}; allowed: one "
                            "type (SSP 1.0 connections do not convert)")
         kind, enum = types.pop() if types else ("Real", "")
         return kind, unit if kind == "Real" else enum
 
-    def system(parent: ET.Element, d: Diagram, prefix: str) -> None:
+    def scalar(self, port, where: str) -> None:
+        if port.size != 1:
+            raise FmuError(f"SSP export of {self.diagram.name}: {where} has size "
+                           f"{port.size}; allowed: scalar ports")
+
+    def system(self, parent: ET.Element, d: Diagram, prefix: str) -> None:
+        """The ``System`` of ``d`` (path ``prefix``) and, nested in it, its subsystems'."""
         el = ET.SubElement(parent, q("ssd", "System"),
                            {"name": d.name if not prefix else prefix.rstrip(".").rsplit(".")[-1],
                             **({"description": d.description} if d.description else {})})
         conns = ET.SubElement(el, q("ssd", "Connectors"))
         for name, (port, _) in d.inputs_exposed.items():
-            if port.size != 1:
-                raise FmuError(f"SSP export of {diagram.name}: input {prefix}{name} has size "
-                               f"{port.size}; allowed: scalar ports")
-            if prefix or name in used_top:
-                connector(conns, name, "input", *typed(_input_types(d, prefix, name, entries),
-                                                       port.unit, f"input {prefix}{name}"))
+            self.scalar(port, f"input {prefix}{name}")
+            if prefix or name in self.used_top:
+                types = _input_types(d, prefix, name, self.entries)
+                self.connector(conns, name, "input",
+                               *self.typed(types, port.unit, f"input {prefix}{name}"))
         for name in d.outputs_exposed:
             port = d.exposed_port(name, "output")
-            if port.size != 1:
-                raise FmuError(f"SSP export of {diagram.name}: output {prefix}{name} has size "
-                               f"{port.size}; allowed: scalar ports")
-            connector(conns, name, "output", *typed({_output_type(d, prefix, name, entries)},
-                                                    port.unit, f"output {prefix}{name}"))
+            self.scalar(port, f"output {prefix}{name}")
+            types = {_output_type(d, prefix, name, self.entries)}
+            self.connector(conns, name, "output",
+                           *self.typed(types, port.unit, f"output {prefix}{name}"))
         if not len(conns):
             el.remove(conns)
         elements = ET.SubElement(el, q("ssd", "Elements"))
         for name, blk in d.blocks.items():
             if isinstance(blk, Diagram):
-                system(elements, blk, f"{prefix}{name}.")
-                continue
-            entry = entries[f"{prefix}{name}"]
-            comp = ET.SubElement(elements, q("ssd", "Component"), {
-                "name": name, "type": "application/x-fmu-sharedlibrary",
-                "source": entry.source})
-            cc = ET.SubElement(comp, q("ssd", "Connectors"))
-            for cname, kind, unit in entry.inputs:
-                connector(cc, cname, "input", kind, unit)
-            for cname, kind, unit in entry.outputs:
-                connector(cc, cname, "output", kind, unit)
-            if entry.values:
-                pb = ET.SubElement(ET.SubElement(comp, q("ssd", "ParameterBindings")),
-                                   q("ssd", "ParameterBinding"))
-                pb.set("source", ssv_name(f"{prefix}{name}"))
+                self.system(elements, blk, f"{prefix}{name}.")
+            else:
+                self.component(elements, name, self.entries[f"{prefix}{name}"], prefix)
+        self.connections(el, d, prefix)
+
+    def component(self, elements: ET.Element, name: str, entry: _Leaf, prefix: str) -> None:
+        comp = ET.SubElement(elements, q("ssd", "Component"), {
+            "name": name, "type": "application/x-fmu-sharedlibrary", "source": entry.source})
+        cc = ET.SubElement(comp, q("ssd", "Connectors"))
+        for cname, kind, unit in entry.inputs:
+            self.connector(cc, cname, "input", kind, unit)
+        for cname, kind, unit in entry.outputs:
+            self.connector(cc, cname, "output", kind, unit)
+        if entry.values:
+            pb = ET.SubElement(ET.SubElement(comp, q("ssd", "ParameterBindings")),
+                               q("ssd", "ParameterBinding"))
+            pb.set("source", ssv_name(f"{prefix}{name}"))
+
+    def conn_name(self, d: Diagram, prefix: str, block: str, port: str) -> str:
+        if isinstance(d.blocks[block], Diagram):
+            return port
+        name = self.entries[f"{prefix}{block}"].port_connector.get(port)
+        if not name:
+            raise FmuError(f"SSP export of {self.diagram.name}: {prefix}{block}.{port} is a "
+                           "vector port; allowed in connections: scalar ports")
+        return name
+
+    def connections(self, el: ET.Element, d: Diagram, prefix: str) -> None:
         wires = ET.SubElement(el, q("ssd", "Connections"))
-
-        def conn_name(block: str, port: str) -> str:
-            blk = d.blocks[block]
-            if isinstance(blk, Diagram):
-                return port
-            return entries[f"{prefix}{block}"].port_connector.get(port) or _vector(block, port)
-
-        def _vector(block: str, port: str) -> str:
-            raise FmuError(f"SSP export of {diagram.name}: {prefix}{block}.{port} is a vector "
-                           "port; allowed in connections: scalar ports")
-
         for (dst, dport), (src, sport) in d.connections.items():
             ET.SubElement(wires, q("ssd", "Connection"), {
-                "startElement": src, "startConnector": conn_name(src, sport),
-                "endElement": dst, "endConnector": conn_name(dst, dport),
+                "startElement": src, "startConnector": self.conn_name(d, prefix, src, sport),
+                "endElement": dst, "endConnector": self.conn_name(d, prefix, dst, dport),
                 **as_is(port_unit(d, src, sport, "output"), port_unit(d, dst, dport, "input"))})
         for name, (port, targets) in d.inputs_exposed.items():
             for dst, dport in targets:
                 ET.SubElement(wires, q("ssd", "Connection"), {
                     "startConnector": name, "endElement": dst,
-                    "endConnector": conn_name(dst, dport),
+                    "endConnector": self.conn_name(d, prefix, dst, dport),
                     **as_is(port.unit, port_unit(d, dst, dport, "input"))})
         for name, (src, sport) in d.outputs_exposed.items():
             ET.SubElement(wires, q("ssd", "Connection"), {
-                "startElement": src, "startConnector": conn_name(src, sport),
+                "startElement": src, "startConnector": self.conn_name(d, prefix, src, sport),
                 "endConnector": name})
         if not len(wires):
             el.remove(wires)
 
+
+def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
+                     t_end: float) -> str:
+    """The hierarchical ``SystemStructure.ssd`` text."""
     root = ET.Element(q("ssd", "SystemStructureDescription"),
                       {"version": "1.0", "name": diagram.name, "generationTool": "cpgblocks"})
-    system(root, diagram, "")
+    writer = _Structure(diagram, entries)
+    writer.system(root, diagram, "")
     enumerations = {k: v for e in entries.values() for k, v in e.enumerations.items()}
     if enumerations:
         el = ET.SubElement(root, q("ssd", "Enumerations"))
@@ -387,7 +401,7 @@ def nested_structure(diagram: Diagram, entries: dict[str, _Leaf], step: float,
             en = ET.SubElement(el, q("ssc", "Enumeration"), {"name": name})
             for item, value in items:
                 ET.SubElement(en, q("ssc", "Item"), {"name": item, "value": str(value)})
-    units_element(root, "ssd", units)
+    units_element(root, "ssd", writer.units)
     default_experiment(root, step, t_end)
     return _text(root)
 

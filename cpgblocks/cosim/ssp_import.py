@@ -170,6 +170,24 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
     The FMUs are unpacked into ``workdir`` (default: a temporary folder removed with the
     diagram). Raises :class:`FmuError` naming the element for what it cannot read."""
     path = Path(path)
+    root, step, bindings = _read_ssd(path, step, validate)
+    unzip = archive.extract(path, workdir, what=f"SSP {path}", prefix="cpgblocks-ssp-")
+    system = root.find("ssd:System", NS)
+    try:
+        diagram = _System(unzip, step, bindings).build(
+            system, "", system.get("name") or root.get("name") or path.stem)
+    except BaseException:
+        if workdir is None:  # nothing of a failed import stays in $TMPDIR
+            shutil.rmtree(unzip, ignore_errors=True)
+        raise
+    if workdir is None:
+        weakref.finalize(diagram, shutil.rmtree, str(unzip), True)
+    return diagram
+
+
+def _read_ssd(path: Path, step: float | None, validate: bool
+              ) -> tuple[ET.Element, float | None, dict[str, dict[str, Any]]]:
+    """The SSD root of the SSP file ``path``, the step to use and the components' bindings."""
     if not path.is_file():
         raise FmuError(f"SSP import: file {str(path)!r} does not exist")
     try:
@@ -184,12 +202,24 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
                                "schema: " + "; ".join(problems[:5]) + " (validate=False, or "
                                "--no-validate on the command line, reads it anyway)")
         root = _parse_ssd(zf, path)
-        step = step or ssp_step(root)
-        bindings = read_bindings(zf, root.find("ssd:System", NS))
-    unzip = archive.extract(path, workdir, what=f"SSP {path}", prefix="cpgblocks-ssp-")
+        return root, step or ssp_step(root), read_bindings(zf, root.find("ssd:System", NS))
 
-    def build(system: ET.Element, prefix: str, name: str) -> Diagram:
+
+class _System:
+    """Builds the diagram of one SSD ``System`` element, its nested systems included."""
+
+    def __init__(self, unzip: Path, step: float | None,
+                 bindings: dict[str, dict[str, Any]]) -> None:
+        self.unzip, self.step, self.bindings = unzip, step, bindings
+
+    def build(self, system: ET.Element, prefix: str, name: str) -> Diagram:
         d = Diagram(name, system.get("description") or "")
+        units = self.elements(d, system, prefix)
+        self.connections(d, system, prefix, units)
+        return d
+
+    def elements(self, d: Diagram, system: ET.Element, prefix: str) -> dict[str, FmuUnit]:
+        """Adds the system's elements to ``d``; its FMU units by name."""
         units: dict[str, FmuUnit] = {}
         for el in system.findall("ssd:Elements/*", NS):
             ename = el.get("name")
@@ -197,19 +227,26 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
             if not ename or not ename.isidentifier():
                 raise FmuError(f"SSP import: element name {where!r} is not an identifier")
             if el.tag == q("ssd", "System"):
-                d.add(ename, build(el, f"{where}.", ename))
+                d.add(ename, self.build(el, f"{where}.", ename))
             elif el.tag == q("ssd", "Component"):
                 kind = el.get("type", FMU_TYPE)
                 if kind != FMU_TYPE:
                     raise FmuError(f"SSP import: component {where} has type {kind}; allowed: "
                                    f"{FMU_TYPE}")
-                unit = FmuUnit(component_source(unzip, el.get("source"), where), period=step,
-                               start_values=bindings.get(where, {}), name=ename)
+                unit = FmuUnit(component_source(self.unzip, el.get("source"), where),
+                               period=self.step, start_values=self.bindings.get(where, {}),
+                               name=ename)
                 units[ename] = unit
                 d.add(ename, unit)
             else:
                 raise FmuError(f"SSP import: {where}: {el.tag.rsplit('}')[-1]} elements are not "
                                "supported; allowed: Component, System")
+        return units
+
+    @staticmethod
+    def connections(d: Diagram, system: ET.Element, prefix: str,
+                    units: dict[str, FmuUnit]) -> None:
+        """Wires ``d`` as the system's connections say and exposes its connectors."""
 
         def ref(element: str | None, connector: str) -> str:
             if element in units:
@@ -239,18 +276,6 @@ def import_ssp(path: Path | str, *, step: float | None = None, validate: bool = 
         for cname, kind in kinds.items():
             if kind in ("input", "parameter") or cname in exposed_in:
                 d.expose_input(cname, *exposed_in.get(cname, []))
-        return d
-
-    system = root.find("ssd:System", NS)
-    try:
-        diagram = build(system, "", system.get("name") or root.get("name") or path.stem)
-    except BaseException:
-        if workdir is None:  # nothing of a failed import stays in $TMPDIR
-            shutil.rmtree(unzip, ignore_errors=True)
-        raise
-    if workdir is None:
-        weakref.finalize(diagram, shutil.rmtree, str(unzip), True)
-    return diagram
 
 
 def _parse_ssd(zf: zipfile.ZipFile, path: Path) -> ET.Element:

@@ -18,6 +18,8 @@ from cpgblocks.lowering.hoisting import ParameterHoist, cse_statements
 from cpgblocks.lowering.integrators import TABLEAUX
 from cpgblocks.lowering.python_printer import python_namespace, python_printer
 
+IND = "        "  # the loop body's indent, inside ``for k in range(k0, k1):``
+
 
 def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | None = None) -> dict:
     """Compile ``advance`` and ``evaluate`` for ``method`` and ``flavour``.
@@ -26,89 +28,113 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
     """
     printer = python_printer(flavour)
     xs = [s.symbol.name for s in system.states]
-    ps = [p.symbol.name for p in system.params]
+    rec = list(rec_syms if rec_syms is not None else xs + [
+        s.symbol.name for group in (system.signals, system.inputs, system.held) for s in group])
+    hoist = ParameterHoist({p.symbol for p in system.params})
+    body, hoisted, invariant_guards = _loop_body(system, method, flavour, printer, hoist, rec)
+    code = _advance_source(system, flavour, printer, hoist, body, hoisted, invariant_guards)
+    ns = python_namespace(flavour)
+    exec(compile(code, f"<cpgblocks-{method}-{flavour}>", "exec"), ns)
+    return {"advance": ns["advance"], "evaluate": _LazyEvaluate(system, flavour),
+            "source": code}
+
+
+def _loop_body(system: FusedSystem, method: str, flavour: str, printer, hoist: ParameterHoist,
+               rec: list[str]) -> tuple[list[str], list[str], list[tuple[int, sp.Expr]]]:
+    """One step's lines (every stage inlined), the lines computed once per call (the stages'
+    weights times ``dt``) and the parameter-only guards (index, expression)."""
+    xs = [s.symbol.name for s in system.states]
     es = [s.symbol.name for s in system.inputs]
-    hs = [s.symbol.name for s in system.held]
-    sig = [s.symbol.name for s in system.signals]
-    n, ng = len(xs), len(system.guards)
     stages, weights = TABLEAUX[method]
-
-    def unpack(names, src, indent):
-        if not names:
-            return []
-        return [f"{indent}{', '.join(names)}, = {src}"]
-
     derivs, expanded = system.expanded
-    invariant = {p.symbol for p in system.params}
-    rec = list(rec_syms if rec_syms is not None else xs + sig + es + hs)
     rec_set = set(rec)
     sig_finals = [(s.symbol.name, expanded[s.symbol]) for s in system.signals
                   if s.symbol.name in rec_set]
-
-    hoist = ParameterHoist(invariant)
-    ind = "        "
     hoisted: list[str] = []
     body: list[str] = []
     uses_t = any(system.t in e.free_symbols for e in
                  derivs + [g for _, g in system.guards] + [e for _, e in sig_finals])
     stage_lines = None
-    main = {s.symbol: sp.Symbol(f"X{i}", real=True) for i, s in enumerate(system.states)}
     rec_main = [f"X{xs.index(r)}" if r in xs else r for r in rec]
     last_j = None
-    invariant_guards = []
+    invariant_guards: list[tuple[int, sp.Expr]] = []
     for si, (c, incs) in enumerate(stages):
         if uses_t:
-            body.append(f"{ind}t = (k + {c}) * dt")
+            body.append(f"{IND}t = (k + {c}) * dt")
         j = int(round(2 * c))
         if j != last_j:
-            body += [f"{ind}{e} = E{i}[2 * k + {j}]" for i, e in enumerate(es)]
+            body += [f"{IND}{e} = E{i}[2 * k + {j}]" for i, e in enumerate(es)]
             last_j = j
         if si == 0:
-            # The first stage reads the step's state X directly.
-            finals = [(f"d0_{i}", d.xreplace(main)) for i, d in enumerate(derivs)]
-            sfin = [(n, e.xreplace(main)) for n, e in sig_finals]
-            gfin = []
-            for i, (_, g) in enumerate(system.guards):
-                ge = g.xreplace(expanded).xreplace(main)
-                if ge.free_symbols <= invariant:
-                    invariant_guards.append((i, ge))
-                else:
-                    gfin.append((f"g_{i}", ge))
-            first = cse_statements(sfin + finals + gfin, printer, "0", hoist=hoist)
-            body += [ind + ln for ln in first]
-            body.append(f"{ind}if k % rec_every == 0:")
-            if not uses_t:
-                body.append(f"{ind}    t = k * dt")
-            body.append(f"{ind}    rec_append(({', '.join(['t'] + rec_main)},))")
-            # G: the counts, then each guard's first step + 1 (RunSetup.guard_counters)
-            for name, _ in gfin:
-                i, f = int(name[2:]), ng + int(name[2:])
-                if flavour == "scalar":
-                    body += [f"{ind}if {name}:", f"{ind}    G[{i}] += 1"]
-                else:
-                    body += [f"{ind}c_{i} = count_engaged({name}, members)",
-                             f"{ind}if c_{i}:", f"{ind}    G[{i}] += c_{i}"]
-                body += [f"{ind}    if not G[{f}]:", f"{ind}        G[{f}] = k + 1"]
+            body += _first_stage(system, flavour, printer, hoist, sig_finals, rec_main, uses_t,
+                                 invariant_guards)
         else:
             for i, x in enumerate(xs):
                 inc = " + ".join(f"w{s}_{si} * d{s}_{i}" for s, w in incs)
                 hoisted += [f"w{s}_{si} = dt * {w!r}" for s, w in incs]
-                body.append(f"{ind}{x} = X{i} + {inc}")
+                body.append(f"{IND}{x} = X{i} + {inc}")
             if stage_lines is None:  # every later stage evaluates the same derivative code
                 stage_lines = cse_statements([(f"dS_{i}", d) for i, d in enumerate(derivs)],
                                              printer, "s", hoist=hoist)
-            body += [ind + ln.replace("dS_", f"d{si}_") for ln in stage_lines]
+            body += [IND + ln.replace("dS_", f"d{si}_") for ln in stage_lines]
     hoisted += [f"b{s} = dt * {w!r}" for s, w in enumerate(weights)]
-    for i in range(n):
+    for i in range(len(xs)):
         acc = " + ".join(f"b{s} * d{s}_{i}" for s in range(len(weights)))
-        body.append(f"{ind}X{i} = X{i} + {acc}")
+        body.append(f"{IND}X{i} = X{i} + {acc}")
+    return body, hoisted, invariant_guards
 
+
+def _first_stage(system: FusedSystem, flavour: str, printer, hoist: ParameterHoist,
+                 sig_finals: list[tuple[str, sp.Expr]], rec_main: list[str], uses_t: bool,
+                 invariant_guards: list[tuple[int, sp.Expr]]) -> list[str]:
+    """The first stage's lines: it reads the step's state X directly, records the step and
+    counts the guards that engaged; the parameter-only guards go to ``invariant_guards``."""
+    derivs, expanded = system.expanded
+    ng = len(system.guards)
+    invariant = {p.symbol for p in system.params}
+    main = {s.symbol: sp.Symbol(f"X{i}", real=True) for i, s in enumerate(system.states)}
+    finals = [(f"d0_{i}", d.xreplace(main)) for i, d in enumerate(derivs)]
+    sfin = [(n, e.xreplace(main)) for n, e in sig_finals]
+    gfin = []
+    for i, (_, g) in enumerate(system.guards):
+        ge = g.xreplace(expanded).xreplace(main)
+        if ge.free_symbols <= invariant:
+            invariant_guards.append((i, ge))
+        else:
+            gfin.append((f"g_{i}", ge))
+    first = cse_statements(sfin + finals + gfin, printer, "0", hoist=hoist)
+    lines = [IND + ln for ln in first]
+    lines.append(f"{IND}if k % rec_every == 0:")
+    if not uses_t:
+        lines.append(f"{IND}    t = k * dt")
+    lines.append(f"{IND}    rec_append(({', '.join(['t'] + rec_main)},))")
+    # G: the counts, then each guard's first step + 1 (RunSetup.guard_counters)
+    for name, _ in gfin:
+        i, f = int(name[2:]), ng + int(name[2:])
+        if flavour == "scalar":
+            lines += [f"{IND}if {name}:", f"{IND}    G[{i}] += 1"]
+        else:
+            lines += [f"{IND}c_{i} = count_engaged({name}, members)",
+                      f"{IND}if c_{i}:", f"{IND}    G[{i}] += c_{i}"]
+        lines += [f"{IND}    if not G[{f}]:", f"{IND}        G[{f}] = k + 1"]
+    return lines
+
+
+def _unpack(names: list[str], src: str) -> list[str]:
+    return [f"    {', '.join(names)}, = {src}"] if names else []
+
+
+def _advance_source(system: FusedSystem, flavour: str, printer, hoist: ParameterHoist,
+                    body: list[str], hoisted: list[str],
+                    invariant_guards: list[tuple[int, sp.Expr]]) -> str:
+    """The source of ``advance``: unpack the arguments, the lines computed once, the loop."""
+    n, ng = len(system.states), len(system.guards)
     src = ["def advance(X, P, E, H, k0, k1, dt, REC, G, rec_every):"]
     src.append("    rec_append = REC.append")
-    src += unpack([f"X{i}" for i in range(n)], "X", "    ")
-    src += unpack(ps, "P", "    ")
-    src += unpack([f"E{i}" for i in range(len(es))], "E", "    ")
-    src += unpack(hs, "H", "    ")
+    src += _unpack([f"X{i}" for i in range(n)], "X")
+    src += _unpack([p.symbol.name for p in system.params], "P")
+    src += _unpack([f"E{i}" for i in range(len(system.inputs))], "E")
+    src += _unpack([s.symbol.name for s in system.held], "H")
     if flavour != "scalar":  # the batch size, for guards that read nothing batched
         src.append(f"    members = {'len(X[0])' if n else '1'}")
     src += ["    " + ln for ln in dict.fromkeys(hoist.statements(printer) + hoisted)]
@@ -120,12 +146,7 @@ def generate(system: FusedSystem, method: str, flavour: str, rec_syms: tuple | N
         src += [f"    c_{i} = (k1 - k0) * int({cnt})", f"    if c_{i}:", f"        G[{i}] += c_{i}",
                 f"        if not G[{ng + i}]:", f"            G[{ng + i}] = k0 + 1"]
     src.append(f"    return [{', '.join(f'X{i}' for i in range(n))}]")
-
-    code = "\n".join(src) + "\n"
-    ns = python_namespace(flavour)
-    exec(compile(code, f"<cpgblocks-{method}-{flavour}>", "exec"), ns)
-    return {"advance": ns["advance"], "evaluate": _LazyEvaluate(system, flavour),
-            "source": code}
+    return "\n".join(src) + "\n"
 
 
 class _LazyEvaluate:

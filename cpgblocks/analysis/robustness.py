@@ -13,8 +13,9 @@ With ``detected`` wired, the CPG's ``detected`` input receives the held detectio
 Every member of the grid (noise × drop × f × seeds) is one member of ONE batched simulation
 per mode. Per member: cycles to lock (the first time after which |f0/f − 1| ≤ 5 % holds for 3
 input cycles, times f; f0 = √((1+σs−σf)/(τm τs))/2π with σs the mean of the two cells), the PLV
-of the true input and the output over [T − 10 s, T] (the simulation runs ``MARGIN_S`` past T so
-that the Hilbert phase at the window's end is not an edge value), and the state invariants.
+of the true input and the output over [T − 10 s, T] (the simulation runs ``MARGIN_S`` past T and
+the output is padded by its last input cycle, so that its Hilbert phase at the window's end is
+valid), and the state invariants.
 """
 
 from __future__ import annotations
@@ -170,7 +171,7 @@ def run_mode(mode: str, grid: Sequence[Member], detected: bool = True,
                                                         m.f_hz))
         y = arr["offset"][:, b]
         if np.all(np.isfinite(y)) and np.ptp(y[tail]) > 0:
-            ph_out = instantaneous_phase(y)
+            ph_out = instantaneous_phase(y, period=int(round(1 / (m.f_hz * (t[1] - t[0])))))
             ph_in = 2 * np.pi * m.f_hz * t - np.pi / 2
             out["plv"].append(float(np.abs(np.mean(np.exp(1j * (ph_in - ph_out)[tail])))))
         else:

@@ -3,10 +3,14 @@
 Conventions
     * **Phase.** The instantaneous phase of a signal is the angle of its analytic signal
       (Hilbert transform, :func:`scipy.signal.hilbert`) after removing the mean. The signal is
-      mirror-padded by ``pad`` samples at both ends before the transform and the padding is cut
-      afterwards, which keeps the FFT's wrap-around out of the ends of the record; within about
-      one period of either end the phase still errs slightly (a constant lag gives a PLV of
-      0.995 rather than 1 over a 20 s record, and > 0.999 two periods away from the ends).
+      padded by ``pad`` samples at both ends before the transform and the padding is cut
+      afterwards, which keeps the FFT's wrap-around out of the ends of the record. Mirrored
+      (the default), the pad has a kink at each end and the phase errs within about two
+      periods of it: by up to 140° at the last sample of a clean sine, so that a constant lag
+      gives a PLV of 0.995 rather than 1 over a 20 s record (> 0.999 two periods away from the
+      ends). Given the ``period`` of a periodic record, each end is continued by repeating the
+      cycle next to it, the record as it would go on: the phase of a clean sine then errs by
+      < 2.5° up to the last sample. The interactions' metrics pad so (docs/model.md §3.6).
     * **PLV (eq. 11).** PLV = |(1/N) Σ e^{j(φ1 − φ2)}| over N samples. :func:`plv` takes one
       window (the whole arrays); :func:`sliding_plv` evaluates eq. (11) over a trailing window of
       ``window_s`` seconds (default 2 s, about one period of the slowest motion) at each sample
@@ -41,16 +45,25 @@ def sigma_s_for(f_hz: float, tau_m: float = 0.35, tau_s: float = 3.5, sigma_f: f
     return (2 * math.pi * f_hz) ** 2 * tau_m * tau_s - 1.0 + sigma_f
 
 
-def instantaneous_phase(x, pad: int | None = None) -> np.ndarray:
-    """Instantaneous phase (rad) of ``x`` from the Hilbert transform (see module docstring)."""
+def instantaneous_phase(x, pad: int | None = None, period: int | None = None) -> np.ndarray:
+    """Instantaneous phase (rad) of ``x`` from the Hilbert transform (see module docstring).
+
+    ``period`` (samples, ≥ 2): pad each end with the record's cycle next to it repeated, not a
+    mirror image; a period longer than the record falls back to the mirror."""
     x = np.asarray(x, dtype=float)
     if x.ndim != 1 or x.size < 4:
         raise ParameterError(f"instantaneous_phase: need a 1-D signal of ≥ 4 samples, got "
                              f"shape {x.shape}")
+    if period is not None and not (isinstance(period, (int, np.integer)) and period >= 2):
+        raise ParameterError(f"instantaneous_phase: period = {period!r} must be an integer "
+                             "number of samples ≥ 2")
     x = x - x.mean()
     n = x.size
     pad = min(n - 1, n // 4 if pad is None else int(pad))
-    if pad > 0:
+    if pad > 0 and period is not None and period <= n:
+        i = np.arange(pad)
+        x = np.concatenate([x[(i - pad) % period], x, x[n - period + i % period]])
+    elif pad > 0:
         x = np.concatenate([x[pad:0:-1], x, x[-2:-pad - 2:-1]])
     phase = np.angle(hilbert(x))
     return phase[pad:pad + n]

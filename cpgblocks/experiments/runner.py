@@ -15,17 +15,18 @@ figures. The metrics contract::
 its last 5 s. Per half: ``f_input_hz`` (the scenario's frequency of the joint's input channel;
 for a video file not made from a scenario, the measured one), ``f_input_measured_hz`` (FFT of
 the CPG input), ``f0_hz`` (f0(σs) averaged over the 5 s), ``f0_rel_error``, ``sigma_s`` (mean of
-the E and F cells), ``plv`` (CPG input against the joint's measured position, eq. 11 over the
-5 s), ``phase_lag_rad`` (mean phase of the input minus that of the position: > 0 when the
-joint lags), ``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
+the E and F cells), ``plv`` (CPG input against the joint's measured position, eq. 11 over the 5
+s; Hilbert phases of the record continued by its last input cycle, valid up to its end),
+``phase_lag_rad`` (mean phase of the input minus that of the position: > 0 when the joint lags),
+``amplitude_rad`` (commanded offset, (max − min)/2), ``amplitude_measured_rad``,
 ``time_to_lock_s`` (from the half's start), ``time_to_lock_cycles`` (the same in cycles of the
-input, f_input_hz × time_to_lock_s; null if it never locks), ``f0_wobble`` ((max − min) of
-f0 over the 5 s, relative to f_input_hz), ``f0_overshoot`` (the largest excursion of f0 over
-the half outside the band between the frequency before the change and f_input_hz, relative to
-f_input_hz; :func:`f0_overshoot`). Per joint: ``time_to_lock_s`` (from t = 0, against
-the input frequency of each instant; a still input, f = 0, has nothing to lock to and counts
-as locked), ``plv_last_10s``, ``amplitude_ratio`` (second half / first half; NaN if the
-first half is still, below 1 mrad). NaN is written as null.
+input, f_input_hz × time_to_lock_s; null if it never locks), ``f0_wobble`` ((max − min) of f0
+over the 5 s, relative to f_input_hz), ``f0_overshoot`` (the largest excursion of f0 over the
+half outside the band between the frequency before the change and f_input_hz, relative to
+f_input_hz; :func:`f0_overshoot`). Per joint: ``time_to_lock_s`` (from t = 0, against the input
+frequency of each instant; a still input, f = 0, has nothing to lock to and counts as locked),
+``plv_last_10s``, ``amplitude_ratio`` (second half / first half; NaN if the first half is still,
+below 1 mrad). NaN is written as null.
 
 SR's input channel is F_H; SP's is F_V; EY's is CPG2's output, which follows F_V.
 """
@@ -455,6 +456,15 @@ def _lag(ph_in, ph_pos) -> float:
     return float(np.angle(np.mean(np.exp(1j * (ph_in - ph_pos)))))
 
 
+def _end_period(g: _Grid, inp, f_nominal: float | None) -> int | None:
+    """Samples in one cycle of the last half's input (nominal, else measured); None if still."""
+    k = g.t >= g.halves[-1][1] - g.window - 1e-9
+    f = f_nominal if f_nominal is not None else (
+        M.dominant_frequency(inp[k], g.fs) if np.ptp(inp[k]) > 1e-6 else 0.0)
+    n = int(round(g.fs / f)) if f and math.isfinite(f) and f > 0 else 0
+    return n if n >= 2 else None
+
+
 def _measure_joint(result, i: int, joint: str, g: _Grid, nominal: dict | None, compiled,
                    traces: dict) -> dict:
     """One joint's metrics; its traces are added to ``traces``."""
@@ -466,8 +476,10 @@ def _measure_joint(result, i: int, joint: str, g: _Grid, nominal: dict | None, c
     sig = _sigma_s(result, i)
     tau_m, tau_s, sigma_f = _cell_constants(compiled, i)
     f0 = M.f0_from_sigma_s(sig, tau_m, tau_s, sigma_f)
-    ph_in = M.instantaneous_phase(inp) if np.ptp(inp) > 1e-9 else None
-    ph_pos = M.instantaneous_phase(pos) if np.ptp(pos) > 1e-9 else None
+    # The record continued by its last input cycle: valid phases up to its end (§3.6).
+    period = _end_period(g, inp, nominal[CHANNEL[joint]][-1] if nominal is not None else None)
+    ph_in = M.instantaneous_phase(inp, period=period) if np.ptp(inp) > 1e-9 else None
+    ph_pos = M.instantaneous_phase(pos, period=period) if np.ptp(pos) > 1e-9 else None
     f_in_t = np.zeros_like(t)
     hs = []
     for h, (a, b) in enumerate(g.halves):

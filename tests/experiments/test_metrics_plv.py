@@ -34,6 +34,40 @@ def test_constant_phase_lag_gives_plv_one():
     assert np.all(np.isnan(s[:199])) and np.min(s[600:-400]) > 0.999
 
 
+@pytest.mark.parametrize("f", [0.4, 0.45, 0.8, 0.9])
+@pytest.mark.parametrize("a", [0.0, 0.3])
+def test_plv_up_to_the_record_end_with_the_periodic_pad(f, a):
+    """Two clean sines, the second phase-modulated by a·sin(2π 0.1 t): over any 10 s (one
+    modulation period) the PLV is |mean e^{−j a sin θ}| = J0(a) (1 for a = 0). Over the
+    record's last 10 s, at every phase of its end, the phases of the periodically padded record
+    meet it within 0.001; the mirror-padded ones read up to 0.017 low (what metrics.json's
+    windows at the end of a run used to read)."""
+    from scipy.special import j0
+
+    t = np.arange(0, 30 + 1e-9, 1 / FS)
+    k = t >= 20.0 - 1e-9
+    period = int(round(FS / f))
+    worst_mirror = 0.0
+    for ph in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+        x = np.sin(2 * np.pi * f * t + ph)
+        y = 0.3 * np.sin(2 * np.pi * f * t + ph - 1.1 + a * np.sin(2 * np.pi * 0.1 * t))
+        px, py = (instantaneous_phase(s, period=period) for s in (x, y))
+        assert plv(px[k], py[k], phases=True) == pytest.approx(j0(a), abs=1e-3)
+        err = np.angle(np.exp(1j * (px - (2 * np.pi * f * t + ph - np.pi / 2))))
+        assert np.max(np.abs(err[k])) < np.radians(2.5)
+        mx, my = instantaneous_phase(x), instantaneous_phase(y)
+        worst_mirror = max(worst_mirror, j0(a) - plv(mx[k], my[k], phases=True))
+    assert worst_mirror > 5e-3
+
+
+def test_periodic_pad_falls_back_to_the_mirror_and_checks_its_period():
+    x = np.sin(2 * np.pi * 0.5 * T[:150])
+    assert np.array_equal(instantaneous_phase(x, period=400), instantaneous_phase(x))
+    for bad in (1, 2.5, -3):
+        with pytest.raises(ParameterError, match="period"):
+            instantaneous_phase(x, period=bad)
+
+
 def test_independent_phases_give_plv_near_zero():
     rng = np.random.default_rng(1)
     a, b = rng.uniform(-np.pi, np.pi, 20000), rng.uniform(-np.pi, np.pi, 20000)

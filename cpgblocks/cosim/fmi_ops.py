@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import weakref
 from collections.abc import Callable, Sequence
 from ctypes import byref, c_void_p
@@ -153,8 +154,15 @@ class FmiOps:
         iface = md.modelExchange if model_exchange else md.coSimulation
         kind = cls.model_class if model_exchange else cls.slave_class
         ops = cls(None, log)
-        ops.fmu = ops.call("instantiation", kind, guid=md.guid, unzipDirectory=unzipdir,
-                           modelIdentifier=iface.modelIdentifier, instanceName=instance_name)
+        cwd = os.getcwd()
+        try:
+            ops.fmu = ops.call("instantiation", kind, guid=md.guid, unzipDirectory=unzipdir,
+                               modelIdentifier=iface.modelIdentifier,
+                               instanceName=instance_name)
+        finally:
+            # fmpy loads the binary from inside its folder and stays there when the load
+            # fails; that folder is removed with the unit, leaving the process nowhere
+            os.chdir(cwd)
         return ops
 
     def call(self, what: str, fn: Callable, *args, **kwargs):

@@ -11,6 +11,7 @@ its Python/numpy path by default (:data:`REFERENCE_BACKEND`).
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import zipfile
 from dataclasses import dataclass, field
@@ -110,12 +111,16 @@ def simulate_fmu(path: Path | str, mode: str, t_end: float, h: float,
     kw = dict(stop_time=t_end, output_interval=h, start_values=dict(inputs or {}),
               output=fmu_outputs(path, model_description), validate=False, input=signals,
               model_description=model_description)
-    if mode == "cs":
-        return fmpy.simulate_fmu(str(path), fmi_type="CoSimulation", **kw)
+    if mode not in ("cs", "me"):
+        raise FmuError(f"mode {mode!r} is not 'cs' or 'me'")
     if mode == "me":
-        return fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="Euler",
-                                 step_size=h, record_events=False, **kw)
-    raise FmuError(f"mode {mode!r} is not 'cs' or 'me'")
+        kw.update(solver="Euler", step_size=h, record_events=False)
+    cwd = os.getcwd()
+    try:
+        return fmpy.simulate_fmu(str(path), fmi_type={"cs": "CoSimulation",
+                                                      "me": "ModelExchange"}[mode], **kw)
+    finally:
+        os.chdir(cwd)  # fmpy stays in the binary's folder when loading it fails
 
 
 def sine_input(k: int, t):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from cpgblocks.core.atomic import write_text
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import FmuError, UsageError
 from cpgblocks.core.model_ref import load_model, parse_settings
-from cpgblocks.cosim import ssp
+from cpgblocks.cosim import ssp, ssp_version
 from cpgblocks.cosim.error_study import DEFAULT_STEPS, ORDERINGS, SINGLE, error_table, markdown
 from cpgblocks.cosim.master import ORDERINGS as MASTER_ORDERINGS
 from cpgblocks.cosim.master import cosimulate
@@ -129,13 +130,16 @@ def _ssp_export(args) -> int:
 
 
 def _ssp_simulate(args) -> int:
-    step = args.step or ssp.ssp_step(args.path)
-    if not step:
-        raise UsageError(f"{args.path}: no communication step recorded; pass --step")
-    limits = fmpy_limits(args.path)
+    try:
+        d = import_ssp(args.path, step=args.step)
+    except FmuError as exc:
+        # an FMU without a DefaultExperiment step asks for period=…: here that is --step
+        raise UsageError(str(exc).replace("pass period=…", "pass --step H")) from None
+    # without --step the units step as ssp import reads them: at the step this project's export
+    # recorded, else at each FMU's DefaultExperiment step (an SSP from another tool)
+    step = args.step or min(leaf.block.period for leaf in d.flatten().leaves.values())
+    limits = _fmpy_cannot(args.path)
     if limits:  # fmpy cannot: the project's master alone (Gauss-Seidel, initial outputs)
-
-        d = import_ssp(args.path, step=step)
         res = cosimulate(d, args.t_end, step, inputs={n: 0.0 for n in d.inputs_exposed})
         sys.stdout.write(f"{args.path}: fmpy cannot simulate it ({'; '.join(limits[:3])}); "
                          f"the project's master ran {len(res.time) - 1} steps of {step:g} s\n")
@@ -154,6 +158,18 @@ def _ssp_simulate(args) -> int:
     sys.stdout.write(f"{args.path}: {n} steps of {step:g} s, {count} outputs, "
                      f"max |fmpy - cpgblocks| = {err:.3g}\n")
     return 0
+
+
+def _fmpy_cannot(path: Path) -> list[str]:
+    """Why fmpy 0.3's SSP simulator cannot run ``path``: its FMUs (:func:`fmpy_limits`), or an
+    SSD of another version than 1.x, which fmpy's schema check refuses (SSP 2.0 from
+    OMSimulator)."""
+    with zipfile.ZipFile(path) as zf:
+        found = ssp_version.version(zf.read("SystemStructure.ssd"))
+    limits = fmpy_limits(path)
+    if found is not None and found.split(".")[0] != "1":
+        limits.insert(0, f"SSD version {found}; fmpy reads SSP 1.x")
+    return limits
 
 
 def _ssp_import(args) -> int:

@@ -63,6 +63,17 @@ def test_cli_reads_it(capsys):
     assert "x2(t = 1 s) = 0.107374182" in out  # 0.8^10
 
 
+@pytest.mark.parametrize("step", [[], ["--step", "0.1"]])
+def test_ssp_simulate_runs_it_with_the_master_alone(capsys, step):
+    # fmpy's schema check refuses an SSD of version 2.0: the master runs it alone, at the
+    # FMUs' DefaultExperiment step where no --step is given
+    assert main(["ssp", "simulate", str(SSP), "--t-end", "1", *step]) == 0
+    out = capsys.readouterr().out
+    assert "fmpy cannot simulate it (SSD version 2.0; fmpy reads SSP 1.x); the project's " \
+           "master ran 10 steps of 0.1 s" in out
+    assert "x1(t = 1 s) = 0.34867844" in out and "x2(t = 1 s) = 0.107374182" in out
+
+
 def test_omsimulator_runs_its_file_as_the_master_does(tmp_path):
     path = oms_harness.installation()
     probe = subprocess.run([sys.executable, "-c", "import OMSimulator"], capture_output=True,

@@ -80,17 +80,76 @@ def test_a_damaged_native_library_is_rebuilt(tmp_path, built, how):
 
 
 @needs_cc
-def test_another_models_library_under_this_key_is_not_loaded(tmp_path, built):
+@pytest.mark.parametrize("model", ["user_lag:user_decay", "user_lag:user_pair"],
+                         ids=["same sizes", "other sizes"])
+def test_another_models_library_under_this_key_is_not_loaded(tmp_path, built, model):
     cache = _fresh(tmp_path, built)
     other = tmp_path / "other"
-    assert simulate(other, tmp_path / "o.csv", model="user_lag:user_decay").returncode == 0
+    assert simulate(other, tmp_path / "o.csv", model=model).returncode == 0
     so = library(cache)
-    so.write_bytes(library(other).read_bytes())  # same sizes, other numbers
+    so.write_bytes(library(other).read_bytes())  # other numbers (and maybe other sizes)
     (so.parent / "entry.json").write_text((library(other).parent / "entry.json").read_text())
     out = tmp_path / "r.csv"
     res = simulate(cache, out)
     assert res.returncode == 0 and out.read_bytes() == built[1], res.stderr
     assert "cache: removed" in res.stderr
+    again = simulate(cache, out)  # rebuilt once, then used as it is
+    assert again.returncode == 0 and out.read_bytes() == built[1], again.stderr
+    assert "cache: removed" not in again.stderr and "native: built" not in again.stderr
+
+
+@needs_cc
+@pytest.mark.timeout_s(90)
+def test_processes_compiling_one_model_into_an_empty_cache_agree(tmp_path, built):
+    for round_ in range(2):
+        cache = tmp_path / f"cache{round_}"
+        outs = [tmp_path / f"r{round_}-{i}.csv" for i in range(3)]
+        procs = [subprocess.Popen(
+            [sys.executable, "-m", "cpgblocks.cli", "simulate", "user_lag:user_lag",
+             "--set", "tau=0.3", "--t-end", "1", "--dt", "0.01", "--input", "u=1",
+             "--backend", "native", "--out", str(out)],
+            env=cli_env(CPGBLOCKS_CACHE=str(cache)), stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True) for out in outs]
+        for p in procs:
+            _, err = p.communicate(timeout=60)
+            assert p.returncode == 0 and "Traceback" not in err, err
+        assert all(out.read_bytes() == built[1] for out in outs)  # built[1]: the closed form
+        assert len(list((cache / "native").glob("cpg-*/cpg.so"))) == 1
+        assert not [p for p in (cache / "native").iterdir() if "native-" in p.name
+                    or p.name.startswith(".")]
+
+
+@needs_cc
+@pytest.mark.timeout_s(60)
+def test_threads_building_one_library_publish_one_valid_entry(tmp_path, monkeypatch):
+    import threading
+
+    from cpgblocks.lowering.c_compiler import find_compiler as cc_of
+    from cpgblocks.native import build
+
+    cc = cc_of()
+    for round_ in range(4):
+        monkeypatch.setenv("CPGBLOCKS_CACHE", str(tmp_path / f"cache{round_}"))
+        text = f"int cpg_probe_{round_}(void) {{ return {round_}; }}\n"
+        key = build.library_key(text, cc)
+        paths, errors = [], []
+
+        def one(text, key, paths, errors):
+            try:
+                paths.append(build.build_library(text, key, cc))
+            except Exception as exc:  # reported below, with the thread's error
+                errors.append(exc)
+
+        threads = [threading.Thread(target=one, args=(text, key, paths, errors))
+                   for _ in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(50)
+        assert not errors and len(paths) == 3 and len(set(paths)) == 1, errors
+        assert build.cached_library(key) == paths[0]  # size, hash and embedded key check
+        folder = tmp_path / f"cache{round_}" / "native"
+        assert [p.name for p in folder.iterdir()] == [paths[0].parent.name]
 
 
 @needs_cc

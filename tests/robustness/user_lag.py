@@ -1,5 +1,6 @@
 """A user's models outside the package for the robustness probes (found on the probes'
-PYTHONPATH): a first-order lag, and a block of the same sizes with other equations."""
+PYTHONPATH): a first-order lag, a block of the same sizes with other equations, and two lags in
+series (other sizes)."""
 
 from cpgblocks.blocks.basic import Lag
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
@@ -32,3 +33,14 @@ def user_lag(tau=0.3):
 
 def user_decay(tau=0.3):
     return _wrap("user_decay", Decay(), tau)
+
+
+def user_pair(tau=0.3):
+    """Two lags in series: two states where the lag has one."""
+    d = Diagram("user_pair", "a user's two lags in series")
+    d.add("a", Lag(), tau=tau)
+    d.add("b", Lag(), tau=tau)
+    d.connect("a.y", "b.u")
+    d.expose_input("u", "a.u")
+    d.expose_output("y", "b.y")
+    return d

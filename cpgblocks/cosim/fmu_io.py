@@ -112,7 +112,8 @@ def start_items(var, value: Any, size: int, unit: str) -> list:
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} is not a number; allowed: "
+        what = "not a number" if _numbers(value) is None else "a ragged nested sequence"
+        raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} is {what}; allowed: "
                        f"{_expected(var, size)}") from None
     if arr.size != size:
         raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} has {arr.size} value(s); "
@@ -126,6 +127,22 @@ def start_items(var, value: Any, size: int, unit: str) -> list:
         raise FmuError(f"FMU unit {unit}: {var.name} = {value!r} is not an integer in "
                        f"{var.type}'s range [{lo}, {hi}]")
     return [int(x) for x in arr]
+
+
+def _numbers(value: Any) -> list[float] | None:
+    """Every number of a nested sequence, depth-first (None if one item is not a number)."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        out: list[float] = []
+        for item in value:
+            inner = _numbers(item)
+            if inner is None:
+                return None
+            out += inner
+        return out
+    try:
+        return [float(value)]
+    except (TypeError, ValueError):
+        return None
 
 
 def _expected(var, size: int) -> str:

@@ -222,6 +222,13 @@ def test_state_space_errors_name_the_value_and_what_is_allowed():
     with pytest.raises(FmuError, match=r"x0 = 'abc' is not a number"):
         FmuUnit(fmu("StateSpace", 3), 0.1, {"x0": "abc"},
                 interface="model-exchange").initial_state({}, 1)
+    with pytest.raises(FmuError, match=r"A = \[\[0, 1\], \[-2\]\] is a ragged nested sequence; "
+                                       r"allowed: 4 numbers \(flat or nested, row-major\)"):
+        FmuUnit(fmu("StateSpace", 3), 0.1, {**STATE_SPACE, "A": [[0, 1], [-2]]},
+                interface="model-exchange").initial_state({}, 1)
+    with pytest.raises(FmuError, match=r"A = \[\[0, 1\], \[-2, 'q'\]\] is not a number"):
+        FmuUnit(fmu("StateSpace", 3), 0.1, {**STATE_SPACE, "A": [[0, 1], [-2, "q"]]},
+                interface="model-exchange").initial_state({}, 1)
 
 
 # -- fixedInternalStepSize, Scheduled Execution ---------------------------------------------------

@@ -4,8 +4,10 @@ Every symbolic block of the library (that builds with its default arguments), th
 sampled blocks (:class:`~cpgblocks.core.discrete.DiscreteBlock`), the composites ``JointCPG``,
 ``PepperLeftArm``, their fast-entrainment variants ``JointCPGFast`` and ``PepperLeftArmFast``,
 the robust-entrainment ``JointCPGRobust`` (with the input ``detected``, start 1),
-and ``PepperJointServo``, and the variants that need constructor arguments (the printed forms
-of the paper's equations, the unweighted output, …) under names of their own.
+``PepperJointHoldServo`` (ALMotion's command hold and the joint servo) with its compatibility
+name ``PepperJointServo`` (:data:`COMPATIBILITY_NAMES`), and the variants that need
+constructor arguments (the printed forms of the paper's equations, the unweighted output, …)
+under names of their own.
 Each entry makes a :class:`~cpgblocks.core.diagram.Diagram`; a single block is wrapped in a
 diagram that exposes all its ports under their own names, so its parameters and states are
 ``NAME.param`` and ``NAME.state``.
@@ -26,7 +28,7 @@ from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.discrete import declared
 from cpgblocks.core.errors import CpgBlocksError, FmuError
 from cpgblocks.core.model_ref import block_diagram
-from cpgblocks.robot.servo import ALMOTION_PERIOD, CommandHold, PepperJointServo
+from cpgblocks.robot.servo import pepper_joint_hold_servo
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +51,12 @@ DEFAULT_STEP = 1e-3
 #: ("Co-simulation", tested in tests/fmi/test_fmi_me_flags.py).
 FAST_ARM_STEP = 2.5e-4
 COMPOSITES = ("JointCPG", "PepperLeftArm", "PepperJointServo", "JointCPGFast",
-              "PepperLeftArmFast", "JointCPGRobust")
+              "PepperLeftArmFast", "JointCPGRobust", "PepperJointHoldServo")
+#: FMU names kept for the FMUs users built before a clearer name was given: old -> new. Each
+#: builds the same content as the new name (under its own model name); the Python class
+#: ``PepperJointServo`` (:mod:`cpgblocks.robot.servo`) is the servo alone, the FMU of that name
+#: the hold and the servo.
+COMPATIBILITY_NAMES = {"PepperJointServo": "PepperJointHoldServo"}
 
 #: Blocks built with constructor arguments, one FMU each: name -> (module, class, arguments,
 #: what differs from the default construction). The printed forms are the paper's text as
@@ -151,12 +158,8 @@ def _args(kwargs: dict) -> str:
 
 
 def _pepper_joint_servo() -> Diagram:
-    d = Diagram("PepperJointServo", "Pepper joint servo behind ALMotion's 20 ms command hold")
-    d.add("hold", CommandHold(ALMOTION_PERIOD))
-    d.add("servo", PepperJointServo())
-    d.expose_input("cmd", "hold.u", unit="rad", description="position command")
-    d.connect("hold.y", "servo.cmd")
-    d.expose_output("pos", "servo.pos")
+    d = pepper_joint_hold_servo(name="PepperJointServo")
+    d.description += " (the compatibility name of PepperJointHoldServo)"
     return d
 
 
@@ -172,8 +175,11 @@ def _from_controllers(names: tuple[str, ...]) -> Callable[[], Diagram] | None:
 
 
 def _composite_entries() -> dict[str, Entry]:
-    out = {"PepperJointServo": Entry("PepperJointServo", "composite", _pepper_joint_servo,
-                                     "Pepper joint servo behind the 20 ms command hold")}
+    out = {"PepperJointHoldServo": Entry("PepperJointHoldServo", "composite",
+                                         pepper_joint_hold_servo,
+                                         "Pepper joint servo behind the 20 ms command hold"),
+           "PepperJointServo": Entry("PepperJointServo", "composite", _pepper_joint_servo,
+                                     "PepperJointHoldServo under its compatibility name")}
     # The ``*Fast`` variants: the fast entrainment mode (docs/model.md, "Fast entrainment").
     for name, candidates, options, step in (
             ("JointCPG", ("JointCPG", "joint_cpg"), {}, DEFAULT_STEP),

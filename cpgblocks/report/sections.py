@@ -65,7 +65,8 @@ INTERACTIONS_INTRO = (
 #: Opening paragraph of the FMU section.
 FMUS_INTRO = (
     "Every symbolic block and the composites JointCPG, PepperLeftArm and "
-    "PepperJointServo, exported as FMI 2.0 and 3.0 FMUs (co-simulation and model "
+    "PepperJointHoldServo (also under its compatibility name PepperJointServo), exported "
+    "as FMI 2.0 and 3.0 FMUs (co-simulation and model "
     "exchange, x86_64-linux binary and sources). Each is validated as "
     "fmpy.validation.validate_fmu validates (the variable names by the standard's grammar, "
     "cpgblocks.fmi.names; the tests also run validate_fmu itself) and simulated in fmpy in "

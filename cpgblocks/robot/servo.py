@@ -24,9 +24,11 @@ fitted 3–7 ms ``tau_v`` would not). The saturation ``sat(x) = x/(1+x⁴)^¼`` 
 > 1) or the limit clip is engaged.
 
 ALMotion takes a new command every 20 ms: put :class:`CommandHold` (a sample-and-hold
-:class:`SampledBlock`, period 0.02 s) before the servo. The parameters of each joint come from the
-identification against PyBullet (``models/pepper_servo_fit.json``); :func:`servo_for` builds a
-servo with those defaults.
+:class:`SampledBlock`, period 0.02 s) before the servo; :func:`pepper_joint_hold_servo` makes
+that diagram (the FMU ``PepperJointHoldServo``). The FMU named ``PepperJointServo`` is the same
+hold + servo diagram under its first name, kept for compatibility; the block of that name here
+is the servo alone. The parameters of each joint come from the identification against PyBullet
+(``models/pepper_servo_fit.json``); :func:`servo_for` builds a servo with those defaults.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ import numpy as np
 import sympy as sp
 
 from cpgblocks.core.declaration import Equations, Param, Port, State, SymbolicBlock
+from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.discrete import Discrete, DiscreteBlock, Step
 from cpgblocks.core.errors import ParameterError
 from cpgblocks.core.functions import fmax2, fmin2
@@ -71,7 +74,10 @@ def _servo_params(spec: JointSpec | None, order: int, tau: float, tau_v: float,
 
 
 class PepperJointServo(SymbolicBlock):
-    """Pepper joint in position control: ``cmd`` (rad) in, measured ``pos`` (rad) out."""
+    """Pepper joint in position control: ``cmd`` (rad) in, measured ``pos`` (rad) out; the
+    servo alone. With ALMotion's 20 ms command hold before it: ``pepper_joint_hold_servo()``,
+    the FMU PepperJointHoldServo (the FMU PepperJointServo is its compatibility name).
+    """
 
     inputs = (Port("cmd", unit="rad", description="position command"),)
     outputs = (Port("pos", unit="rad", description="measured joint position"),)
@@ -165,3 +171,19 @@ def servo_for(joint_name: str, fraction_max_speed: float = 1.0,
         tau_v = chosen.get("tau_v") or DEFAULT_TAU_V
     return PepperJointServo(spec, tau=tau, tau_v=tau_v, order=order,
                             fraction_max_speed=fraction_max_speed, q0=q0)
+
+
+def pepper_joint_hold_servo(joint: str | JointSpec | None = None, *,
+                            period: float = ALMOTION_PERIOD, name: str = "PepperJointHoldServo",
+                            **servo_options: Any) -> Diagram:
+    """ALMotion's command hold (:class:`CommandHold`, ``period``) followed by the joint servo
+    (:class:`PepperJointServo` of ``joint`` with ``servo_options``): ``cmd`` in, ``pos`` out
+    (rad), parameters ``hold.*`` and ``servo.*``. The FMU PepperJointHoldServo is this diagram
+    with the defaults; the FMU PepperJointServo is the same diagram under its first name."""
+    d = Diagram(name, "Pepper joint servo behind ALMotion's 20 ms command hold")
+    d.add("hold", CommandHold(period))
+    d.add("servo", PepperJointServo(joint, **servo_options))
+    d.expose_input("cmd", "hold.u", unit="rad", description="position command")
+    d.connect("hold.y", "servo.cmd")
+    d.expose_output("pos", "servo.pos")
+    return d

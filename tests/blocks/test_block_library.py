@@ -119,3 +119,16 @@ def test_docs_show_the_current_catalog_and_pictures():
         assert f"img/{name}" in page
     readme = (DOCS.parent / "README.md").read_text()
     assert "docs/img/readme_plot.png" in readme and "docs/img/pepper_left_arm.svg" in readme
+
+
+def test_the_servo_block_and_the_fmu_of_its_name_say_what_each_is(capsys):
+    """The block PepperJointServo is the servo alone; the FMU of that name is hold + servo,
+    the compatibility name of PepperJointHoldServo: both listings say so."""
+    _, out, _ = run(["blocks"], capsys)
+    head = next(x for x in out.splitlines()
+                if x.startswith("cpgblocks.robot.servo:PepperJointServo "))
+    assert "the servo alone" in head and "PepperJointHoldServo" in head
+    _, out, _ = run(["fmu", "list"], capsys)
+    line = next(x for x in out.splitlines() if x.startswith("PepperJointServo "))
+    assert "compatibility name of PepperJointHoldServo" in line
+    assert next(x for x in out.splitlines() if x.startswith("PepperJointHoldServo "))

@@ -84,7 +84,8 @@ def test_omsimulator_runs_the_catalog_ssp_as_the_master_does(oms, runs, name, fo
     gap = max(float(np.max(np.abs(np.asarray(ours[o]).ravel() - oms_res[o]))) for o in outputs)
     print(f"OMSimulator vs {MATCHING}: {name} {form}: {gap:.3e}")
     assert gap <= 1e-9, f"{name} {form}: OMSimulator vs {MATCHING}: {gap:.3g}"
-    if form == "flat" and name != "PepperJointServo":  # (no feedthrough between its units)
+    if form == "flat" and name not in ("PepperJointServo", "PepperJointHoldServo"):
+        # (no feedthrough between the hold-servo's units)
         # plain Jacobi delays every direct-feedthrough connection a step: the test can tell
         plain = cosimulate(d, T, H, ordering="jacobi", inputs=inputs)
         assert max(float(np.max(np.abs(np.asarray(plain[o]).ravel() - oms_res[o])))

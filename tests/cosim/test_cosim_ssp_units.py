@@ -95,7 +95,8 @@ def test_every_catalog_composite_flat_ssd_declares_its_units(tmp_path):
         text = system_structure(d, {p: f"{p}.fmu" for p in d.flatten().leaves}, 0.01)
         root = _check(text, tmp_path, name)
         assert _as_is(root) == [], name
-        if name.startswith(("PepperLeftArm", "PepperJointServo", "JointCPG")):
+        if name.startswith(("PepperLeftArm", "PepperJointServo", "PepperJointHoldServo",
+                                "JointCPG")):
             assert "rad" in _units(root)[1], name
 
 

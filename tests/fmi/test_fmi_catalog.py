@@ -8,11 +8,13 @@ import zipfile
 
 import fmpy
 import fmpy.validation
+import numpy as np
 import pytest
 
 from cpgblocks.core.errors import FmuError
-from cpgblocks.fmi.catalog import COMPOSITES, catalog
+from cpgblocks.fmi.catalog import COMPATIBILITY_NAMES, COMPOSITES, catalog
 from cpgblocks.fmi.check import agreement, check_fmu
+from cpgblocks.lowering.digest import structure_lines
 
 NAMES = list(catalog())
 
@@ -22,6 +24,43 @@ def test_catalog_has_the_composites_and_the_library():
                  "FrequencyLearning", "AmplitudeLearning", "InputWeightLearning", "WindowRange",
                  "SampleHold"):
         assert name in NAMES
+
+
+def _variables(path) -> list[tuple]:
+    md = fmpy.read_model_description(str(path))
+    return [(v.name, v.causality, v.variability, v.start, v.unit, v.valueReference,
+             v.description) for v in md.modelVariables]
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("old", sorted(COMPATIBILITY_NAMES))
+def test_a_compatibility_name_builds_the_content_of_the_new_name(fmu, old, version):
+    """Existing users of the first name get the FMU they had: the new name's variables, one
+    for one, and its fused system, under the old model name."""
+    new = COMPATIBILITY_NAMES[old]
+    assert old in NAMES and new in NAMES
+    a, b = fmu(old, version), fmu(new, version)
+    assert _variables(a) == _variables(b)
+    assert fmpy.read_model_description(str(a)).modelName == old
+    systems = [catalog()[n].make().compile().system for n in (old, new)]
+    assert structure_lines(systems[0]) == structure_lines(systems[1])
+    assert "compatibility name of " + new in catalog()[old].make().description
+
+
+def test_the_hold_servo_is_the_hold_then_the_servo():
+    """PepperJointHoldServo from the Python factory: the block PepperJointServo behind the
+    hold, which passes the command on only at the 20 ms hits."""
+    from cpgblocks.robot.servo import PepperJointServo, pepper_joint_hold_servo
+
+    d = pepper_joint_hold_servo()
+    assert set(d.blocks) == {"hold", "servo"} and isinstance(d.blocks["servo"], PepperJointServo)
+    res = d.compile().simulate(0.05, 1e-3, inputs={"cmd": lambda t: t}, backend="python")
+    held = res["hold.y"]
+    # a ramp cmd = t, sampled at 0, 0.02 and 0.04 s and held in between
+    assert held == pytest.approx(np.floor(res.time / 0.02 + 1e-9) * 0.02, abs=1e-12)
+    joint = pepper_joint_hold_servo("LElbowYaw", tau=0.1)
+    assert joint.blocks["servo"].joint.name == "LElbowYaw"
+    assert {p.name: float(p.value) for p in joint.compile().system.params}["servo.tau"] == 0.1
 
 
 @pytest.mark.parametrize("version", [2, 3])

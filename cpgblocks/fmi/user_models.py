@@ -13,10 +13,18 @@ call what it names.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
 
 from cpgblocks.core import atomic
 from cpgblocks.core.diagram import Diagram
@@ -60,9 +68,27 @@ def read(folder: Path) -> dict[str, UserModel]:
 
 
 def record(folder: Path, name: str, model: str, settings, step: float) -> Path:
-    """Add or replace ``name`` in ``folder``'s record."""
-    entries = {n: {"model": m.model, "set": list(m.settings), "step": m.step, "cwd": m.cwd}
-               for n, m in read(folder).items()}
-    entries[name] = {"model": absolute_ref(model), "set": list(settings), "step": step,
-                     "cwd": str(Path.cwd().resolve())}
-    return atomic.write_text(folder / FILE, json.dumps(entries, indent=1, sort_keys=True))
+    """Add or replace ``name`` in ``folder``'s record. Builds into one folder at once each
+    add their own: the read and the write hold a lock on the folder."""
+    with _locked(folder):
+        entries = {n: {"model": m.model, "set": list(m.settings), "step": m.step, "cwd": m.cwd}
+                   for n, m in read(folder).items()}
+        entries[name] = {"model": absolute_ref(model), "set": list(settings), "step": step,
+                         "cwd": str(Path.cwd().resolve())}
+        return atomic.write_text(folder / FILE, json.dumps(entries, indent=1, sort_keys=True))
+
+
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[None]:
+    """An exclusive ``flock`` on ``folder`` itself (no lock file left behind; the record is
+    replaced by a rename, so locking the file would not hold). Where there is no ``fcntl``
+    (Windows), nothing."""
+    if fcntl is None:
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock

@@ -233,11 +233,14 @@ def _table_defaults(where: str, sub: argparse.ArgumentParser, table: dict) -> di
     subs = _subcommands(sub)
     children = set(subs.choices) if subs is not None else set()
     dests = {a.dest: a for a in sub._actions if a.dest not in ("help",)}
+    # a key may be any long spelling of an option (track's config = ... sets --tracker-config)
+    spelt = {s[2:].replace("-", "_"): a.dest for a in sub._actions for s in a.option_strings
+             if s.startswith("--") and a.dest != "help"}
     defaults = {}
     for key, value in table.items():
         if key in children and isinstance(value, dict):
             continue  # a sub-command's table
-        dest = key.replace("-", "_")
+        dest = spelt.get(key.replace("-", "_"), key.replace("-", "_"))
         refusal = getattr(dests.get(dest), "config_refusal", None)
         if refusal:  # a credential's option (robot.naoqi_cli.RefuseToken): never echo the value
             raise UsageError(f"{where} {key} {refusal}")

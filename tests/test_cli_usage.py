@@ -142,3 +142,40 @@ def test_config_sub_command_tables_and_checks(tmp_path, capsys):
     cfg.write_text("[fmu.check]\nt-endd = 1\n")
     assert main(["--config", str(cfg), "fmu", "check"]) == 2
     assert "did you mean t_end?" in capsys.readouterr().err
+
+
+def test_renamed_options_keep_their_former_spelling(tmp_path, capsys):
+    """track's tracker file is --tracker-config (not the global --config) and fmu check reads
+    --dir; the former spellings, after the command and as config keys, set the same option."""
+    parser = cli.build_parser()
+    for flag in ("--tracker-config", "--config"):
+        args = parser.parse_args(["track", "v.avi", flag, "t.toml"])
+        assert (args.tracker_config, args.global_config) == ("t.toml", None)
+    args = parser.parse_args(["--config", "g.toml", "track", "v.avi", "--tracker-config", "t.toml"])
+    assert (args.global_config, args.tracker_config) == ("g.toml", "t.toml")
+    for flag in ("--dir", "--out"):
+        assert parser.parse_args(["fmu", "check", flag, str(tmp_path)]).out == str(tmp_path)
+    cfg = tmp_path / "c.toml"
+    for table, key, dest, value in (("track", "config", "tracker_config", "t.toml"),
+                                    ("track", "tracker-config", "tracker_config", "t.toml"),
+                                    ("fmu.check", "dir", "out", str(tmp_path)),
+                                    ("fmu.check", "out", "out", str(tmp_path))):
+        cfg.write_text(f'[{table}]\n{key} = "{value}"\n')
+        argv = ["--config", str(cfg), *table.split("."), *(["v.avi"] if table == "track" else [])]
+        assert getattr(cli._apply_config(parser, argv, parser.parse_args(argv)), dest) == value
+    for command, text in ((["track", "--help"], "--tracker-config TOML, --config TOML"),
+                          (["fmu", "check", "--help"], "--dir DIR, --out DIR")):
+        assert main(command) == 0
+        help_text = " ".join(capsys.readouterr().out.split())
+        assert text in help_text and "former spelling, still accepted" in help_text
+
+
+def test_fmu_check_reads_a_folder_it_may_not_write(tmp_path, capsys):
+    """--dir is read, not written: a missing or empty folder says what to run first (exit 1),
+    a file is a usage error."""
+    (tmp_path / "a_file").write_text("x")
+    assert main(["fmu", "check", "--dir", str(tmp_path / "a_file")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    for flag in ("--dir", "--out"):
+        assert main(["fmu", "check", flag, str(tmp_path / "none")]) == 1
+        assert "no FMUs under" in capsys.readouterr().err

@@ -218,6 +218,16 @@ def _writable(folder: Path, text: str) -> None:
             "no permission); give a folder you can write")
 
 
+def in_folder(text: str) -> str:
+    """An argparse ``type``: a folder the command reads (``fmu check --dir``); it may be
+    missing (the command says what to run first) or read-only, not a file."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(
+            f"invalid value {text!r}: it exists and is not a folder; give the folder to read")
+    return text
+
+
 def out_folder(text: str) -> str:
     """An argparse ``type``: a folder the command writes into (checked as ``--out DIR``)."""
     return str(_OutPath(folder=True)(text))

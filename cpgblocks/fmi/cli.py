@@ -44,8 +44,10 @@ def register(subparsers) -> None:
     b.set_defaults(func=_build)
     c = sub.add_parser("check", help="validate and simulate every FMU in DIR (CS and ME), "
                                      "comparing with the project's own simulation")
-    opts.add(c, "out", default=DEFAULT_OUT, folder=True,
-             help="read here, not written: the folder fmu build wrote")
+    c.add_argument("--dir", "--out", dest="out", metavar="DIR", default=DEFAULT_OUT,
+                   type=opts.in_folder,
+                   help="the folder fmu build --out wrote, read and not written; --out is the "
+                        "former spelling, still accepted")
     opts.add(c, "t_end", default=1.0)
     c.add_argument("--tol", type=opts.positive(), default=1e-9,
                    help="allowed max abs error")

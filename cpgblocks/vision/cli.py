@@ -27,7 +27,12 @@ def register(subparsers) -> None:
         help="track the hand in a video (CSV to stdout or --csv, optional plot)")
     p.add_argument("video", metavar="VIDEO", help="video file (e.g. MJPG .avi) or image folder")
     p.add_argument("--csv", metavar="FILE", help="write the track here (default: stdout)")
-    p.add_argument("--config", metavar="TOML", help="tracker options ([tracker] table or flat)")
+    # not --config, the global option before the command (option defaults); the former
+    # spelling stays accepted after the command
+    p.add_argument("--tracker-config", "--config", dest="tracker_config", metavar="TOML",
+                   help="tracker options from a TOML file ([tracker] table or flat); "
+                        "--config after the command is its former spelling, still accepted "
+                        "(cpgblocks --config FILE before the command reads option defaults)")
     p.add_argument("--plot", metavar="PNG", help="plot x, y and detection over time")
     p.add_argument("--fps", type=float, help="frame rate of an image folder (default 10)")
     p.set_defaults(func=_track)
@@ -40,9 +45,9 @@ def _track(args) -> int:
     if args.fps is not None and not (0 < args.fps <= 1000):
         raise UsageError(f"--fps {args.fps!r} is not allowed: expected a number in (0, 1000]")
     try:
-        config = load_config(args.config) if args.config else TrackerConfig()
+        config = load_config(args.tracker_config) if args.tracker_config else TrackerConfig()
     except ParameterError as exc:
-        raise UsageError(f"--config: {exc}") from None
+        raise UsageError(f"--tracker-config: {exc}") from None
     out = track_file(video, config, args.fps)
     if args.csv:
         write_csv(out, args.csv)

@@ -89,9 +89,23 @@ class _Builder:
         return vr
 
     def build_variables(self) -> None:
-        s = self.sys
-        self.loc[s.t] = _Loc("v[0]", 0)
-        for p in s.params:
+        """Every variable of the FMU, in value-reference order, and where each symbol is."""
+        self.loc[self.sys.t] = _Loc("v[0]", 0)
+        self.add_params()
+        self.add_states()
+        self.input_names = []
+        for e in self.sys.inputs:
+            start = 0.0 if e.default is None else e.default  # an unconnected input's value
+            self.add(Variable(e.name, "input", "continuous", start, e.unit, e.description),
+                     e.symbol)
+            self.input_names.append(e.name)
+        taken = {v.name for v in self.variables}
+        self.add_guards_and_held(taken)
+        self.add_signals(taken)
+        self.add_outputs()
+
+    def add_params(self) -> None:
+        for p in self.sys.params:
             lo, hi = p.spec.range
             value = np.asarray(p.value, dtype=float)
             if value.ndim:
@@ -99,6 +113,9 @@ class _Builder:
                                "export one parameter set")
             self.add(Variable(p.name, "parameter", "fixed", float(value), p.spec.unit,
                               p.spec.description, lo, hi), p.symbol)
+
+    def add_states(self) -> None:
+        s = self.sys
         self.state_names = []
         self.der_vrs = []
         # States, then their derivatives, each a contiguous block (RK4 runs on them in place).
@@ -125,29 +142,26 @@ class _Builder:
             self.jumps_der_vr = self.add(Variable(
                 f"der({JUMPS_STATE})", "local", "continuous", None, "1/s",
                 f"derivative of {JUMPS_STATE} (always 0)", derivative_of=JUMPS_STATE))
-        self.input_names = []
-        for e in s.inputs:
-            start = 0.0 if e.default is None else e.default  # an unconnected input's value
-            self.add(Variable(e.name, "input", "continuous", start, e.unit, e.description),
-                     e.symbol)
-            self.input_names.append(e.name)
-        taken = {v.name for v in self.variables}
+
+    def add_guards_and_held(self, taken: set[str]) -> None:
         # Guard counters: co-simulation steps on which each numeric guard engaged.
         self.guard_names = []
-        for gname, _ in s.guards:
+        for gname, _ in self.sys.guards:
             name = f"guard.{gname}"
             self.add(Variable(name, "local", "discrete", None, "1",
                               f"co-simulation steps on which the guard {gname} engaged"))
             self.guard_names.append(name)
             taken.add(name)
         # Outputs of sampled blocks: discrete, held between hits.
-        for h in s.held:
+        for h in self.sys.held:
             self.add(Variable(h.name, "local", "discrete", None, h.unit, h.description),
                      h.symbol)
             taken.add(h.name)
+
+    def add_signals(self, taken: set[str]) -> None:
         # Signals: a local each, unless the signal is just another symbol (an alias).
-        assigned = dict(s.assignments)
-        for sig in s.signals:
+        assigned = dict(self.sys.assignments)
+        for sig in self.sys.signals:
             expr = assigned[sig.symbol]
             if isinstance(expr, sp.Symbol) and expr in self.loc:
                 self.loc[sig.symbol] = self.loc[expr]
@@ -157,7 +171,10 @@ class _Builder:
                 Variable(name, "local", "continuous", None, sig.unit, sig.description),
                 sig.symbol)
             taken.add(name)
-        # Exposed outputs.
+
+    def add_outputs(self) -> None:
+        """The exposed outputs; a subsystem's (``cpg1.offset``) is a local probe."""
+        s = self.sys
         by_port: dict[str, list] = {}
         for sig in s.signals + s.held:
             by_port.setdefault(sig.port, []).append(sig)

@@ -102,13 +102,9 @@ def _stage_items(finals: list[tuple[str, sp.Expr]], tag: str) -> list[Item]:
     return out + cse_items([(n, e.xreplace(ren)) for n, e in items], tag)
 
 
-def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
-    """The C translation unit for ``system`` (see the module docstring)."""
-    printer = CPrinter()
-    derivs, expanded = system.expanded
-    nx, np_, ne = len(system.states), len(system.params), len(system.inputs)
-    nh, nsig, ng = len(system.held), len(system.signals), len(system.guards)
-
+def _locations(system: FusedSystem) -> tuple[dict[sp.Symbol, str], dict[sp.Symbol, sp.Symbol]]:
+    """Where each symbol lives in the native layout (``where``, the sampled blocks' C reads
+    it), and the C-named symbols the stage expressions are written over (``rep``)."""
     where: dict[sp.Symbol, str] = {}
     for i, s in enumerate(system.states):
         where[s.symbol] = f"x[{i}]"
@@ -122,7 +118,22 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
     rep[system.t] = sp.Symbol("t", real=True)
     for j, s in enumerate(system.signals):
         where[s.symbol] = f"sig[{j}]"
+    return where, rep
 
+
+@dataclass
+class _Bodies:
+    """The generated functions' bodies: the hoisted invariants' lines and the items of
+    ``stage0``, ``stage`` and ``sampler_inputs``."""
+
+    hoist_lines: list[str]
+    stage0: list[Item]
+    stage: list[Item]
+    hit: list[Item]
+
+
+def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol], printer: CPrinter) -> _Bodies:
+    derivs, expanded = system.expanded
     hoist = ParameterHoist({p.symbol for p in system.params})
 
     def prep(e):
@@ -144,26 +155,42 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
     def fin(items):
         return [(n, e.xreplace(allrep)) for n, e in items]
 
-    nq = len(hoist.defs)
     hoist_lines = [f"    q[{i}] = {printer.doprint(e.xreplace(rep))};"
                    for i, e in enumerate(hoist.defs)]
-    stage0_items = _stage_items(fin(stage0), "0")
-    stage_items = _stage_items(fin(stage), "s")
-    hit_items = _stage_items(fin(sampler_in), "h")
+    return _Bodies(hoist_lines, _stage_items(fin(stage0), "0"), _stage_items(fin(stage), "s"),
+                   _stage_items(fin(sampler_in), "h"))
 
-    # Sampled blocks.
+
+@dataclass
+class _SampledC:
+    """The sampled blocks' C in the native layout: ``DiscreteState`` fields, init lines, the
+    cases of ``discrete_update`` and of its lane form ``discrete_update_x``."""
+
+    fields: list[str]
+    init: list[str]
+    update: list[str]
+    update_x: list[str]
+
+
+def _sampled_c(system: FusedSystem, where: dict[sp.Symbol, str], in_c: bool) -> _SampledC:
+    out = _SampledC([], [], [], [])
+    if not (in_c and system.sampled):
+        return out
+    host, host_x = _NativeHost(where, system), _NativeHost(where, system, lane="[l]")
+    for i, info in enumerate(system.sampled):
+        # no invariant checks: this state is never read from outside
+        code = discrete_c(host, i, info)
+        out.fields += code.fields
+        out.init += code.init
+        out.update += [f"    case {i}:", *code.update, "        break;"]
+        out.update_x += [f"    case {i}:", *discrete_c(host_x, i, info).update, "        break;"]
+    return out
+
+
+def _held_deps(system: FusedSystem) -> list[int]:
+    """Which earlier samplers' held outputs each sampler's inputs depend on (bit masks)."""
+    expanded = system.expanded[1]
     ns = len(system.sampled)
-    fields, init, update, update_x = [], [], [], []
-    if in_c and ns:
-        host, host_x = _NativeHost(where, system), _NativeHost(where, system, lane="[l]")
-        for i, info in enumerate(system.sampled):
-            # no invariant checks: this state is never read from outside
-            code = discrete_c(host, i, info)
-            fields += code.fields
-            init += code.init
-            update += [f"    case {i}:", *code.update, "        break;"]
-            update_x += [f"    case {i}:", *discrete_c(host_x, i, info).update, "        break;"]
-    # Which earlier samplers' held outputs each sampler's inputs depend on (bit masks).
     held_owner = {sym: i for i, s in enumerate(system.sampled)
                   for syms in s.outputs.values() for sym in syms}
     deps = []
@@ -176,8 +203,48 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
                     if f_ in held_owner:
                         mask |= 1 << held_owner[f_]
         deps.append(mask if ns <= 63 else (1 << 63) - 1)
+    return deps
 
-    L: list[str] = [
+
+def _sizes(system: FusedSystem, nq: int) -> list[str]:
+    """The ``#define``s of the layout's sizes."""
+    nx, np_, ne = len(system.states), len(system.params), len(system.inputs)
+    nh, nsig, ng = len(system.held), len(system.signals), len(system.guards)
+    ns = len(system.sampled)
+    return [f"#define NX {nx}", f"#define NP {np_}", f"#define NQ {nq}", f"#define NE {ne}",
+            f"#define NH {nh}", f"#define NSIG {nsig}", f"#define NG {ng}", f"#define NS {ns}",
+            f"#define NALL {nx + nsig + ne + nh}"]
+
+
+def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
+    """The C translation unit for ``system`` (see the module docstring)."""
+    printer = CPrinter()
+    where, rep = _locations(system)
+    bodies = _bodies(system, rep, printer)
+    sampled = _sampled_c(system, where, in_c)
+    deps = _held_deps(system)
+    L = _preamble(system, len(bodies.hoist_lines), sampled.fields, deps)
+    L += _model_functions(bodies, sampled, printer)
+    L += ['#include "loop.h"', ""]
+    for method in METHODS:
+        L += _run_method(method)
+    L += method_switch("run_method", "int b", "r, b")
+    # The batch kernels (two members in lockstep, SIMD lanes): about two thirds of the compile
+    # time, left out of the library of single runs (built with CPG_SINGLE).
+    L += ["#ifndef CPG_SINGLE", '#include "lanes.h"', ""]
+    L += lane_functions(bodies.stage0, bodies.stage, bodies.hit, sampled.update_x)
+    for method in METHODS:
+        L += _run_method(method, lanes=2) + lane_run(method, *TABLEAUX[method])
+    L += method_switch("run_method_x2", "int b_a, int b_b", "r, b_a, b_b", "_x2")
+    L += method_switch("run_method_x", "const int *b", "r, b", "_x")
+    L += ["#endif", "", '#include "dispatch.h"']
+    ns = len(system.sampled)
+    return NativeSource("\n".join(L) + "\n", in_c and ns > 0, ns)
+
+
+def _preamble(system: FusedSystem, nq: int, fields: list[str], deps: list[int]) -> list[str]:
+    """Includes, sizes, helpers, the discrete state's struct and the samplers' dependencies."""
+    return [
         "/* Generated by cpgblocks.native from the fused system; do not edit. */",
         "#include <math.h>",
         "#include <stdint.h>",
@@ -185,9 +252,7 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
         "#include <string.h>",
         '#include "sampled.h"',
         "",
-        f"#define NX {nx}", f"#define NP {np_}", f"#define NQ {nq}", f"#define NE {ne}",
-        f"#define NH {nh}", f"#define NSIG {nsig}", f"#define NG {ng}", f"#define NS {ns}",
-        f"#define NALL {nx + nsig + ne + nh}",
+        *_sizes(system, nq),
         "#define A1(n) ((n) > 0 ? (n) : 1)",
         "#define EXPORT __attribute__((visibility(\"default\")))",
         "",
@@ -199,9 +264,15 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
         "",
         f"static const uint64_t DEPS[A1(NS)] = {{{', '.join(f'{d}ULL' for d in deps) or '0'}}};",
         "",
+    ]
+
+
+def _model_functions(bodies: _Bodies, sampled: _SampledC, printer: CPrinter) -> list[str]:
+    """``hoist``, the stage functions, ``sampler_inputs`` and the sampled blocks' functions."""
+    return [
         "static void hoist(const double *p, double *q) {",
         "    (void)p; (void)q;",
-        *hoist_lines,
+        *bodies.hoist_lines,
         "}",
         "",
         "/* Signals, derivatives and guards at one point (the first stage of a step). */",
@@ -209,7 +280,7 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
         "                   const double *h, double t, double *sig, double *dx, int *g) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig; (void)dx;",
         "    (void)g;",
-        *scalar_lines(stage0_items, printer),
+        *scalar_lines(bodies.stage0, printer),
         "}",
         "",
         "/* Derivatives only (the later stages); inlined: a call per stage costs ~10 % of a",
@@ -217,46 +288,32 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
         "static inline void stage(const double *x, const double *p, const double *q,",
         "                         const double *e, const double *h, double t, double *dx) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)dx;",
-        *scalar_lines(stage_items, printer),
+        *scalar_lines(bodies.stage, printer),
         "}",
         "",
         "/* The signals the sampled blocks read (a sample hit's evaluation). */",
         "static void sampler_inputs(const double *x, const double *p, const double *q,",
         "                           const double *e, const double *h, double t, double *sig) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig;",
-        *scalar_lines(hit_items, printer),
+        *scalar_lines(bodies.hit, printer),
         "}",
         "",
         "static void discrete_init(Mem *m, const double *p, double *h) {",
         "    (void)m; (void)p; (void)h;",
-        *init,
+        *sampled.init,
         "}",
         "",
         "static void discrete_update(int i, Mem *m, const double *x, const double *p,",
         "                        const double *e, double *h, const double *sig) {",
         "    (void)m; (void)x; (void)p; (void)e; (void)h; (void)sig;",
         "    switch (i) {",
-        *update,
+        *sampled.update,
         "    default:",
         "        break;",
         "    }",
         "}",
         "",
     ]
-    L += ['#include "loop.h"', ""]
-    for method in METHODS:
-        L += _run_method(method)
-    L += method_switch("run_method", "int b", "r, b")
-    # The batch kernels (two members in lockstep, SIMD lanes): about two thirds of the compile
-    # time, left out of the library of single runs (built with CPG_SINGLE).
-    L += ["#ifndef CPG_SINGLE", '#include "lanes.h"', ""]
-    L += lane_functions(stage0_items, stage_items, hit_items, update_x)
-    for method in METHODS:
-        L += _run_method(method, lanes=2) + lane_run(method, *TABLEAUX[method])
-    L += method_switch("run_method_x2", "int b_a, int b_b", "r, b_a, b_b", "_x2")
-    L += method_switch("run_method_x", "const int *b", "r, b", "_x")
-    L += ["#endif", "", '#include "dispatch.h"']
-    return NativeSource("\n".join(L) + "\n", in_c and ns > 0, ns)
 
 
 _HELPERS = ['#include "cpg_math.h"', "#define fmax cpg_max", "#define fmin cpg_min", ""]

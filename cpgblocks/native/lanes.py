@@ -139,40 +139,57 @@ def lane_run(method: str, stages, weights) -> list[str]:
     """``run_METHOD_x(r, b)``: steps k0..k1-1 of the ``LANES`` members ``b[]`` in lockstep,
     the arithmetic of ``run_METHOD`` per lane. At the first non-finite member the group stops;
     the others go on alone (``run_METHOD``)."""
-    ns = len(stages)
-    L = [f"static void run_{method}_x(const Run *r, const int *b) {{",
-         "    const double dt = r->dt;",
-         "    double X[A1(NX)][LANES], P[A1(NP)][LANES], Q[A1(NQ)][LANES];",
-         "    double H[A1(NH)][LANES] = {{0.0}};  /* defined even without held values */",
-         "    double sig[A1(NSIG)][LANES], e[A1(NE)][LANES], xs[A1(NX)][LANES];",
-         f"    double d[{ns}][A1(NX)][LANES];",
-         "    int g[A1(NG)][LANES];",
-         "    double q1[A1(NQ)];",
-         "    const double *prow[LANES];",
-         "    Mem *m[LANES];",
-         "    long long gc[A1(NG)][LANES];  /* per lane: the counting loop vectorises */",
-         "    long long gf[A1(NG)];  /* first step + 1, any lane */",
-         "    (void)xs;",
-         "    for (int j = 0; j < NG; j++) {",
-         "        gf[j] = 0;",
-         "        for (int l = 0; l < LANES; l++) gc[j][l] = 0;",
-         "    }",
-         "    for (int l = 0; l < LANES; l++) {",
-         "        prow[l] = r->P + (long)b[l] * NP;",
-         "        m[l] = r->M + b[l];",
-         "        hoist(prow[l], q1);",
-         "        lane_put(Q, NQ, l, q1);",
-         "        lane_put(P, NP, l, prow[l]);",
-         "        lane_put(X, NX, l, r->X + (long)b[l] * NX);",
-         "        lane_put(H, NH, l, r->H + (long)b[l] * NH);",
-         "    }"]
+    L = _lane_setup(method, len(stages))
     L += c_step_weights(method)
     L += ["    long k;",
           "    for (k = r->k0; k < r->k1; k++) {",
           "        hits_x(k, dt, r->periods, m, (const double (*)[LANES])X,",
           "               (const double (*)[LANES])P, (const double (*)[LANES])Q, &r->in, b, H,",
           "               sig);"]
-    cst = ("(const double (*)[LANES])")
+    L += _lane_stages(stages)
+    return L + _lane_finish(method, weights)
+
+
+#: The cast of a lane array to the stage functions' read-only argument.
+_CONST = "(const double (*)[LANES])"
+
+
+def _lane_setup(method: str, ns: int) -> list[str]:
+    """The head of ``run_METHOD_x``: the lane arrays, filled from the members' rows."""
+    return [f"static void run_{method}_x(const Run *r, const int *b) {{",
+            "    const double dt = r->dt;",
+            "    double X[A1(NX)][LANES], P[A1(NP)][LANES], Q[A1(NQ)][LANES];",
+            "    double H[A1(NH)][LANES] = {{0.0}};  /* defined even without held values */",
+            "    double sig[A1(NSIG)][LANES], e[A1(NE)][LANES], xs[A1(NX)][LANES];",
+            f"    double d[{ns}][A1(NX)][LANES];",
+            "    int g[A1(NG)][LANES];",
+            "    double q1[A1(NQ)];",
+            "    const double *prow[LANES];",
+            "    Mem *m[LANES];",
+            "    long long gc[A1(NG)][LANES];  /* per lane: the counting loop vectorises */",
+            "    long long gf[A1(NG)];  /* first step + 1, any lane */",
+            "    (void)xs;",
+            "    for (int j = 0; j < NG; j++) {",
+            "        gf[j] = 0;",
+            "        for (int l = 0; l < LANES; l++) gc[j][l] = 0;",
+            "    }",
+            "    for (int l = 0; l < LANES; l++) {",
+            "        prow[l] = r->P + (long)b[l] * NP;",
+            "        m[l] = r->M + b[l];",
+            "        hoist(prow[l], q1);",
+            "        lane_put(Q, NQ, l, q1);",
+            "        lane_put(P, NP, l, prow[l]);",
+            "        lane_put(X, NX, l, r->X + (long)b[l] * NX);",
+            "        lane_put(H, NH, l, r->H + (long)b[l] * NH);",
+            "    }"]
+
+
+def _lane_stages(stages) -> list[str]:
+    """One step's stages over the lanes: inputs loaded where the stage's time changes, the
+    first stage with the guards' counts and the recording, the later ones from their
+    increments."""
+    cst = _CONST
+    L: list[str] = []
     last_j = None
     for si, (c, incs) in enumerate(stages):
         j = int(round(2 * c))
@@ -203,35 +220,40 @@ def lane_run(method: str, stages, weights) -> list[str]:
                   f"                xs[i][l] = X[i][l] + {inc};",
                   f"        stage_x({cst}xs, {cst}P, {cst}Q, {cst}e, {cst}H, (k + {c!r}) * dt, "
                   f"d[{si}]);"]
+    return L
+
+
+def _lane_finish(method: str, weights) -> list[str]:
+    """The step's update with the lanes' finiteness check, the end of the loop, and each
+    member's rows written back (a member left behind goes on alone)."""
     acc = " + ".join(f"b{st} * d[{st}][i][l]" for st in range(len(weights)))
     # z[l]: NaN once a state of lane l is not finite (x * 0.0 is NaN for inf and NaN); summed
     # per lane, so the check is vector arithmetic, one comparison per lane
-    L += ["        double z[LANES] = {0.0};",
-          "        for (int i = 0; i < NX; i++)",
-          "            for (int l = 0; l < LANES; l++) {",
-          f"                X[i][l] = X[i][l] + {acc};",
-          "                z[l] += X[i][l] * 0.0;",
-          "            }",
-          "        int ok = 1;",
-          "        for (int l = 0; l < LANES; l++) ok &= z[l] == z[l];",
-          "        if (!ok) { k++; break; }",
-          "    }",
-          "    for (int j = 0; j < NG; j++)",
-          "        for (int l = 0; l < LANES; l++) r->G[j] += gc[j][l];",
-          "    merge_first_guards(r, gf);",
-          "    for (int l = 0; l < LANES; l++) {",
-          "        double *xr = r->X + (long)b[l] * NX, *hr = r->H + (long)b[l] * NH;",
-          "        lane_get(X, NX, l, xr);",
-          "        lane_get(H, NH, l, hr);",
-          "        if (!finite_all(xr)) { r->bad[b[l]] = k; continue; }",
-          "        if (k < r->k1) {",
-          "            Run rest = *r;",
-          "            rest.k0 = k;",
-          f"            run_{method}(&rest, b[l]);",
-          "        } else if (k == r->n_total) {",
-          "            hoist(prow[l], q1);",
-          "            finish(r, b[l], xr, prow[l], q1, hr, m[l]);",
-          "        }",
-          "    }",
-          "}", ""]
-    return L
+    return ["        double z[LANES] = {0.0};",
+            "        for (int i = 0; i < NX; i++)",
+            "            for (int l = 0; l < LANES; l++) {",
+            f"                X[i][l] = X[i][l] + {acc};",
+            "                z[l] += X[i][l] * 0.0;",
+            "            }",
+            "        int ok = 1;",
+            "        for (int l = 0; l < LANES; l++) ok &= z[l] == z[l];",
+            "        if (!ok) { k++; break; }",
+            "    }",
+            "    for (int j = 0; j < NG; j++)",
+            "        for (int l = 0; l < LANES; l++) r->G[j] += gc[j][l];",
+            "    merge_first_guards(r, gf);",
+            "    for (int l = 0; l < LANES; l++) {",
+            "        double *xr = r->X + (long)b[l] * NX, *hr = r->H + (long)b[l] * NH;",
+            "        lane_get(X, NX, l, xr);",
+            "        lane_get(H, NH, l, hr);",
+            "        if (!finite_all(xr)) { r->bad[b[l]] = k; continue; }",
+            "        if (k < r->k1) {",
+            "            Run rest = *r;",
+            "            rest.k0 = k;",
+            f"            run_{method}(&rest, b[l]);",
+            "        } else if (k == r->n_total) {",
+            "            hoist(prow[l], q1);",
+            "            finish(r, b[l], xr, prow[l], q1, hr, m[l]);",
+            "        }",
+            "    }",
+            "}", ""]

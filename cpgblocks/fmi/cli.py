@@ -134,8 +134,10 @@ def _check(args) -> int:
         step = own[name].step if name in own else 1e-3
         res = check_fmu(path, compiled.get(name), t_end=args.t_end, h=step, tol=args.tol)
         failed += not res.ok
-        rows.append((name, f"FMI {res.fmi_version}", "ok" if res.ok else "FAIL",
-                     f"{res.cs_error:.2e}", f"{res.me_error:.2e}",
+        # "-": nothing to compare with (a recorded model not imported)
+        cells = [f"{e:.2e}" if compiled.get(name) is not None else "-"
+                 for e in (res.cs_error, res.me_error)]
+        rows.append((name, f"FMI {res.fmi_version}", "ok" if res.ok else "FAIL", *cells,
                      "; ".join(res.problems)[:120]))
     head = ("FMU", "version", "status", "CS err", "ME err", "problems")
     widths = [max(len(str(r[i])) for r in [head, *rows]) for i in range(len(head))]

@@ -95,6 +95,11 @@ def test_fmu_build_and_check_a_user_model(user_package, capsys):
                            "usermods.spring:spring"], capsys)
     assert rc == 0, stdout + err
     assert "2/2 FMUs passed" in stdout and "not imported" not in err
+    # without --model the recorded model is not imported: nothing compared, no number shown
+    rc, stdout, err = cli(["fmu", "check", "--out", str(out)], capsys)
+    assert rc == 0 and "not imported" in err
+    rows = [ln.split() for ln in stdout.splitlines() if ln.startswith("UserSpring")]
+    assert [r[3:6] for r in rows] == [["ok", "-", "-"]] * 2 and "nan" not in stdout
     # A sine through fmpy's co-simulation: the FMU holds each input over a communication
     # step h, the project's RK4 reads it at every stage; the gap is bounded by
     # h · max|u'| · max|G(jω)| (the peak of the closed-form transfer function).

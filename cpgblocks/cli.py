@@ -193,8 +193,11 @@ def _chain(parser: argparse.ArgumentParser, args) -> list[tuple[str, argparse.Ar
 
 
 def _read_config(path: Path) -> dict:
-    if not path.is_file():
+    if not path.exists():
         raise UsageError(f"config file {path} not found; pass an existing TOML file to --config")
+    if not path.is_file():  # a folder, a device (/dev/zero), a FIFO: never read, never waited on
+        kind = "a folder" if path.is_dir() else "not a regular file (a device or a pipe)"
+        raise UsageError(f"config file {path} is {kind}; pass a TOML file to --config")
     try:
         return tomllib.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as exc:

@@ -106,3 +106,33 @@ def test_full_and_read_only_disks_keep_every_previous_output(disk):
             assert snapshot(disk) == before
     finally:
         _mount("-o", "remount,rw", str(disk))
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A tmpfs of its own (1 MiB), unmounted after the test."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    where = tmp_path / "small"
+    where.mkdir()
+    res = _mount("-t", "tmpfs", "-o", "size=1m", "tmpfs", str(where))
+    if res.returncode != 0:
+        pytest.skip(f"mounting a tmpfs is not permitted here: {res.stderr.strip()}")
+    yield where
+    subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+@pytest.mark.timeout_s(30)
+def test_a_report_written_on_a_full_disk_keeps_the_old_one(small_disk):
+    from cpgblocks.report.html import Section, write_report
+
+    path = small_disk / "report.html"
+    write_report(path, "First", "the old report", [Section("a", "A").text("kept")])
+    before = path.read_bytes()
+    fill(small_disk, keep=4 * 1024)
+    big = Section("b", "B").text("x" * 200_000)  # more than the space left
+    with pytest.raises(OSError) as e:
+        write_report(path, "Second", "the new report", [big])
+    assert str(path) in str(e.value) and "\n" not in str(e.value)
+    assert path.read_bytes() == before
+    assert not leftovers(small_disk)

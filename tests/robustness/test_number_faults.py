@@ -6,8 +6,11 @@ not cover the run."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import pytest
+from probes import cli_env
 
 from cpgblocks.cli import main
 
@@ -121,3 +124,18 @@ def test_a_csv_that_covers_the_run_is_not_warned_about_by_sweep(tmp_path, capsys
                                 "--workers", "1", "--no-progress", "--input", f"u=csv:{src}",
                                 "--out", tmp_path / "r.npz"])
     assert code == 0 and "covers" not in err, err
+
+
+@pytest.mark.timeout_s(60)
+@pytest.mark.parametrize("backend", ["native", "python"])
+def test_a_run_too_long_for_memory_is_one_line(tmp_path, backend):
+    # 10¹² steps: in a process of its own, so that a machine that overcommits memory kills
+    # that process and not the test run
+    res = subprocess.run([sys.executable, "-m", "cpgblocks.cli", "simulate", "user_lag:user_lag",
+                          "--t-end", "1e9", "--dt", "1e-3", "--input", "u=1", "--backend",
+                          backend, "--out", str(tmp_path / "r.csv")], env=cli_env(),
+                         capture_output=True, text=True, timeout=50)
+    err = res.stderr.strip()
+    assert res.returncode == 1 and "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert "out of memory; make the run smaller" in err
+    assert not list(tmp_path.iterdir())

@@ -2,7 +2,7 @@
 
     python scripts/trace_flow.py simulate      # cpgblocks.simulation.simulate of the joint CPG
     python scripts/trace_flow.py fmu-build     # cpgblocks fmu build RSCell --fmi 2, to the zip
-    python scripts/trace_flow.py all [--edges]
+    python scripts/trace_flow.py all [--edges | --json]
 
 Every Python call is seen through ``sys.setprofile``; a call is attributed to the nearest
 ``cpgblocks`` frame on each side (calls through numpy, sympy or the standard library count as
@@ -18,16 +18,22 @@ crosses its edge once). Counted over the distinct edges:
   left it has to come back).
 
 Both flows run with an empty build cache (a temporary ``CPGBLOCKS_CACHE``), so the code
-generation and the C compiler's call are on the path. The C loop itself is not Python: the
-simulation's flow ends at the ``ctypes`` call into it.
+generation and the C compiler's call are on the path, and each in a fresh interpreter of its
+own: sympy's cache and the package's memos, warmed by one flow, would hide calls of the next
+(the FMU build traced after the simulation misses the neurons' calls into ``core/functions.py``).
+Threads the flow starts are followed too. The C loop itself is not Python: the simulation's
+flow ends at the ``ctypes`` call into it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -113,11 +119,13 @@ def trace(run: Callable[[], object]) -> Trace:
         if caller is not None:
             found.add(caller, str(Path(callee).relative_to(ROOT)))
 
+    threading.setprofile(profile)
     sys.setprofile(profile)
     try:
         run()
     finally:
         sys.setprofile(None)
+        threading.setprofile(None)
     return found
 
 
@@ -163,6 +171,13 @@ def fmu_build_flow(out: Path, cache: Path) -> Callable[[], object]:
     return run
 
 
+def counts(found: Trace) -> dict:
+    """The flow's counts and its edges, as ``--json`` prints them."""
+    return {"files": len(found.files()), "climbs": len(found.climbs()),
+            "reentries": len(found.reentries()), "edges": found.edges,
+            "climb_edges": found.climbs(), "reentry_edges": found.reentries()}
+
+
 def report(name: str, found: Trace, edges: bool) -> None:
     print(f"{name}: {len(found.files())} files, {len(found.climbs())} climbs, "
           f"{len(found.reentries())} re-entries ({len(found.edges)} distinct edges)")
@@ -174,18 +189,37 @@ def report(name: str, found: Trace, edges: bool) -> None:
             print(f"    {a} -> {b}  {marks}".rstrip())
 
 
+def measure(flow: str) -> dict:
+    """:func:`counts` of ``flow`` ("simulate" or "fmu-build"), traced in a fresh interpreter."""
+    out = subprocess.run([sys.executable, __file__, flow, "--json"], check=True,
+                         capture_output=True, text=True).stdout
+    return json.loads(out.splitlines()[-1])
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n", 1)[0])
     ap.add_argument("flow", choices=("simulate", "fmu-build", "all"))
-    ap.add_argument("--edges", action="store_true", help="list every edge, climbs marked")
+    out = ap.add_mutually_exclusive_group()
+    out.add_argument("--edges", action="store_true", help="list every edge, climbs marked")
+    out.add_argument("--json", action="store_true", help="print the counts as one JSON line")
     args = ap.parse_args(argv)
+    if args.flow == "all":  # each flow in an interpreter of its own
+        for flow in ("simulate", "fmu-build"):
+            cmd = [sys.executable, __file__, flow] + [f"--{o}" for o in ("edges", "json")
+                                                      if getattr(args, o)]
+            subprocess.run(cmd, check=True)
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["CPGBLOCKS_CACHE"] = str(Path(tmp) / "cache")
-        if args.flow in ("simulate", "all"):
-            report("simulate", trace(simulate_flow()), args.edges)
-        if args.flow in ("fmu-build", "all"):
+        if args.flow == "simulate":
+            name, found = "simulate", trace(simulate_flow())
+        else:
             flow = fmu_build_flow(Path(tmp) / "fmus", Path(tmp) / "fmu-cache")
-            report("fmu build", trace(flow), args.edges)
+            name, found = "fmu build", trace(flow)
+    if args.json:
+        print(json.dumps({"flow": name, **counts(found)}))
+    else:
+        report(name, found, args.edges)
     return 0
 
 

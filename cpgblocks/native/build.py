@@ -4,8 +4,8 @@ The cache lives in ``$CPGBLOCKS_CACHE/native`` (default ``~/.cache/cpgblocks/nat
 library's key hashes the generated C, the headers it includes, the compiler's version, its
 flags, the batch's SIMD lane count (:func:`lane_flags`) and the machine, so a library built with
 ``-march=native`` is never loaded on another CPU. The generated C itself is kept by what it is
-generated from (:func:`cached_source`), so a fresh process with a built library generates
-nothing.
+generated from (:func:`kept_source`, :func:`keep_source`), so a fresh process with a built
+library generates nothing.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from cpgblocks.core.errors import SimulationError
 from cpgblocks.lowering.c_compiler import (
     compiler_env,
     compiler_identity,
+    find_compiler,
     native_target,
     vector_exp_flags,
 )
@@ -72,6 +73,14 @@ def cache_dir() -> Path:
     return cache_root() / "native"
 
 
+def compiler() -> str:
+    """The C compiler the libraries are built with; :class:`SimulationError` if there is none."""
+    cc = find_compiler()
+    if cc is None:
+        raise SimulationError("native: no C compiler found (looked for $CC, cc, gcc, clang)")
+    return cc
+
+
 def _toolchain(cc: str) -> str:
     ident = compiler_identity(cc)
     if ident is None:
@@ -79,17 +88,20 @@ def _toolchain(cc: str) -> str:
     return f"{ident}|{native_target(cc)}"
 
 
-def cached_source(key: str, generate: Callable[[], str]) -> str:
-    """The generated C of source key ``key``: from the cache, else ``generate()`` (and kept)."""
+def kept_source(key: str) -> str | None:
+    """The generated C kept under source key ``key``, if the cache holds it whole."""
     found = cache.entry(cache_dir(), "src", key, ".c").get()
     if found is not None:
         try:
             return found.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError):
             pass
-    text = generate()
+    return None
+
+
+def keep_source(key: str, text: str) -> None:
+    """Keep the generated C ``text`` under source key ``key``."""
     cache.entry(cache_dir(), "src", key, ".c").put_bytes(text.encode())
-    return text
 
 
 #: The define that leaves the batch kernels out: the library of single runs.

@@ -22,9 +22,8 @@ from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.errors import CpgBlocksError, SimulationError
 from cpgblocks.core.results import SimResult
 from cpgblocks.core.run import RunSetup, batch_size, check_method, prepare_run, value_places
-from cpgblocks.lowering.c_compiler import find_compiler
 from cpgblocks.lowering.discrete_c import not_declared
-from cpgblocks.native.build import cached_source, library_key, loaded_library
+from cpgblocks.native.build import compiler, keep_source, kept_source, library_key, loaded_library
 from cpgblocks.native.codegen import METHOD_CODE, generate_c, source_key
 
 log = logging.getLogger(__name__)
@@ -80,11 +79,12 @@ def native_model(compiled: CompiledDiagram, sampled: str = "auto",
 
 
 def _build_model(compiled: CompiledDiagram, in_c: bool, batch: bool) -> NativeModel:
-    cc = find_compiler()
-    if cc is None:
-        raise SimulationError("native: no C compiler found (looked for $CC, cc, gcc, clang)")
-    text = cached_source(source_key(compiled.system, in_c),
-                         lambda: generate_c(compiled.system, in_c=in_c).text)
+    cc = compiler()
+    source = source_key(compiled.system, in_c)
+    text = kept_source(source)
+    if text is None:  # generated here, not by a callback from the build (docs/architecture.md)
+        text = generate_c(compiled.system, in_c=in_c).text
+        keep_source(source, text)
     key = library_key(text, cc, single=not batch)
     lib, path = loaded_library(text, key, cc, single=not batch)
     model = NativeModel(lib, in_c and bool(compiled.system.sampled), int(lib.cpg_mem_size()),

@@ -106,26 +106,40 @@ def wrap_block(name: str, block: Block, description: str = "", *,
     return block_diagram(name, block, description, start=start, **values)
 
 
-def _block_entries() -> dict[str, Entry]:
-    out: dict[str, Entry] = {}
+def _block_classes() -> list[tuple[str, type]]:
+    """The block classes of :data:`BLOCK_MODULES` that may be exported, in module order (not
+    built yet: some need constructor arguments)."""
+    out = []
     for modname in BLOCK_MODULES:
         mod = importlib.import_module(modname)  # a broken block module must fail, not skip
         for cname, cls in vars(mod).items():
             if not (inspect.isclass(cls) and cls.__module__ == modname):
                 continue
-            if not (issubclass(cls, SymbolicBlock) or declared(cls)):
-                continue
-            try:
-                cls()
-            except (TypeError, CpgBlocksError, ValueError):
-                log.info("catalog: %s needs constructor arguments, not exported", cname)
-                continue
+            if issubclass(cls, SymbolicBlock) or declared(cls):
+                out.append((cname, cls))
+    return out
 
-            def make(cls=cls, cname=cname):
-                return wrap_block(cname, cls())
 
-            out[cname] = Entry(cname, "block", make,
-                               (inspect.getdoc(cls) or cname).splitlines()[0])
+def _block_entry(cname: str, cls: type) -> Entry | None:
+    """The entry of block class ``cls``; None if it does not build with its defaults."""
+    try:
+        cls()
+    except (TypeError, CpgBlocksError, ValueError):
+        log.info("catalog: %s needs constructor arguments, not exported", cname)
+        return None
+
+    def make(cls=cls, cname=cname):
+        return wrap_block(cname, cls())
+
+    return Entry(cname, "block", make, (inspect.getdoc(cls) or cname).splitlines()[0])
+
+
+def _block_entries() -> dict[str, Entry]:
+    out: dict[str, Entry] = {}
+    for cname, cls in _block_classes():
+        found = _block_entry(cname, cls)
+        if found is not None:
+            out[cname] = found
     return out
 
 
@@ -216,9 +230,24 @@ def catalog() -> dict[str, Entry]:
     return entries
 
 
+def find(name: str) -> Entry | None:
+    """The entry ``name`` of :func:`catalog` (None if it has none), building no other block:
+    composites and variants override blocks of the same name, as in :func:`catalog`."""
+    for entries in (_variant_entries, _composite_entries):
+        found = entries().get(name)
+        if found is not None:
+            return found
+    for cname, cls in reversed(_block_classes()):  # a later module's class overrides
+        if cname == name:
+            found = _block_entry(cname, cls)
+            if found is not None:
+                return found
+    return None
+
+
 def entry(name: str) -> Entry:
-    cat = catalog()
-    if name not in cat:
+    found = find(name)
+    if found is None:
         raise FmuError(f"no exportable block or composite named {name!r}; "
-                       f"known: {', '.join(cat)}")
-    return cat[name]
+                       f"known: {', '.join(catalog())}")
+    return found

@@ -11,7 +11,7 @@ from cpgblocks.core.errors import UsageError
 from cpgblocks.core.model_ref import load_model, parse_settings, split_model_ref
 from cpgblocks.fmi import user_models
 from cpgblocks.fmi.build import build_fmu
-from cpgblocks.fmi.catalog import DEFAULT_STEP, catalog, entry
+from cpgblocks.fmi.catalog import DEFAULT_STEP, catalog, entry, find
 from cpgblocks.fmi.check import check_fmu
 from cpgblocks.fmi.describe import interface_markdown
 from cpgblocks.fmi.export import DEFAULT_OUT, diagram_spec, export_catalog
@@ -69,11 +69,13 @@ def register(subparsers) -> None:
 
 
 def _names(args) -> list[str]:
-    cat = catalog()
-    unknown = [n for n in args.names if n not in cat]
+    if not args.names:
+        return list(catalog())
+    unknown = [n for n in args.names if find(n) is None]  # builds the named entries only
     if unknown:
-        raise UsageError(f"unknown FMU name(s) {', '.join(unknown)}; known: {', '.join(cat)}")
-    return list(args.names) or list(cat)
+        raise UsageError(f"unknown FMU name(s) {', '.join(unknown)}; "
+                         f"known: {', '.join(catalog())}")
+    return list(args.names)
 
 
 def _build(args) -> int:

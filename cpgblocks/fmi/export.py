@@ -15,7 +15,7 @@ from cpgblocks.core.diagram import Diagram
 from cpgblocks.fmi import codegen_c, config_h
 from cpgblocks.fmi import spec as fmi_spec
 from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu, shared_objects
-from cpgblocks.fmi.catalog import Entry, catalog, entry
+from cpgblocks.fmi.catalog import Entry, entry
 from cpgblocks.fmi.codegen_c import fmu_spec
 from cpgblocks.fmi.prebuilt import prebuilt_entry
 from cpgblocks.fmi.spec import FmuSpec, spec_from_json, spec_to_json
@@ -152,8 +152,7 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
     (:mod:`cpgblocks.fmi.prebuilt`); the others are built largest first."""
     versions = tuple(versions)
     jobs = jobs or os.cpu_count() or 1
-    cat = catalog()
-    entries = {n: cat[n] if n in cat else entry(n) for n in names}  # entry(): the error
+    entries = {n: entry(n) for n in names}  # each builds its own block only
     targets = {(n, v): Path(out_dir) / f"fmi{v}" / f"{n}.fmu" for n in names for v in versions}
     kept = {(n, v): prebuilt_entry(cache_dir, n, v, step or entries[n].step, windows)
             for n, v in targets} if cache_dir is not None else {}

@@ -430,6 +430,7 @@ def measure(result, opts: ScenarioOptions, nominal: dict | None, compiled) -> tu
         "joints": joints,
         "guards": dict(result.guards),
         "guards_engaged": result.guards_engaged,
+        "guards_first_s": result.guards_first,  # each engaged guard's first step, as a time
         "guard_steps": int(len(t) - 1),
         "all_finite": all_traces_finite,
         "duration_s": T,

@@ -150,13 +150,11 @@ def interactions(out: Path, say) -> Section:
                          _num(h2["amplitude_rad"]), _num(jm.get("plv_last_10s")),
                          _num(jm.get("time_to_lock_s"))])
         sec.heading(f"{name.capitalize()} interaction")
-        guards = m.get("guards_engaged") or {}
         # the first run builds (or loads from the cache) the native library of the controller
         first = " incl. compilation" if i == 0 else ""
         sec.text(f"Tracker detection rate {number(100 * m.get('detected_fraction', math.nan))} "
                  f"%; simulation {number(m.get('simulation_s', math.nan))} s{first}; guards "
-                 "engaged: " + (", ".join(f"{k} ({v} steps)" for k, v in guards.items())
-                                or "none") + ".")
+                 f"engaged: {guards_text(m)}.")
         for png in sorted((exp_dir / name).glob("*.png")):
             if png.stem not in SKIPPED_FIGURES:
                 sec.figure(png, interaction_caption(name, png.stem))
@@ -172,6 +170,15 @@ def interactions(out: Path, say) -> Section:
     comparison(sec, paper, exp_dir, out, say)
     sec.ok = all(c[-1].css != "fail" for c in claims if isinstance(c[-1], Cell))
     return sec
+
+
+def guards_text(m: dict) -> str:
+    """The guards an interaction's metrics say engaged: each with its steps and, where the
+    metrics have it (``guards_first_s``, newer runs), the time of the first."""
+    first = m.get("guards_first_s") or {}
+    return ", ".join(f"{k} ({v} steps" + (f", first at t = {first[k]:g} s)" if k in first
+                                          else ")")
+                     for k, v in (m.get("guards_engaged") or {}).items()) or "none"
 
 
 def interaction_caption(name: str, stem: str) -> str:

@@ -102,6 +102,8 @@ def test_ten_minutes_of_noisy_input_with_dropouts_stay_finite():
     # A_f drifts down under eq. (8) (no equilibrium while V/A_f is O(1)) and reaches its floor
     assert g["cpg1.al_F.A_f_floor"] > 0
     assert all(isinstance(v, int) and v >= 0 for v in g.values())
+    first = m["guards_first_s"]  # each engaged guard's first step, within the run
+    assert set(first) == set(m["guards_engaged"]) and all(0 <= t < 600 for t in first.values())
     assert m["joints"]["LShoulderPitch"]["plv_last_10s"] > 0.8
 
 

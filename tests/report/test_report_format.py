@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 from cpgblocks.analysis.figures import figure
 from cpgblocks.core.figure_style import legends_off_data
 from cpgblocks.report.html import Section, complex_number, number, prose
+from cpgblocks.report.sections import guards_text
 
 
 @pytest.mark.parametrize("value, text", [
@@ -68,3 +69,11 @@ def test_analysis_figures_are_at_least_six_inches_at_100_dpi():
     fig = figure(4.5, 4.5)
     w, _ = fig.get_size_inches()
     assert w >= 6 and w * fig.dpi >= 600
+
+
+def test_guards_say_their_steps_and_first_time():
+    m = {"guards_engaged": {"norm_H.clip": 1607, "s.rate_limit": 3},
+         "guards_first_s": {"norm_H.clip": 12.34}}  # a run of before: no first time
+    assert guards_text(m) == ("norm_H.clip (1607 steps, first at t = 12.34 s), "
+                              "s.rate_limit (3 steps)")
+    assert guards_text({"guards_engaged": {}}) == "none" == guards_text({})

@@ -375,8 +375,7 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
     if lanes == 1:
         L += ["        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
               "    }",
-              "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
-              "    merge_first_guards(r, gf);",
+              "    add_guards(r, gc, gf);",
               "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
               "}", ""]
         return L
@@ -388,8 +387,7 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
           "            break;",
           "        }",
           "    }",
-          "    for (int j = 0; j < NG; j++) r->G[j] += gc[j];",
-          "    merge_first_guards(r, gf);"]
+          "    add_guards(r, gc, gf);"]
     for x in sfx:
         L += [f"    if (!r->bad[b{x}]) {{",
               "        if (k < r->k1) {",

@@ -74,6 +74,12 @@ static inline void merge_first_guards(const Run *r, const long long *gf) {
     }
 }
 
+/* One call's counts gc and first steps gf (the single and paired members' steps). */
+static inline void add_guards(const Run *r, const long long *gc, const long long *gf) {
+    for (int j = 0; j < NG; j++) r->G[j] += gc[j];
+    merge_first_guards(r, gf);
+}
+
 /* After the last step: the hits at n_total, then the last row. */
 static void finish(const Run *r, int b, double *x, const double *p, const double *q,
                    double *h, Mem *m) {

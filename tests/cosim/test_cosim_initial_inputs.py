@@ -1,7 +1,8 @@
 """Inputs set in Initialization Mode: the master initialises the units in order and gives each
 FMU unit the inputs known at t = 0 (external inputs, outputs of the units initialised before
-it) before it leaves initialisation, as fmusim does. A zero-order hold FMU takes its first
-sample at t = 0 during initialisation, so it holds u(0) over [0, T): y(t) = u(⌊t/T⌋·T)."""
+it) before it leaves initialisation, as fmusim does (co-simulation and model exchange). A
+zero-order hold FMU takes its first sample at t = 0 during initialisation, so it holds u(0)
+over [0, T): y(t) = u(⌊t/T⌋·T)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 from cpgblocks.blocks.basic import Gain
 from cpgblocks.blocks.conditioning import SampleHold
 from cpgblocks.core.diagram import Diagram
+from cpgblocks.cosim.fmu_unit import FmuUnit
 from cpgblocks.cosim.master import cosimulate
 from cpgblocks.cosim.per_block import fmu_system, leaf_fmus
 
@@ -28,10 +30,21 @@ def gain_hold() -> Diagram:
     return d
 
 
-@pytest.fixture(scope="module", params=[2, 3])
+@pytest.fixture(scope="module", params=[(2, "co-simulation"), (3, "co-simulation"),
+                                        (2, "model-exchange"), (3, "model-exchange")],
+                ids=lambda p: f"fmi{p[0]}-{p[1]}")
 def system(request, cosim_out):
-    fmus = leaf_fmus(gain_hold(), request.param, cosim_out)
-    return fmu_system(gain_hold(), STEP, fmus=fmus)
+    version, interface = request.param
+    fmus = leaf_fmus(gain_hold(), version, cosim_out)
+    if interface == "co-simulation":
+        return fmu_system(gain_hold(), STEP, fmus=fmus)
+    d = Diagram("gain_hold_me")
+    d.add("g", FmuUnit(fmus["g"], STEP, interface=interface))
+    d.add("hold", FmuUnit(fmus["hold"], STEP, interface=interface))
+    d.expose_input("u", "g.u")
+    d.connect("g.y", "hold.u")
+    d.expose_output("y", "hold.y")
+    return d
 
 
 @pytest.mark.parametrize("ordering", ["gauss-seidel", "jacobi", "jacobi-feedthrough"])

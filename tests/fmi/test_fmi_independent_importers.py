@@ -109,7 +109,9 @@ def test_ecos_runs_two_instances_of_one_fmu_as_fmpy_does(fmu):
     sim.free()
     for n in hands:
         ref = _fmpy_rows(path, n, hands[n], pos[n], outputs)
-        assert np.max(np.abs(np.array(rows[n]) - ref)) <= 1e-12, n
+        gap = float(np.max(np.abs(np.array(rows[n]) - ref)))
+        print(f"ecos vs fmpy, JointCPG instance {n}: {gap:.2e} over {STEPS} steps")
+        assert gap <= 1e-12, n
         assert min(np.ptp(ref, axis=0)) > 0.05  # every output moves: a real comparison
 
 

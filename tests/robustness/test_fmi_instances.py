@@ -1,12 +1,17 @@
-"""Probes of FMU instances used as a careless user would: a unit's state used after it was
-closed is one clear error, not a numpy message."""
+"""Probes of FMU instances used as a careless or a busy user would: instances of one FMU stepped
+interleaved, or from threads at once, give each the numbers it gives alone (no state shared
+between instances); a unit's state used after it was closed is one clear error, not a numpy
+message."""
 
 from __future__ import annotations
 
 import math
+import threading
 
+import fmpy
 import numpy as np
 import pytest
+from fmpy.fmi2 import FMU2Slave
 
 from cpgblocks.cli import main
 from cpgblocks.core.errors import FmuError
@@ -47,3 +52,81 @@ def test_a_closed_state_is_an_fmu_error_naming_it(lag_fmus, version):
         assert f"FMU unit Lag: {what} after close()" in msg and "instance is closed" in msg
         assert "\n" not in msg and "reshape" not in msg
     state.close()  # closing twice is harmless
+
+
+@pytest.fixture(scope="module")
+def joint_cpg(tmp_path_factory):
+    out = tmp_path_factory.mktemp("joint")
+    assert main(["fmu", "build", "JointCPG", "--fmi", "2", "--out", str(out)]) == 0
+    path = out / "fmi2" / "JointCPG.fmu"
+    return path, fmpy.read_model_description(str(path)), fmpy.extract(str(path), str(out / "x"))
+
+
+class _Instance:
+    """One FMI 2 instance of the plastic CPG of one joint, driven by F = a·sin(2π f t)."""
+
+    def __init__(self, fmu, name: str, hz: float, amplitude: float, tau_m: float):
+        path, md, unzip = fmu
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.hz, self.amplitude = hz, amplitude
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, instanceName=name,
+                             modelIdentifier=md.coSimulation.modelIdentifier)
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.setReal([self.vr["E.tau_m"], self.vr["Fl.tau_m"]], [tau_m, tau_m])
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.out = [self.vr[n] for n in ("range", "offset", "sigma_s")]
+        self.trace: list[list[float]] = []
+
+    def step(self, k: int, h: float = 0.001) -> None:
+        t = k * h
+        self.fmu.setReal([self.vr["F"]], [self.amplitude * math.sin(2 * math.pi * self.hz * t)])
+        self.fmu.doStep(t, h)
+        self.trace.append(self.fmu.getReal(self.out))
+
+    def close(self) -> np.ndarray:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+        return np.array(self.trace)
+
+
+SETS = [(0.5, 1.0, 0.35), (0.9, 0.3, 0.25), (1.3, 0.7, 0.3), (0.2, 1.5, 0.4)]
+
+
+def _alone(fmu, i: int, steps: int) -> np.ndarray:
+    inst = _Instance(fmu, f"alone{i}", *SETS[i])
+    for k in range(steps):
+        inst.step(k)
+    return inst.close()
+
+
+@pytest.mark.timeout_s(60)
+def test_two_instances_stepped_interleaved_match_each_alone(joint_cpg):
+    steps = 3000
+    want = [_alone(joint_cpg, i, steps) for i in range(2)]
+    assert not np.array_equal(want[0], want[1])  # the two runs differ: sharing would show
+    a, b = (_Instance(joint_cpg, f"i{i}", *SETS[i]) for i in range(2))
+    for k in range(steps):
+        a.step(k)
+        b.step(k)
+    for got, ref in zip((a.close(), b.close()), want, strict=True):
+        assert np.array_equal(got, ref)  # bit for bit
+
+
+@pytest.mark.timeout_s(60)
+def test_four_threads_one_instance_each_match_each_alone(joint_cpg):
+    steps = 20_000
+    want = [_alone(joint_cpg, i, steps) for i in range(4)]
+    got: dict[int, np.ndarray] = {}
+
+    def run(i: int) -> None:
+        got[i] = _alone(joint_cpg, i, steps)
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(50)
+    assert sorted(got) == [0, 1, 2, 3]
+    assert all(np.array_equal(got[i], want[i]) for i in range(4))

@@ -1,7 +1,8 @@
 """Pepper's left arm on the robot side: joint table, servo model, PyBullet and NAOqi backends.
 
 Modules: :mod:`~cpgblocks.robot.joints` (URDF joint table, rest posture),
-:mod:`~cpgblocks.robot.servo` (``PepperJointServo``, ``CommandHold``),
+:mod:`~cpgblocks.robot.servo` (``PepperJointServo``, ``CommandHold``,
+``pepper_joint_hold_servo``: the two in a diagram),
 :mod:`~cpgblocks.robot.identify` (servo fit against PyBullet),
 :mod:`~cpgblocks.robot.pybullet_backend`, :mod:`~cpgblocks.robot.naoqi_backend`,
 :mod:`~cpgblocks.robot.safety` and :mod:`~cpgblocks.robot.backend` (``make_backend``, the entry

@@ -157,7 +157,7 @@ def fmu_build_flow(out: Path, cache: Path) -> Callable[[], object]:
 
     old = build.DEFAULT_CACHE
     for name in [m for m in sys.modules if m.startswith("cpgblocks.fmi")] + [
-            "cpgblocks.fmi.export", "cpgblocks.fmi.prebuilt"]:
+            "cpgblocks.fmi.export"]:
         module = importlib.import_module(name)
         for fn in vars(module).values():
             if getattr(fn, "__kwdefaults__", None):

@@ -4,18 +4,33 @@ The archive holds ``modelDescription.xml``, the binary (``binaries/x86_64-linux/
 FMI 3, ``binaries/linux64/NAME.so`` for FMI 2; on request also the Windows x86-64 DLL,
 ``binaries/x86_64-windows`` / ``binaries/win64``) and every C source under ``sources/`` (with
 ``buildDescription.xml`` for FMI 3). Builds are cached by a hash of everything that goes in.
+
+The catalog's fast path (:func:`prebuilt_entry`): a catalog FMU built before from the very same
+files is found by one hash of those files, without compiling the diagram. A catalog entry is
+defined by code: the package's Python modules, the C runtime and sampled parts with the
+standard's headers, and the robot's data files. Their bytes, the versions of Python, sympy and
+numpy, the compilers' identities and the C library's version key every catalog FMU; an FMU built
+under that key is kept next to the content-keyed caches. Any edit to any of those files (a
+comment too) changes the key, and the build falls back to the content caches (generated spec,
+objects, packed FMU), which keep their entries across such edits.
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
+import platform
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
+from functools import lru_cache
 from pathlib import Path
+
+import numpy
+import sympy
 
 from cpgblocks.core import cache
 from cpgblocks.core.errors import FmuError
@@ -29,7 +44,7 @@ from cpgblocks.lowering.c_compiler import (
     publish,
     vector_exp_flags,
 )
-from cpgblocks.paths import build_dir, fmi_headers_dir
+from cpgblocks.paths import MODELS_DIR, build_dir, fmi_headers_dir
 
 log = logging.getLogger(__name__)
 
@@ -265,3 +280,44 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
         publish(packed, out)
     log.info("built %s", out)
     return out
+
+
+# -- the catalog's fast path ---------------------------------------------------------------
+
+_PACKAGE = Path(__file__).resolve().parents[1]
+_C_FOLDERS = ("runtime", "sampled", "third_party")
+
+
+def _files() -> list[Path]:
+    files = sorted(_PACKAGE.rglob("*.py"))
+    for folder in _C_FOLDERS:
+        files += sorted(p for p in (FMUS_DIR / folder).rglob("*") if p.is_file())
+    return files + sorted(p for p in MODELS_DIR.rglob("*") if p.is_file())
+
+
+@lru_cache(maxsize=4)
+def source_digest(cc: str = "gcc", windows: bool = False) -> str:
+    """The hash of every file a catalog FMU is made from and of the tools that make it."""
+    h = hashlib.sha256()
+    tools = [sys.version, sympy.__version__, numpy.__version__, platform.machine(),
+             repr(platform.libc_ver()), compiler_identity(cc) or cc]
+    if windows:
+        tools.append(compiler_identity(MINGW_CC) if shutil.which(MINGW_CC) else "")
+    h.update(repr(tools).encode())
+    for p in _files():
+        h.update(p.as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:20]
+
+
+def prebuilt_entry(cache_dir: Path | str, name: str, fmi_version: int, step: float,
+                   windows: bool = False) -> cache.Entry:
+    """The cache entry of the catalog FMU ``name`` built from the current files."""
+    key = hashlib.sha256(repr((source_digest(windows=windows), name, fmi_version, float(step),
+                               windows)).encode()).hexdigest()[:20]
+    return cache.entry(Path(cache_dir) / "catalog", f"{name}-fmi{fmi_version}", key, ".fmu")
+
+
+def prebuilt_path(cache_dir: Path | str, name: str, fmi_version: int, step: float,
+                  windows: bool = False) -> Path:
+    """Where the catalog FMU ``name`` built from the current files is kept."""
+    return prebuilt_entry(cache_dir, name, fmi_version, step, windows).path

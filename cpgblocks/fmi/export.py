@@ -14,10 +14,9 @@ from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.fmi import codegen_c, config_h
 from cpgblocks.fmi import spec as fmi_spec
-from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu, shared_objects
+from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu, prebuilt_entry, shared_objects
 from cpgblocks.fmi.catalog import Entry, entry
 from cpgblocks.fmi.codegen_c import fmu_spec
-from cpgblocks.fmi.prebuilt import prebuilt_entry
 from cpgblocks.fmi.spec import FmuSpec, spec_from_json, spec_to_json
 from cpgblocks.lowering.c_compiler import publish
 from cpgblocks.lowering.digest import generator_digest, structure_lines
@@ -149,7 +148,7 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
     internal step ``step`` (default: each entry's own); ``{(name, version): path}``.
 
     An entry built before from the same files is copied without compiling its diagram
-    (:mod:`cpgblocks.fmi.prebuilt`); the others are built largest first."""
+    (:func:`cpgblocks.fmi.build.prebuilt_entry`); the others are built largest first."""
     versions = tuple(versions)
     jobs = jobs or os.cpu_count() or 1
     entries = {n: entry(n) for n in names}  # each builds its own block only

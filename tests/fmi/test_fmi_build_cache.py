@@ -6,7 +6,7 @@ import fmpy
 import numpy as np
 import pytest
 
-from cpgblocks.fmi import export, prebuilt
+from cpgblocks.fmi import build, export
 from cpgblocks.fmi.export import export_catalog
 
 
@@ -60,14 +60,14 @@ def test_a_catalog_fmu_built_from_the_same_files_is_copied_without_compiling(tmp
 
 def test_the_prebuilt_key_follows_every_byte_of_the_files(tmp_path, monkeypatch):
     src = tmp_path / "module.py"
-    monkeypatch.setattr(prebuilt, "_files", lambda: [src])
+    monkeypatch.setattr(build, "_files", lambda: [src])
     keys = []
     for text in ("x = 1\n", "x = 1  # a comment\n", "x = 1\n"):
         src.write_text(text)
-        prebuilt.source_digest.cache_clear()
-        keys.append(prebuilt.prebuilt_path(tmp_path, "Gain", 3, 1e-3))
-    prebuilt.source_digest.cache_clear()
+        build.source_digest.cache_clear()
+        keys.append(build.prebuilt_path(tmp_path, "Gain", 3, 1e-3))
+    build.source_digest.cache_clear()
     assert keys[0] != keys[1] and keys[0] == keys[2]
-    assert prebuilt.prebuilt_path(tmp_path, "Gain", 3, 1e-3) != \
-        prebuilt.prebuilt_path(tmp_path, "Gain", 3, 5e-4) != \
-        prebuilt.prebuilt_path(tmp_path, "Gain", 2, 5e-4)
+    assert build.prebuilt_path(tmp_path, "Gain", 3, 1e-3) != \
+        build.prebuilt_path(tmp_path, "Gain", 3, 5e-4) != \
+        build.prebuilt_path(tmp_path, "Gain", 2, 5e-4)

@@ -136,3 +136,21 @@ def test_a_report_written_on_a_full_disk_keeps_the_old_one(small_disk):
     assert str(path) in str(e.value) and "\n" not in str(e.value)
     assert path.read_bytes() == before
     assert not leftovers(small_disk)
+
+
+@pytest.mark.timeout_s(60)
+def test_resuming_a_sweep_whose_checkpoint_is_read_only_is_one_line(small_disk, tmp_path):
+    sweep = ["sweep", "--model", "rs_pair", "--param", "E.tau_m=0.3:0.4:3", "--t-end", "0.1",
+             "--dt", "0.001", "--workers", "1", "--chunk-size", "1", "--no-progress",
+             "--checkpoint", small_disk / "ck"]
+    assert run(*sweep, "--out", tmp_path / "a.npz", timeout=50).returncode == 0
+    before = snapshot(small_disk)
+    assert _mount("-o", "remount,ro", str(small_disk)).returncode == 0
+    try:
+        res = run(*sweep, "--out", tmp_path / "b.npz", timeout=50)
+    finally:
+        _mount("-o", "remount,rw", str(small_disk))
+    err = res.stderr.strip()
+    assert res.returncode == 2 and len(err.splitlines()) == 1, err
+    assert str(small_disk / "ck") in err and "not writable" in err, err
+    assert snapshot(small_disk) == before and not (tmp_path / "b.npz").exists()

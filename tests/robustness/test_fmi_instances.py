@@ -6,12 +6,16 @@ message."""
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
+import textwrap
 import threading
 
 import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave
+from probes import cli_env
 
 from cpgblocks.cli import main
 from cpgblocks.core.errors import FmuError
@@ -130,3 +134,88 @@ def test_four_threads_one_instance_each_match_each_alone(joint_cpg):
         t.join(50)
     assert sorted(got) == [0, 1, 2, 3]
     assert all(np.array_equal(got[i], want[i]) for i in range(4))
+
+
+#: FMI 2 calls a careless user makes on the lag's FMU, each printed as ``RESULT WHAT ok`` or
+#: ``RESULT WHAT error STATUS`` after the FMU's log line (fmpy's logger prints it): run in a
+#: process of its own, since a runtime that failed here could crash.
+MISUSE = textwrap.dedent("""
+    import ctypes, sys
+    import fmpy
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+    path = sys.argv[1]
+    md = fmpy.read_model_description(path)
+    unzip = fmpy.extract(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def new(name):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, instanceName=name,
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        return f
+
+    def started(f):
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        return f
+
+    def attempt(what, call):
+        try:
+            call()
+            print("RESULT", what, "ok", flush=True)
+        except FMICallException as e:
+            print("RESULT", what, "error", e.status, flush=True)
+
+    a = new("a")
+    for v in ("nan", "inf", "1e-300"):
+        attempt(f"internalStepSize={v}", lambda: a.setReal([vr["internalStepSize"]], [float(v)]))
+    for v in ("nan", "inf"):
+        attempt(f"Lag.tau={v}", lambda: a.setReal([vr["Lag.tau"]], [float(v)]))
+    started(a)
+    for v in ("nan", "inf", "-inf"):
+        attempt(f"u={v}", lambda: a.setReal([vr["u"]], [float(v)]))
+    attempt("step", lambda: a.doStep(0.0, 0.01))
+    b = started(new("b"))
+    sa = a.getFMUstate()
+    attempt("set-foreign-state", lambda: b.setFMUstate(sa))
+    attempt("free-via-other", lambda: b.freeFMUstate(sa))
+    attempt("set-own-state", lambda: a.setFMUstate(sa))
+    a.freeFMUstate(sa)
+    attempt("set-freed-state", lambda: a.setFMUstate(sa))
+    attempt("step-after", lambda: a.doStep(0.01, 0.01))
+    lib, c = b.dll, b.component
+    lib.fmi2FreeInstance.argtypes = [ctypes.c_void_p]
+    lib.fmi2FreeInstance(c)
+    lib.fmi2FreeInstance(c)  # twice: ignored
+    get = lib.fmi2GetReal
+    get.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p]
+    print("RESULT use-after-free status", get(c, None, 0, None), flush=True)
+""")
+
+
+@pytest.mark.timeout_s(60)
+def test_fmi2_misuse_is_refused_and_the_instance_stays_usable(lag_fmus):
+    res = subprocess.run([sys.executable, "-c", MISUSE, str(lag_fmus[2])], env=cli_env(),
+                         capture_output=True, text=True, timeout=50)
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    results = {ln.split()[1]: (" ".join(ln.split()[2:]), lines[k - 1] if k else "")
+               for k, ln in enumerate(lines) if ln.startswith("RESULT ")}
+    # bad values: an error status, and the log names the variable and what is allowed
+    for what, said in [("internalStepSize=nan", '"internalStepSize" = nan is not a finite'),
+                       ("internalStepSize=inf", '"internalStepSize" = inf is not a finite'),
+                       ("internalStepSize=1e-300", "outside its allowed range [1"),
+                       ("Lag.tau=nan", '"Lag.tau" = nan is not a finite'),
+                       ("Lag.tau=inf", '"Lag.tau" = inf is not a finite'),
+                       ("u=nan", '"u" = nan is not a finite'), ("u=-inf", '"u" = -inf is not')]:
+        outcome, logged = results[what]
+        assert outcome == "error 3" and said in logged, (what, outcome, logged)
+    # states: another instance's, one freed, or freed through the wrong instance: refused
+    for what in ("set-foreign-state", "free-via-other", "set-freed-state"):
+        outcome, logged = results[what]
+        assert outcome == "error 3" and "not a state of this instance" in logged, what
+    assert results["step"][0] == results["set-own-state"][0] == "ok"
+    assert results["step-after"][0] == "ok"  # still usable after every refusal
+    assert results["use-after-free"][0] == "status 3"  # freed twice, then called: an error

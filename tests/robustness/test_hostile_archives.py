@@ -376,3 +376,21 @@ def test_an_ssd_connector_named_like_code_runs_nothing(built, tmp_path, capsys):
     code = main(["ssp", "import", str(ssp), "--simulate", "0.2"])
     assert code in (0, 1, 2) and "Traceback" not in capsys.readouterr().err
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("kind", ["truncated", "no SSD"])
+def test_a_truncated_ssp_or_one_without_an_ssd_is_one_line(built, tmp_path, tmpdir_watch, capsys,
+                                                           kind):
+    ssp = tmp_path / "t.ssp"
+    if kind == "truncated":
+        data = built[1].read_bytes()
+        ssp.write_bytes(data[: len(data) // 2])
+    else:
+        _without(built[1], ssp, "SystemStructure.ssd")
+    with pytest.raises(FmuError) as e:
+        import_ssp(ssp)
+    assert str(ssp) in str(e.value) and "\n" not in str(e.value)
+    assert main(["ssp", "import", str(ssp)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert list(tmpdir_watch.iterdir()) == []

@@ -139,3 +139,36 @@ def test_a_run_too_long_for_memory_is_one_line(tmp_path, backend):
     assert res.returncode == 1 and "Traceback" not in err and len(err.splitlines()) == 1, err
     assert "out of memory; make the run smaller" in err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("args,said", [
+    (["--input", "x=1"], "the model has no input 'x' (inputs: u)"),
+    (["--set", "nope.tau=1"], "user_lag has no block 'nope' (blocks: lag)"),
+    (["--set", "lag.nope=1"], "block lag has no parameter or state 'nope' (parameters: tau, k"),
+    (["--record", "nope"], "unknown signal to record 'nope' (signals: lag.y, u)"),
+])
+def test_unknown_names_are_usage_errors_listing_the_names(tmp_path, capsys, args, said):
+    code, _, err = run(capsys, [*SIM, *args, "--out", tmp_path / "r.csv"])
+    assert code == 2 and said in err, err
+    code, _, err = run(capsys, ["sweep", "--model", "user_lag:user_lag", "--param",
+                                "nope=0.1:0.2:2", "--t-end", "1", "--dt", "0.01", "--out",
+                                tmp_path / "s.npz"])
+    assert code == 2 and "unknown parameter 'nope' (parameters: lag.tau, lag.k" in err, err
+
+
+@pytest.mark.parametrize("text,said", [
+    ("time,u\n0,1\n0.5,nan\n1,1\n", "non-finite"),
+    ("time,u\n0,1\n0.5,inf\n1,1\n", "non-finite"),
+    ("time,u\n0,1\n1,1\n0.5,1\n", "must increase strictly"),
+    ("time,u\n0,1\n0.5,1\n0.5,2\n1,1\n", "must increase strictly"),
+    ("t,u\n0,1\n1,1\n", "no 'time' column (columns: t, u)"),
+    ("time,u,v\n0,1,2\n1,1,2\n", "has columns u, v; name one"),
+    ("time,u\n0,1\n0.5,\n1,1\n", "a row that is not numbers"),
+    ("time,u\n0,1\n0.5\n1,1\n", "a row that is not numbers"),
+    ("time;u\n0;1\n1;1\n", "no 'time' column (columns: time;u)"),
+])
+def test_a_bad_csv_input_is_a_usage_error_naming_the_file(tmp_path, capsys, text, said):
+    src = _table(tmp_path / "bad.csv", text)
+    code, _, err = run(capsys, [*SIM, "--input", f"u=csv:{src}", "--out", tmp_path / "r.csv"])
+    assert code == 2 and said in err and str(src) in err, err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "r.csv").exists()

@@ -1,6 +1,7 @@
 """Probes of other inputs: a video or a config file that is a device, a pipe or a folder is
-named as such (not as a file that does not exist) and never read; a Dask scheduler that is not
-there is one line."""
+named as such (not as a file that does not exist) and never read; a torn or garbage video warns
+or is one line; a user's factory that fails is one line, one that loops stops on a signal; a
+Dask scheduler that is not there is one line."""
 
 from __future__ import annotations
 
@@ -63,3 +64,93 @@ def test_a_dask_scheduler_that_is_not_there_is_one_line(tmp_path, address, said)
     err = res.stderr.strip()
     assert res.returncode == 1 and len(err.splitlines()) == 1 and said in err, err
     assert not (tmp_path / "s.npz").exists()
+
+
+FACTORIES = '''
+def raises():
+    raise RuntimeError("boom")
+
+
+def forty_two():
+    return 42
+
+
+def recurses():
+    return recurses()
+
+
+def loops():
+    import time
+    print("looping", flush=True)
+    while True:
+        time.sleep(0.01)
+'''
+
+
+@pytest.mark.parametrize("ref,said", [
+    ("um.py:raises", "the factory raised RuntimeError: boom"),
+    ("um.py:forty_two", "the factory returned a int; expected a Diagram"),
+    ("um.py:missing", "um.py has no 'missing'; its functions and classes: forty_two, loops"),
+    ("um.py:recurses", "the factory raised RecursionError"),
+    ("syntax.py:broken", "running syntax.py failed: SyntaxError"),
+    ("none.py:x", "file none.py not found"),
+])
+def test_a_user_factory_that_fails_is_one_line(tmp_path, capsys, monkeypatch, ref, said):
+    (tmp_path / "um.py").write_text(FACTORIES)
+    (tmp_path / "syntax.py").write_text("def broken(:\n    pass\n")
+    monkeypatch.chdir(tmp_path)
+    code = main(["simulate", ref, "--t-end", "1", "--out", "r.csv"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and said in err, err
+    assert "Traceback" not in err and not (tmp_path / "r.csv").exists()
+
+
+@pytest.mark.timeout_s(60)
+@pytest.mark.parametrize("sig,code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_user_factory_that_loops_stops_on_a_signal(tmp_path, cli, sig, code):
+    import signal
+
+    (tmp_path / "um.py").write_text(FACTORIES)
+    c = cli("simulate", "um.py:loops", "--t-end", "1", "--out", "r.csv")
+    line = c.proc.stdout.readline()  # the factory says it is looping
+    assert line.strip() == "looping"
+    c.signal(getattr(signal, sig))
+    rc, _, err = c.finish(timeout=30)
+    assert rc == code and "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
+
+
+@pytest.fixture(scope="module")
+def videos(tmp_path_factory):
+    pytest.importorskip("cv2")  # the synthetic video is written with OpenCV
+    from cpgblocks.scenarios import ScenarioOptions
+    from cpgblocks.vision.synthetic import SyntheticConfig, write_video
+
+    folder = tmp_path_factory.mktemp("videos")
+    video, _ = write_video("infinity", ScenarioOptions(duration=4.0, t_change=2.0),
+                           folder / "clip.avi", SyntheticConfig(hidden_intervals=()))
+    data = video.read_bytes()
+    made = {"truncated": data[: len(data) // 2], "garbage": os.urandom(40_000),
+            "header only": data[:4096]}
+    for name, content in made.items():
+        (folder / f"{name.replace(' ', '_')}.avi").write_bytes(content)
+    return folder
+
+
+@pytest.mark.timeout_s(60)
+@pytest.mark.parametrize("kind", ["truncated", "garbage", "header only"])
+def test_a_truncated_or_garbage_video_warns_or_is_one_line(videos, tmp_path, kind):
+    video = videos / f"{kind.replace(' ', '_')}.avi"
+    # a subprocess: OpenCV's own parser writes to the process's stderr, in bytes of the file
+    res = subprocess.run([sys.executable, "-m", "cpgblocks.cli", "track", str(video), "--csv",
+                          str(tmp_path / "t.csv")], env=cli_env(), capture_output=True,
+                         timeout=50)
+    err = res.stderr.decode("utf-8", "replace")
+    assert "Traceback" not in err
+    if kind == "truncated":
+        assert res.returncode == 0 and "announced frames decoded (truncated or corrupt)" in err
+        rows = (tmp_path / "t.csv").read_text().splitlines()
+        assert 1 < len(rows) < 41  # the frames decoded, fewer than the 40 announced
+    else:
+        ours = [ln for ln in err.splitlines() if ln.startswith("cpgblocks")]
+        assert res.returncode == 1 and len(ours) == 1, err
+        assert f"video file '{video}' cannot be opened: corrupt, truncated" in ours[0]

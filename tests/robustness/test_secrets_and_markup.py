@@ -1,11 +1,16 @@
-"""Probes of secrets and markup: credentials in a robot URL are refused without being echoed,
-and every string a report is given reaches the HTML escaped."""
+"""Probes of secrets and markup: credentials in a robot URL are refused without being echoed, a
+robot run that fails writes and logs no token, user or home folder, and every string a report
+is given reaches the HTML escaped."""
 
 from __future__ import annotations
 
 import html.parser
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
+from probes import cli_env
 
 from cpgblocks.cli import main
 from cpgblocks.core.errors import ParameterError
@@ -55,3 +60,21 @@ def test_every_string_of_a_report_is_escaped(tmp_path):
     assert "script" not in parser.tags and parser.tags.count("img") == 1
     assert set(parser.attrs) <= {"lang", "charset", "name", "content", "href", "id", "class",
                                  "src", "alt", "title"}
+
+
+@pytest.mark.timeout_s(90)
+def test_a_failed_robot_run_writes_and_logs_no_secret(tmp_path):
+    token, user = "s3cretTOKEN-probe", "probe-user"
+    env = cli_env(NAOQI_TOKEN=token, NAOQI_USER=user)
+    out = tmp_path / "o"
+    res = subprocess.run([sys.executable, "-m", "cpgblocks.cli", "experiment",
+                          "frequency", "--duration", "2", "--robot", "naoqi", "--naoqi-url",
+                          "tcps://127.0.0.1:1", "--out", str(out), "--no-progress"], env=env,
+                         capture_output=True, text=True, timeout=80)
+    assert res.returncode == 1 and "Traceback" not in res.stderr, res.stderr
+    (error,) = [ln for ln in res.stderr.splitlines() if ln.startswith("cpgblocks: error")]
+    assert "connection to tcps://127.0.0.1:1 failed" in error and "no command was sent" in error
+    written = " ".join([res.stdout, res.stderr] + [p.read_text(errors="replace")
+                                                   for p in out.rglob("*") if p.is_file()])
+    for secret in (token, user, str(Path.home()), "NAOQI_TOKEN="):
+        assert secret not in written, secret

@@ -94,3 +94,16 @@ def test_a_long_do_step_within_the_limit_still_runs(lag_fmu):
     res = subprocess.run([sys.executable, "-c", DO_STEP, str(lag_fmu), "100"], env=cli_env(),
                          capture_output=True, text=True, timeout=120)
     assert any(ln.startswith("ok ") for ln in res.stdout.splitlines()), res.stdout + res.stderr
+
+
+@pytest.mark.parametrize("h", ["-0.01", "0", "nan", "inf", "1e-300", "5e-324"])
+def test_a_do_step_of_a_bad_size_is_an_error_status(lag_fmu, h):
+    res = subprocess.run([sys.executable, "-c", DO_STEP, str(lag_fmu), h], env=cli_env(),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    (line,) = [ln for ln in res.stdout.splitlines() if ln.startswith(("ok ", "error "))]
+    assert "usable" in res.stdout, res.stdout  # whatever the outcome, the instance steps on
+    if float(h) > 0 and h != "inf":
+        return  # a positive step, however small, is a legal one (FMI 2.0 §4.2.2)
+    assert line.startswith("error "), res.stdout
+    assert "communicationStepSize" in res.stdout  # the FMU's log names the argument

@@ -1,10 +1,12 @@
 """Sweep probes: torn, foreign and duplicated chunks, a corrupt manifest, the memory estimate,
-``--out``, Ctrl-C/SIGTERM and a SIGKILL of the main process (no orphan workers)."""
+``--out``, Ctrl-C/SIGTERM, a SIGKILL of the main process (no orphan workers) and kills of the
+whole process group followed by a resume (the result of an uninterrupted sweep)."""
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import signal
 import time
 
@@ -178,3 +180,23 @@ def test_sigkill_of_the_main_process_leaves_no_worker_running(cli, tmp_path):
     assert not [w for w in workers if alive(w)]
     kept = json.loads((ckpt / "sweep.json").read_text())["points"]
     assert kept == 40
+
+
+@pytest.mark.timeout_s(120)
+def test_sweeps_killed_twice_then_resumed_equal_an_uninterrupted_one(cli, tmp_path):
+    sixteen = [a if a != "pair.E.tau_m=0.3:0.4:40" else "pair.E.tau_m=0.3:0.4:16" for a in SLOW]
+    rc, _, err = cli(*sixteen, "--out", tmp_path / "ref.npz").finish(60)
+    assert rc == 0, err
+    ckpt, out = tmp_path / "ckpt", tmp_path / "s.npz"
+    for kept in (3, 8):  # kill -9 of the whole process group, twice, midway
+        run = cli(*sixteen, "--checkpoint", ckpt, "--out", out)
+        run.wait_for(lambda n=kept: len(list(ckpt.glob("chunk-*.npz"))) >= n,
+                     what=f"{kept} chunks")
+        os.killpg(run.proc.pid, signal.SIGKILL)
+        run.proc.wait(10)
+    assert not out.exists()
+    rc, said, err = cli(*sixteen, "--checkpoint", ckpt, "--out", out).finish(60)
+    assert rc == 0 and "read from the checkpoint" in said, said + err
+    with np.load(tmp_path / "ref.npz") as want, np.load(out) as got:
+        assert sorted(want.files) == sorted(got.files)
+        assert all(np.array_equal(want[k], got[k]) for k in want.files)  # bit for bit

@@ -36,6 +36,29 @@ def to_db_deg(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return 20 * np.log10(np.abs(H)), np.degrees(np.unwrap(np.angle(H)))
 
 
+def plot_bode(a1, a2, ss: control.StateSpace, freqs_hz: np.ndarray, dwell=None) -> None:
+    """The gain (dB) of ``ss`` over ``freqs_hz`` on axes ``a1``, its phase (deg) on ``a2``, and
+    the points of a :class:`SineDwell` ``dwell`` where given."""
+    g, ph = to_db_deg(response_at(ss, freqs_hz))
+    a1.plot(freqs_hz, g, label="linear")
+    a2.plot(freqs_hz, ph)
+    if dwell is not None:
+        eg, _ = to_db_deg(dwell.empirical)
+        _, lph = to_db_deg(dwell.linear)
+        a1.plot(dwell.freqs_hz, eg, "o", mfc="none", label="sine dwell (nonlinear)")
+        a2.plot(dwell.freqs_hz, lph + dwell.phase_error_deg, "o", mfc="none")
+
+
+def plot_nyquist(ax, ss: control.StateSpace, title: str) -> None:
+    """The Nyquist curve of ``ss`` (ω from 1e-3 to 1e3 rad/s, mirrored dashed) and −1."""
+    H = response_at(ss, np.geomspace(1e-3, 1e3, 2000) / (2 * np.pi))
+    ax.plot(H.real, H.imag, "b")
+    ax.plot(H.real, -H.imag, "b--", lw=0.7)
+    ax.plot([-1], [0], "r+", ms=10)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("Re")
+
+
 @dataclass
 class SineDwell:
     """Empirical and linear responses at each test frequency."""

@@ -27,7 +27,7 @@ from cpgblocks.analysis.continuation import crossings, follow
 from cpgblocks.analysis.equilibria import find_equilibria
 from cpgblocks.analysis.figures import complex_pairs, figure, save
 from cpgblocks.analysis.floquet import forced_orbit
-from cpgblocks.analysis.frequency_response import margins, response_at, sine_dwell, to_db_deg
+from cpgblocks.analysis.frequency_response import margins, plot_bode, plot_nyquist, sine_dwell
 from cpgblocks.analysis.limit_cycle import limit_cycle_of
 from cpgblocks.analysis.linearize import NumericSystem, linearize
 from cpgblocks.analysis.lyapunov import first_lyapunov
@@ -223,14 +223,8 @@ def _bode_plots(G, f, dwell, input_name: str, output_name: str, out: Path) -> li
     fig = figure(5.5, 4.5)
     a1 = fig.add_subplot(211)
     a2 = fig.add_subplot(212, sharex=a1)
-    g, ph = to_db_deg(response_at(G, fgrid))
-    a1.semilogx(fgrid, g, label="linear")
-    a2.semilogx(fgrid, ph)
-    if dwell is not None:
-        eg, _ = to_db_deg(dwell.empirical)
-        _, lph = to_db_deg(dwell.linear)
-        a1.plot(dwell.freqs_hz, eg, "o", mfc="none", label="sine dwell (nonlinear)")
-        a2.plot(dwell.freqs_hz, lph + dwell.phase_error_deg, "o", mfc="none")
+    plot_bode(a1, a2, G, fgrid, dwell)
+    a1.set_xscale("log")
     a1.set_title(f"{input_name} → {output_name}"
                  + ("" if dwell is not None else " (unstable point: linear model only)"))
     a1.set_ylabel("gain (dB)")
@@ -240,12 +234,7 @@ def _bode_plots(G, f, dwell, input_name: str, output_name: str, out: Path) -> li
     plots = [save(fig, out / "bode.png")]
     fig = figure(4.5, 4.5)
     ax = fig.add_subplot(111)
-    H = response_at(G, np.geomspace(1e-3, 1e3, 2000) / (2 * np.pi))
-    ax.plot(H.real, H.imag, "b")
-    ax.plot(H.real, -H.imag, "b--", lw=0.7)
-    ax.plot([-1], [0], "r+", ms=10)
-    ax.set_title(f"Nyquist: {input_name} → {output_name}", fontsize=9)
-    ax.set_xlabel("Re")
+    plot_nyquist(ax, G, f"Nyquist: {input_name} → {output_name}")
     ax.set_ylabel("Im")
     plots.append(save(fig, out / "bode_nyquist.png"))
     return plots

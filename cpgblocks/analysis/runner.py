@@ -19,7 +19,7 @@ from cpgblocks.analysis.entrainment import MODES, lock_map, locked_orbit, slowes
 from cpgblocks.analysis.equilibria import Equilibrium, find_equilibria
 from cpgblocks.analysis.figures import complex_pairs, figure, save
 from cpgblocks.analysis.floquet import diagram_rhs, flow, forced_orbit, limit_cycle
-from cpgblocks.analysis.frequency_response import margins, response_at, sine_dwell, to_db_deg
+from cpgblocks.analysis.frequency_response import margins, plot_bode, plot_nyquist, sine_dwell
 from cpgblocks.analysis.hopf import (
     hopf_numeric,
     hopf_sigma_f_analytic,
@@ -236,27 +236,12 @@ def analyze_bode(out: Path) -> dict:
         a1, a2 = _bode_axes(fig, {"servo": "LShoulderRoll servo cmd → pos",
                                   "cpg": "JointCPG F → offset (linearised at rest)",
                                   "open_loop": "loop through SN, L(s) at k_max"}[name])
-        Hs = response_at(sys_, fgrid)
-        g, ph = to_db_deg(Hs)
-        a1.plot(fgrid, g, label="linear")
-        a2.plot(fgrid, ph)
-        if sd is not None:
-            eg, _ = to_db_deg(sd.empirical)
-            lg, lph = to_db_deg(sd.linear)
-            a1.plot(sd.freqs_hz, eg, "o", mfc="none", label="sine dwell (nonlinear)")
-            a2.plot(sd.freqs_hz, lph + sd.phase_error_deg, "o", mfc="none")
+        plot_bode(a1, a2, sys_, fgrid, sd)
         a1.legend(fontsize=7)
         figures[f"bode_{name}.png"] = fig
     fig = figure(8, 3)
     for k, (name, sys_) in enumerate((("servo", G), ("cpg", H), ("open loop at k_max", L))):
-        ax = fig.add_subplot(1, 3, k + 1)
-        w = np.geomspace(1e-3, 1e3, 2000) / (2 * np.pi)
-        Hs = response_at(sys_, w)
-        ax.plot(Hs.real, Hs.imag, "b")
-        ax.plot(Hs.real, -Hs.imag, "b--", lw=0.7)
-        ax.plot([-1], [0], "r+", ms=10)
-        ax.set_title(f"Nyquist: {name}", fontsize=9)
-        ax.set_xlabel("Re")
+        plot_nyquist(fig.add_subplot(1, 3, k + 1), sys_, f"Nyquist: {name}")
     figures["bode_nyquist.png"] = fig
     return with_plots(result, out, figures)
 

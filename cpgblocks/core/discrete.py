@@ -61,8 +61,8 @@ class Discrete:
 class Store:
     """An array field's update that writes ``value`` at ``index`` (the other elements kept)."""
 
-    index: Any
-    value: Any
+    index: Any  # a sympy expression (or a number): which element
+    value: Any  # the element's new value, an expression of the old state and the inputs
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,7 @@ def register(subparsers) -> None:
     x.set_defaults(func=_ssp_export)
     i = ssub.add_parser("import", help="read an SSP (validated against the SSP 1.0 XSDs) as a "
                                        "diagram of FMU units; print its structure")
+    i.set_defaults(func=_ssp_import)
     i.add_argument("path", type=Path, metavar="SSP")
     i.add_argument("--step", type=opts.positive("s"), default=None,
                    help="communication step (s; default: the one in the SSP)")
@@ -76,14 +77,13 @@ def register(subparsers) -> None:
     i.add_argument("--ordering", choices=MASTER_ORDERINGS, default="gauss-seidel",
                    help="the master's ordering for --simulate (jacobi-feedthrough: direct "
                         "feedthrough within a point, as OMSimulator's Jacobi)")
-    i.set_defaults(func=_ssp_import)
     r = ssub.add_parser("simulate", help="simulate an SSP with fmpy and with the project's "
                                          "master; print the largest difference")
+    r.set_defaults(func=_ssp_simulate)
     r.add_argument("path", type=Path, metavar="SSP")
     opts.add(r, "t_end", default=2.0)
     r.add_argument("--step", type=opts.positive("s"), default=None,
                    help="communication step (s; default: the one in the SSP)")
-    r.set_defaults(func=_ssp_simulate)
     s.set_defaults(func=lambda args: (s.print_help(), 2)[1])
 
 

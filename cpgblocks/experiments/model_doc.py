@@ -17,23 +17,28 @@ import inspect
 import math
 import sys
 
-from cpgblocks.blocks.conditioning import InputNormalizer, LowPass, SampleHold, WindowRange
-from cpgblocks.blocks.frequency_estimation import (
-    FrequencyLockedLoop,
-    HarmonicFrequencyLockedLoop,
-    LearningGate,
-)
-from cpgblocks.blocks.joint_table import read_table_file
-from cpgblocks.blocks.neurons import Motoneuron, PatternFormation, RSCell, SensoryNeuron
-from cpgblocks.blocks.output import JointCommand, MotorOutput
-from cpgblocks.blocks.plasticity import (
+from cpgblocks.blocks import (
     AmplitudeLearning,
     BlendedFrequencyLearning,
     FrequencyLearning,
+    FrequencyLockedLoop,
+    HarmonicFrequencyLockedLoop,
+    InputNormalizer,
     InputWeightLearning,
+    JointCommand,
+    LearningGate,
+    LowPass,
+    Motoneuron,
+    MotorOutput,
+    PatternFormation,
+    RSCell,
+    SampleHold,
+    SensoryNeuron,
+    SimpleServo,
     TrackedFrequencyLearning,
+    WindowRange,
 )
-from cpgblocks.blocks.servo_simple import SimpleServo
+from cpgblocks.blocks.joint_table import read_table_file
 from cpgblocks.controllers.joint_cpg import DEFAULTS
 from cpgblocks.controllers.pepper_left_arm import CPG3_SPAN_MIN, REST_POSTURE
 from cpgblocks.core.atomic import write_text

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 from cpgblocks.library.catalog import describe, find, library, show
 
+DESCRIPTION = ("Without NAME: every block of the library as module:Class, what it is, its "
+               "ports, parameters (default, unit, range) and states. With NAME (a class name, "
+               "any case, or module:Class): that block in full, with its equations as declared "
+               "(sympy).")
+
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "blocks", help="list the block library, or show one block with its equations",
-        description="Without NAME: every block of the library as module:Class, what it is, "
-                    "its ports, parameters (default, unit, range) and states. With NAME (a "
-                    "class name, any case, or module:Class): that block in full, with its "
-                    "equations as declared (sympy).")
+    p = subparsers.add_parser("blocks", description=DESCRIPTION,
+                              help="list the block library, or show one block with its equations")
     p.add_argument("name", nargs="?", metavar="NAME", help="a block, e.g. Lag or RSCell")
     p.add_argument("--latex", action="store_true", help="with NAME: equations as LaTeX")
     p.set_defaults(func=_run)

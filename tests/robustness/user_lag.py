@@ -12,8 +12,7 @@ class Decay(SymbolicBlock):
 
     params = (Param("tau", 0.3, "s", (1e-9, 1e6), "time constant"),)
     states = (State("y", 0.0),)
-    inputs = (Port("u"),)
-    outputs = (Port("y"),)
+    inputs, outputs = (Port("u"),), (Port("y"),)
 
     def equations(self, s):
         return Equations(der={"y": s.u.u - s.x.y ** 2 / s.p.tau}, out={"y": s.x.y})

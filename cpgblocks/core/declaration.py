@@ -312,6 +312,10 @@ class SampledBlock(Block):
     """
 
     period: float = 0.01
+    #: Whether :meth:`initial_state` takes ``inputs=`` (port -> (batch, size)), the inputs
+    #: known at t = 0, which the scheduler and the co-simulation master then give it (an FMU
+    #: unit sets them in Initialization Mode).
+    inputs_at_init: bool = False
 
     def __init__(self, period: float | None = None):
         if period is not None:

@@ -280,15 +280,21 @@ def held_dependencies(system: FusedSystem) -> list[set[sp.Symbol]]:
     """Per sampled block, the held outputs its inputs depend on (directly or through
     direct-feedthrough signals): after a hit, a later block in the same instant needs fresh
     signals only if one of those changed."""
+    return [set().union(*ports.values()) for ports in port_held_dependencies(system)]
+
+
+def port_held_dependencies(system: FusedSystem) -> list[dict[str, set[sp.Symbol]]]:
+    """Per sampled block, per input port, the held outputs that port depends on."""
     _, expanded = system.expanded
     held = {s.symbol for s in system.held}
     out = []
     for info in system.sampled:
-        dep: set[sp.Symbol] = set()
-        for syms in info.inputs.values():
+        ports: dict[str, set[sp.Symbol]] = {}
+        for port, syms in info.inputs.items():
+            ports[port] = set()
             for sym in syms:
-                dep |= (expanded[sym].free_symbols if sym in expanded else {sym}) & held
-        out.append(dep)
+                ports[port] |= (expanded[sym].free_symbols if sym in expanded else {sym}) & held
+        out.append(ports)
     return out
 
 
@@ -324,12 +330,19 @@ class SampledUpdate:
 
     def update(self, value_of: Callable[[sp.Symbol], Any], t: float, members: int) -> None:
         """One hit at ``t``: the inputs gathered through ``value_of(symbol)``."""
+        u = self.inputs(self.info.inputs, value_of, members)
+        self.state = self.info.block.update(self.state, u, t, self.params)
+
+    @staticmethod
+    def inputs(ports: Mapping[str, list[sp.Symbol]], value_of: Callable[[sp.Symbol], Any],
+               members: int) -> dict[str, np.ndarray]:
+        """The values of ``ports`` (port -> its source symbols), shape (members, size) each."""
         u = {}
-        for port, syms in self.info.inputs.items():
+        for port, syms in ports.items():
             cols = [np.broadcast_to(np.asarray(value_of(sym), float), (members,))
                     for sym in syms]
             u[port] = np.stack(cols, axis=-1)
-        self.state = self.info.block.update(self.state, u, t, self.params)
+        return u
 
     def held_columns(self) -> Iterator[tuple[sp.Symbol, np.ndarray]]:
         """Each held output symbol with its current value, one entry per batch member."""
@@ -382,14 +395,31 @@ class RunSetup:
                 return v
         raise KeyError(name)  # pragma: no cover - names come from the compiled system
 
-    def sampled_updates(self) -> list[SampledUpdate]:
-        """Every sampled block at its initial state, with this run's parameter values."""
+    def sampled_updates(self, values_at_start: Callable[[], Callable[[sp.Symbol], Any]],
+                        store: Callable[[SampledUpdate], None]) -> list[SampledUpdate]:
+        """Every sampled block at its initial state, with this run's parameter values,
+        initialised in diagram order and handed to ``store`` (its held outputs then reach the
+        signals). A block that takes them (``inputs_at_init``: an FMU unit, which sets them in
+        Initialization Mode) gets its inputs known at t = 0, as the co-simulation master gives
+        them: read through ``values_at_start()(symbol)`` (external inputs, start values, held
+        outputs of the blocks initialised before it); an input that depends on a block not yet
+        initialised (a feedback loop) keeps its start value."""
         by_name = {p.name: v for p, v in zip(self.system.params, self.param_values, strict=True)}
+        pending = {s.symbol for s in self.system.held}
         out = []
-        for info in self.system.sampled:
+        for info, depends in zip(self.system.sampled, port_held_dependencies(self.system),
+                                 strict=True):
             params = {p.name: by_name[f"{info.path}.{p.name}"] for p in info.block.params}
-            out.append(SampledUpdate(info, int(round(info.block.period / self.dt)), params,
-                                     info.block.initial_state(params, self.members)))
+            if getattr(info.block, "inputs_at_init", False):
+                known = {q: syms for q, syms in info.inputs.items() if not depends[q] & pending}
+                u = SampledUpdate.inputs(known, values_at_start(), self.members) if known else {}
+                state = info.block.initial_state(params, self.members, inputs=u)
+            else:
+                state = info.block.initial_state(params, self.members)
+            unit = SampledUpdate(info, int(round(info.block.period / self.dt)), params, state)
+            store(unit)
+            pending -= {sym for syms in info.outputs.values() for sym in syms}
+            out.append(unit)
         return out
 
     def shows_progress(self, work: int, threshold: int) -> bool:

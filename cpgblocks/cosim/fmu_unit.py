@@ -300,8 +300,8 @@ class FmuUnit(SampledBlock):
         inst.start(values, inputs)
         return inst
 
-    #: :meth:`initial_state` takes the inputs known at t = 0 (the co-simulation master gives
-    #: them), set in Initialization Mode
+    #: :meth:`initial_state` takes the inputs known at t = 0 (the co-simulation master and
+    #: the scheduler give them), set in Initialization Mode
     inputs_at_init = True
 
     def initial_state(self, params: Mapping[str, np.ndarray], batch: int,

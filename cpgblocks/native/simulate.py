@@ -226,11 +226,9 @@ class _NativeRun:
                                self.memory.ctypes.data)
         else:
             self.held_index = {s.symbol: i for i, s in enumerate(system.held)}
-            self.sampled = setup.sampled_updates()
-            for unit in self.sampled:
-                self.store_held(unit)
             self.signals = np.zeros((nb, max(len(system.signals), 1)))
             self.where = value_places(system)
+            self.sampled = setup.sampled_updates(lambda: self.values_at(0), self.store_held)
 
     def store_held(self, unit) -> None:
         for sym, col in unit.held_columns():
@@ -250,25 +248,29 @@ class _NativeRun:
             self.record_index.ctypes.data, s.record_every, self.guards.ctypes.data,
             self.failed_at.ctypes.data)
 
-    def update_hits(self, k: int) -> None:
-        """The sampled blocks (run from Python) that hit at step ``k``, in diagram order."""
+    def values_at(self, k: int):
+        """``value_of(symbol)``: a value at step ``k``, the signals evaluated now in C (from
+        the states and held values as they are)."""
         s, inp, nb = self.setup, self.inputs, self.setup.members
+        self.model.lib.cpg_evaluate(
+            nb, k, float(s.dt), self.states.ctypes.data, self.params.ctypes.data,
+            self.held.ctypes.data, inp.values.ctypes.data, inp.offsets.ctypes.data,
+            inp.strides.ctypes.data, inp.batched.ctypes.data, self.signals.ctypes.data)
         arrays = {"states": self.states, "signals": self.signals, "held": self.held}
 
         def value_of(sym):
             kind, i = self.where[sym]
             return inp.at(i, k, nb) if kind == "inputs" else arrays[kind][:, i]
+        return value_of
 
+    def update_hits(self, k: int) -> None:
+        """The sampled blocks (run from Python) that hit at step ``k``, in diagram order."""
         for unit in self.sampled:
             if not unit.hits(k):
                 continue
             # Always evaluating is exact: evaluation is pure (the Python back end skips
             # unchanged ones).
-            self.model.lib.cpg_evaluate(
-                nb, k, float(s.dt), self.states.ctypes.data, self.params.ctypes.data,
-                self.held.ctypes.data, inp.values.ctypes.data, inp.offsets.ctypes.data,
-                inp.strides.ctypes.data, inp.batched.ctypes.data, self.signals.ctypes.data)
-            unit.update(value_of, k * s.dt, nb)
+            unit.update(self.values_at(k), k * self.setup.dt, self.setup.members)
             self.store_held(unit)
 
     def run(self) -> SimResult:

@@ -86,36 +86,39 @@ class _PythonRun:
                              tuple(sym_of[n] for n in setup.recorded))
         self.advance, self.evaluate = code["advance"], code["evaluate"]  # evaluate: lazy
         self.held_index = {s.symbol: i for i, s in enumerate(system.held)}
-        self.sampled = setup.sampled_updates()
-        for unit in self.sampled:
-            self.store_held(unit)
-        self.depends = held_dependencies(system)
         self.where = value_places(system)
+        self.sampled = setup.sampled_updates(lambda: self.values_at(0), self.store_held)
+        self.depends = held_dependencies(system)
 
     def store_held(self, unit) -> None:
         for sym, col in unit.held_columns():
             self.loop.held[self.held_index[sym]] = (float(col[0]) if self.flavour == "scalar"
                                                     else col.copy())
 
+    def values_at(self, k: int):
+        """``value_of(symbol)``: a value at step ``k``, the signals evaluated now (from the
+        states and held values as they are)."""
+        loop = self.loop
+        inputs = [e[2 * k] for e in loop.inputs]
+        values = {"states": loop.states, "held": loop.held, "inputs": inputs,
+                  "signals": self.evaluate(loop.states, loop.params, inputs, loop.held,
+                                           k * self.setup.dt)}
+
+        def value_of(sym):
+            kind, i = self.where[sym]
+            return values[kind][i]
+        return value_of
+
     def update_hits(self, k: int) -> None:
         """The sampled blocks that hit at step ``k``, in diagram order."""
-        loop, t = self.loop, k * self.setup.dt
-        values: dict[str, list] = {"states": loop.states, "held": loop.held}
-        fresh = False
+        t = k * self.setup.dt
+        value_of = None
         changed: set = set()
         for unit, depends in zip(self.sampled, self.depends, strict=True):
             if not unit.hits(k):
                 continue
-            if not fresh or depends & changed:
-                values["inputs"] = [e[2 * k] for e in loop.inputs]
-                values["signals"] = self.evaluate(loop.states, loop.params, values["inputs"],
-                                                  loop.held, t)
-                fresh, changed = True, set()
-
-            def value_of(sym):
-                kind, i = self.where[sym]
-                return values[kind][i]
-
+            if value_of is None or depends & changed:
+                value_of, changed = self.values_at(k), set()
             unit.update(value_of, t, self.setup.members)
             self.store_held(unit)
             changed |= {sym for syms in unit.info.outputs.values() for sym in syms}

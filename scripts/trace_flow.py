@@ -15,7 +15,10 @@ crosses its edge once). Counted over the distinct edges:
 * climbs: edges from a module of a lower layer into one of a higher layer (the layer table
   of ``tests/test_layers.py``; a module of the same package or layer is no climb);
 * re-entries: edges into a file the flow had already entered by another edge (a reader who
-  left it has to come back).
+  left it has to come back);
+* of those, the returns: re-entries into a file that had, since it was entered, called into
+  another file (the flow left it to call elsewhere and comes back into it, rather than calling
+  a second time into a file that only answers, such as ``core/functions.py``).
 
 Both flows run with an empty build cache (a temporary ``CPGBLOCKS_CACHE``), so the code
 generation and the C compiler's call are on the path, and each in a fresh interpreter of its
@@ -86,6 +89,17 @@ class Trace:
             if b in entered:
                 out.append((a, b))
             entered.add(b)
+        return out
+
+    def returns(self) -> list[tuple[str, str]]:
+        entered, called_out, out = set(), set(), []
+        if self.edges:
+            entered.add(self.edges[0][0])
+        for a, b in self.edges:
+            if b in entered and b in called_out:
+                out.append((a, b))
+            entered.add(b)
+            called_out.add(a)
         return out
 
 
@@ -174,18 +188,20 @@ def fmu_build_flow(out: Path, cache: Path) -> Callable[[], object]:
 def counts(found: Trace) -> dict:
     """The flow's counts and its edges, as ``--json`` prints them."""
     return {"files": len(found.files()), "climbs": len(found.climbs()),
-            "reentries": len(found.reentries()), "edges": found.edges,
+            "reentries": len(found.reentries()), "returns": len(found.returns()),
+            "edges": found.edges,
             "climb_edges": found.climbs(), "reentry_edges": found.reentries()}
 
 
 def report(name: str, found: Trace, edges: bool) -> None:
     print(f"{name}: {len(found.files())} files, {len(found.climbs())} climbs, "
-          f"{len(found.reentries())} re-entries ({len(found.edges)} distinct edges)")
+          f"{len(found.reentries())} re-entries ({len(found.returns())} of them returns; "
+          f"{len(found.edges)} distinct edges)")
     if edges:
-        climbs, back = set(found.climbs()), set(found.reentries())
+        climbs, back, ret = set(found.climbs()), set(found.reentries()), set(found.returns())
         for a, b in found.edges:
-            marks = ("climb " if (a, b) in climbs else "") + ("re-entry" if (a, b) in back
-                                                              else "")
+            marks = ("climb " if (a, b) in climbs else "") + (
+                "re-entry (return)" if (a, b) in ret else "re-entry" if (a, b) in back else "")
             print(f"    {a} -> {b}  {marks}".rstrip())
 
 

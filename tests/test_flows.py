@@ -8,6 +8,8 @@ import importlib.util
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,6 +33,23 @@ def test_the_counts_see_a_climb_and_a_re_entry():
     assert len(found.edges) == 4 and len(found.files()) == 4
     assert found.climbs() == [("cpgblocks/core/run.py", "cpgblocks/cli.py")]
     assert found.reentries() == [("cpgblocks/cli.py", "cpgblocks/native/simulate.py")]
+    # native/simulate.py had called into core/run.py before cli.py called back into it
+    assert found.returns() == found.reentries()
+
+
+def test_a_second_call_into_a_file_that_only_answers_is_a_re_entry_not_a_return():
+    tf = _tracer()
+    found = tf.Trace()
+    for edge in [("cpgblocks/native/simulate.py", "cpgblocks/core/run.py"),
+                 ("cpgblocks/native/simulate.py", "cpgblocks/core/functions.py"),
+                 ("cpgblocks/core/run.py", "cpgblocks/core/functions.py"),
+                 ("cpgblocks/core/functions.py", "cpgblocks/core/errors.py"),
+                 ("cpgblocks/native/build.py", "cpgblocks/core/functions.py")]:
+        found.add(*edge)
+    assert found.reentries() == [("cpgblocks/core/run.py", "cpgblocks/core/functions.py"),
+                                 ("cpgblocks/native/build.py", "cpgblocks/core/functions.py")]
+    # only the last came back into functions.py after it had called out (into errors.py)
+    assert found.returns() == [("cpgblocks/native/build.py", "cpgblocks/core/functions.py")]
 
 
 def test_the_tracer_follows_calls_between_files():
@@ -46,3 +65,11 @@ def test_the_tracer_follows_calls_between_files():
     assert all(f.startswith("cpgblocks/") for f in found.files())
     # the one climb: the base class calling the block's own equations
     assert found.climbs() == [("cpgblocks/core/declaration.py", "cpgblocks/blocks/basic.py")]
+
+
+@pytest.mark.parametrize("flow", ["simulate", "fmu-build"])
+def test_each_flow_climbs_back_up_at_most_three_times(flow):
+    # the bound of docs/architecture.md ("Two flows, file by file"), measured in a fresh
+    # interpreter with an empty build cache
+    found = _tracer().measure(flow)
+    assert found["climbs"] <= 3, found["climb_edges"]

@@ -1,12 +1,13 @@
 """C model code (``model.c``) and the :class:`FmuSpec` of a compiled diagram.
 
 The fused system's ordered assignments become straight-line C: one local per signal, each with
-its own common subexpressions eliminated. ``model_derivatives`` keeps only the assignments the
-derivatives need (it runs at every RK4 stage); ``model_evaluate`` computes everything. The exact
-Jacobian is generated in forward mode: every assignment's partial derivatives (sympy) are
-chained along the assignment order, so no expression is ever expanded. Declared sampled blocks
-run the C generated from their declarations (:mod:`cpgblocks.lowering.discrete_c`).
-"""
+its own common subexpressions eliminated (the C emitter shared with the native loop,
+:mod:`cpgblocks.lowering.c_emitter`, in :data:`FMU_STYLE`). ``model_derivatives`` keeps only
+the assignments the derivatives need (it runs at every RK4 stage); ``model_evaluate`` computes
+everything. The exact Jacobian is generated in forward mode: every assignment's partial
+derivatives (sympy) are chained along the assignment order, so no expression is ever expanded.
+Declared sampled blocks run the C generated from their declarations
+(:mod:`cpgblocks.lowering.discrete_c`)."""
 
 from __future__ import annotations
 
@@ -22,9 +23,17 @@ from cpgblocks.core.discrete import declared
 from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.build import SAMPLED_SOURCES
 from cpgblocks.fmi.spec import FmuSpec, Variable
+from cpgblocks.lowering.c_emitter import (
+    Assign,
+    Style,
+    c_lines,
+    cse_statement,
+    emit_body,
+    invariants,
+    temporaries,
+)
 from cpgblocks.lowering.c_printer import CPrinter
 from cpgblocks.lowering.discrete_c import discrete_c, sampled_param_index
-from cpgblocks.lowering.exp_batch import ExpBatch
 from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
 
 
@@ -34,6 +43,10 @@ class FmuCPrinter(CPrinter):
     def unnamed(self, expr):
         raise FmuError(f"symbol {expr} has no value in C")
 
+
+#: The FMUs' model functions in the shared C emitter: ordered assignments, each with its own CSE
+#: (the FMUs' rounding kept), run right after the exp wave they need (``cpg_exp_n``).
+FMU_STYLE = Style(cse_per_statement=True, at_level=True, named_exps=False, exp_call="cpg_exp_n")
 
 #: The counting state of FMUs whose derivatives read held values (see ``count_jumps``).
 JUMPS_STATE = "heldJumps"
@@ -217,24 +230,23 @@ class _Builder:
     def consts(self) -> list[sp.Expr]:
         return list(self.hoist.defs)
 
-    def c_expr(self, expr: sp.Expr, local: dict[sp.Symbol, str]) -> str:
+    def names(self, local: dict[sp.Symbol, str]) -> dict[sp.Symbol, str]:
+        """Every symbol's C location: the variables, the hoisted constants, then ``local``."""
         names = {sym: loc.c for sym, loc in self.loc.items()}
         names.update({sym: f"m->c[{i}]" for i, sym in enumerate(self.hoist.defs.values())})
         names.update(local)
-        self.printer.names = names
+        return names
+
+    def c_expr(self, expr: sp.Expr, local: dict[sp.Symbol, str]) -> str:
+        self.printer.names = self.names(local)
         return self.printer.doprint(expr)
 
     def emit(self, target: str, expr: sp.Expr, local: dict[sp.Symbol, str], tag: str,
-             lines: list[str], hoisted: bool = False) -> None:
+             lines: list[str]) -> None:
         """``target = expr;`` with the expression's own common subexpressions hoisted."""
-        expr = sp.sympify(expr) if hoisted else self.hoist(sp.sympify(expr))
-        # CSE per expression here (the native path's is per block): the FMUs' rounding kept
-        reps, (red,) = cse_pairs([expr], f"{tag}_")
-        loc = dict(local)
-        for sym, e in reps:
-            lines.append(f"    const double {sym} = {self.c_expr(e, loc)};")
-            loc[sym] = str(sym)
-        lines.append(f"    {target} = {self.c_expr(red, loc)};")
+        items = cse_statement(Assign(target, self.hoist(sp.sympify(expr)), tag=tag))
+        self.printer.names = self.names({**local, **temporaries(items)})
+        lines += c_lines(items, self.printer, FMU_STYLE.exp_call)
 
     def needed_assignments(self, roots: list[sp.Expr]) -> list[tuple[sp.Symbol, sp.Expr]]:
         assigned = dict(self.sys.assignments)
@@ -249,44 +261,25 @@ class _Builder:
 
     def body(self, assignments, write_signals: bool, with_outputs: bool,
              with_derivatives: bool = True) -> list[str]:
-        """Statements of one model function; its exps batched in waves (:mod:`exp_batch`)."""
-        batch = ExpBatch()
-        items = []  # (level, C target, assigned symbol or None, expression, CSE tag)
+        """Statements of one model function (the shared C emitter, :data:`FMU_STYLE`)."""
+        assigns = []
         for i, (sym, expr) in enumerate(assignments):
-            e, lv = batch.extract(self.hoist(sp.sympify(expr)))
-            batch.assign(sym, lv)
-            items.append((lv, f"s{i}", sym, e, f"c{i}"))
+            assigns.append(Assign(f"s{i}", expr, sym, f"c{i}"))
+            if write_signals and sym in self.signal_vars:
+                assigns.append(Assign(f"v[{self.signal_vars[sym]}]", sym))
         for k, d in enumerate(self.sys.derivatives if with_derivatives else []):
-            e, lv = batch.extract(self.hoist(sp.sympify(d)))
-            items.append((lv, f"v[{self.der_vrs[k]}]", None, e, f"d{k}"))
+            assigns.append(Assign(f"v[{self.der_vrs[k]}]", d, tag=f"d{k}"))
         # Each guard's flag at this point (1 while it engages): counted by the runtime.
         for k, (_, g) in enumerate(self.sys.guards if with_derivatives else []):
             flag = sp.Piecewise((sp.Float(1.0), sp.sympify(g)), (sp.Float(0.0), True))
-            e, lv = batch.extract(self.hoist(flag))
-            items.append((lv, f"m->g[{k}]", None, e, f"g{k}"))
-        waves, pos = batch.waves()
+            assigns.append(Assign(f"m->g[{k}]", flag, tag=f"g{k}"))
+        body = emit_body(assigns, FMU_STYLE, hoist=self.hoist)
         lines: list[str] = [f"    double s{i};" for i in range(len(assignments))]
         if with_derivatives and self.jumps_vr is not None:
             lines.append(f"    v[{self.jumps_der_vr}] = 0.0;")
-        if pos:
-            lines.append(f"    double ea[{len(pos)}], ex[{len(pos)}];")
-        local: dict[sp.Symbol, str] = {}
-        for level in range(len(waves) + 1):
-            if level:
-                wave = waves[level - 1]
-                for k in wave:
-                    self.emit(f"ea[{pos[k]}]", batch.args[k], local, f"e{k}", lines)
-                    local[batch.symbols[k]] = f"ex[{pos[k]}]"
-                lines.append(f"    cpg_exp_n(ea + {pos[wave[0]]}, ex + {pos[wave[0]]}, "
-                             f"{len(wave)});")
-            for lv, target, sym, e, tag in items:
-                if lv != level:
-                    continue
-                self.emit(target, e, local, tag, lines, hoisted=True)
-                if sym is not None:
-                    local[sym] = target
-                    if write_signals and sym in self.signal_vars:
-                        lines.append(f"    v[{self.signal_vars[sym]}] = {target};")
+        self.printer.names = self.names(body.names)
+        lines += c_lines(body.items, self.printer, FMU_STYLE.exp_call)
+        local = {sym: f"s{i}" for i, (sym, _) in enumerate(assignments)}
         if with_outputs:
             for oname, sym in self.outputs:
                 src = local.get(sym) or self.loc[sym].c
@@ -426,7 +419,8 @@ def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",
     out_body = b.body(b.needed_assignments([sym for _, sym in b.outputs]), write_signals=False,
                       with_outputs=True, with_derivatives=False)
     jac_lines, deps = b.jacobian()
-    prep = [f"    m->c[{i}] = {b.c_expr(e, {})};" for i, e in enumerate(b.consts)]
+    b.printer.names = b.names({})
+    prep = c_lines(invariants(b.hoist, "m->c"), b.printer, FMU_STYLE.exp_call)
     head = [
         f"/* model.c of {name}: generated by cpgblocks from the symbolic declaration. */",
         "/* Value references: " + ", ".join(

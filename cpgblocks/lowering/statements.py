@@ -1,8 +1,8 @@
 """A generated C function body as data: statements, exp arrays and exp waves, printed later.
 
-The native loop prints one body twice, for one member (:func:`scalar_lines`) and for the SIMD
-lanes (:func:`cpgblocks.native.lanes.lane_body`, with a printer that knows which symbols are per
-lane), so the body is kept as these items rather than as text.
+The C emitter (:mod:`cpgblocks.lowering.c_emitter`) builds every body as these items and prints
+them for one member or, in the native loop, once more for the SIMD lanes (with a printer that
+knows which symbols are per lane), so a body is kept as items rather than as text.
 """
 
 from __future__ import annotations
@@ -48,19 +48,3 @@ def cse_items(finals: list[tuple[str, sp.Expr]], tag: str) -> list[Statement]:
     reps, reduced = cse_pairs([e for _, e in finals], f"c{tag}_")
     return ([Statement(str(sym), e, True) for sym, e in reps]
             + [Statement(name, e) for (name, _), e in zip(finals, reduced, strict=True)])
-
-
-def scalar_lines(items: list[Item], printer) -> list[str]:
-    """The body for one member (``cpg_exp_v`` for each wave)."""
-    out = []
-    for it in items:
-        if isinstance(it, ExpArrays):
-            out.append(f"    double ea{it.tag}[{it.n}], ex{it.tag}[{it.n}];")
-        elif isinstance(it, ExpWave):
-            out.append(f"    cpg_exp_v(ea{it.tag} + {it.first}, ex{it.tag} + {it.first}, "
-                       f"{it.count});")
-        elif it.temporary:
-            out.append(f"    const double {it.target} = {printer.doprint(it.expr)};")
-        else:
-            out.append(f"    {it.target} = {printer.doprint(it.expr)};")
-    return out

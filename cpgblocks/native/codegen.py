@@ -3,9 +3,9 @@
 The expressions are those of the Python path (:mod:`cpgblocks.python_backend.codegen`): every
 signal, derivative and guard fully expanded, parameter-only subexpressions hoisted out of the loop
 (:class:`~cpgblocks.lowering.hoisting.ParameterHoist`) and common subexpressions eliminated
-(``sympy.cse``). They are printed with the C printer the FMUs use
-(:mod:`cpgblocks.lowering.c_printer`), and declared sampled blocks run the C generated from their
-declarations as in the FMUs (:mod:`cpgblocks.lowering.discrete_c`).
+(``sympy.cse``). They are emitted by the C emitter the FMUs use
+(:mod:`cpgblocks.lowering.c_emitter`, in :data:`NATIVE_STYLE`), and declared sampled blocks run
+the C generated from their declarations as in the FMUs (:mod:`cpgblocks.lowering.discrete_c`).
 
 Layout, per batch member: ``x[NX]`` states, ``p[NP]`` parameters, ``q[NQ]`` hoisted invariants,
 ``e[NE]`` external inputs (loaded per stage from the half-step grid), ``h[NH]`` held outputs of
@@ -28,13 +28,13 @@ from cpgblocks.core import functions
 from cpgblocks.core.compile import FusedSystem, SampledInfo
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.run import METHODS
+from cpgblocks.lowering.c_emitter import Assign, Style, c_lines, emit_body, invariants
 from cpgblocks.lowering.c_printer import CPrinter
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 from cpgblocks.lowering.discrete_c import discrete_c, sampled_param_index
-from cpgblocks.lowering.exp_batch import ExpBatch
 from cpgblocks.lowering.hoisting import ParameterHoist
 from cpgblocks.lowering.integrators import TABLEAUX, c_step_weights
-from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, cse_items, scalar_lines
+from cpgblocks.lowering.statements import Item
 from cpgblocks.native.lanes import lane_functions, lane_run
 
 #: C integer code of each method in ``cpg_run``.
@@ -86,20 +86,17 @@ class _NativeHost:
         return f"p[{j}]{self.lane}"
 
 
+#: The native stage functions' bodies in the shared C emitter: expanded expressions over C
+#: locations, one CSE per block, every exp from the vector exp the SIMD lanes use.
+NATIVE_STYLE = Style(cse_per_statement=False, at_level=False, named_exps=True,
+                     exp_call="cpg_exp_v")
+
+
 def _stage_items(finals: list[tuple[str, sp.Expr]], tag: str) -> list[Item]:
     """The body computing ``finals``: their exps batched in waves of ``cpg_exp_v`` (as the FMUs'
-    of ``cpg_exp_n``, but every exp from the vector exp the SIMD lanes use), then the
-    expressions themselves, common subexpressions eliminated within each block."""
-    batch = ExpBatch()
-    items = [(name, batch.extract(e)[0]) for name, e in finals]
-    waves, pos = batch.waves()
-    ren = {batch.symbols[k]: sp.Symbol(f"ex{tag}[{j}]", real=True) for k, j in pos.items()}
-    out: list[Item] = [ExpArrays(tag, len(pos))] if pos else []
-    for w, wave in enumerate(waves):
-        args = [(f"ea{tag}[{pos[k]}]", batch.args[k].xreplace(ren)) for k in wave]
-        out += cse_items(args, f"{tag}w{w}")
-        out.append(ExpWave(tag, pos[wave[0]], len(wave)))
-    return out + cse_items([(n, e.xreplace(ren)) for n, e in items], tag)
+    of ``cpg_exp_n``), then the expressions themselves, common subexpressions eliminated
+    within each block (:func:`~cpgblocks.lowering.c_emitter.emit_body`)."""
+    return emit_body([Assign(n, e) for n, e in finals], NATIVE_STYLE, tag).items
 
 
 def _locations(system: FusedSystem) -> tuple[dict[sp.Symbol, str], dict[sp.Symbol, sp.Symbol]]:
@@ -123,16 +120,16 @@ def _locations(system: FusedSystem) -> tuple[dict[sp.Symbol, str], dict[sp.Symbo
 
 @dataclass
 class _Bodies:
-    """The generated functions' bodies: the hoisted invariants' lines and the items of
+    """The generated functions' bodies: the hoisted invariants and the items of
     ``stage0``, ``stage`` and ``sampler_inputs``."""
 
-    hoist_lines: list[str]
+    hoisted: list[Item]
     stage0: list[Item]
     stage: list[Item]
     hit: list[Item]
 
 
-def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol], printer: CPrinter) -> _Bodies:
+def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol]) -> _Bodies:
     derivs, expanded = system.expanded
     hoist = ParameterHoist({p.symbol for p in system.params})
 
@@ -155,10 +152,8 @@ def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol], printer: CPrin
     def fin(items):
         return [(n, e.xreplace(allrep)) for n, e in items]
 
-    hoist_lines = [f"    q[{i}] = {printer.doprint(e.xreplace(rep))};"
-                   for i, e in enumerate(hoist.defs)]
-    return _Bodies(hoist_lines, _stage_items(fin(stage0), "0"), _stage_items(fin(stage), "s"),
-                   _stage_items(fin(sampler_in), "h"))
+    return _Bodies(invariants(hoist, "q", rep), _stage_items(fin(stage0), "0"),
+                   _stage_items(fin(stage), "s"), _stage_items(fin(sampler_in), "h"))
 
 
 @dataclass
@@ -220,10 +215,10 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
     """The C translation unit for ``system`` (see the module docstring)."""
     printer = CPrinter()
     where, rep = _locations(system)
-    bodies = _bodies(system, rep, printer)
+    bodies = _bodies(system, rep)
     sampled = _sampled_c(system, where, in_c)
     deps = _held_deps(system)
-    L = _preamble(system, len(bodies.hoist_lines), sampled.fields, deps)
+    L = _preamble(system, len(bodies.hoisted), sampled.fields, deps)
     L += _model_functions(bodies, sampled, printer)
     L += ['#include "loop.h"', ""]
     for method in METHODS:
@@ -272,7 +267,7 @@ def _model_functions(bodies: _Bodies, sampled: _SampledC, printer: CPrinter) -> 
     return [
         "static void hoist(const double *p, double *q) {",
         "    (void)p; (void)q;",
-        *bodies.hoist_lines,
+        *c_lines(bodies.hoisted, printer, NATIVE_STYLE.exp_call),
         "}",
         "",
         "/* Signals, derivatives and guards at one point (the first stage of a step). */",
@@ -280,7 +275,7 @@ def _model_functions(bodies: _Bodies, sampled: _SampledC, printer: CPrinter) -> 
         "                   const double *h, double t, double *sig, double *dx, int *g) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig; (void)dx;",
         "    (void)g;",
-        *scalar_lines(bodies.stage0, printer),
+        *c_lines(bodies.stage0, printer, NATIVE_STYLE.exp_call),
         "}",
         "",
         "/* Derivatives only (the later stages); inlined: a call per stage costs ~10 % of a",
@@ -288,14 +283,14 @@ def _model_functions(bodies: _Bodies, sampled: _SampledC, printer: CPrinter) -> 
         "static inline void stage(const double *x, const double *p, const double *q,",
         "                         const double *e, const double *h, double t, double *dx) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)dx;",
-        *scalar_lines(bodies.stage, printer),
+        *c_lines(bodies.stage, printer, NATIVE_STYLE.exp_call),
         "}",
         "",
         "/* The signals the sampled blocks read (a sample hit's evaluation). */",
         "static void sampler_inputs(const double *x, const double *p, const double *q,",
         "                           const double *e, const double *h, double t, double *sig) {",
         "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t; (void)sig;",
-        *scalar_lines(bodies.hit, printer),
+        *c_lines(bodies.hit, printer, NATIVE_STYLE.exp_call),
         "}",
         "",
         "static void discrete_init(Mem *m, const double *p, double *h) {",

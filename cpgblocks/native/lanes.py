@@ -1,109 +1,24 @@
 """Batch members in SIMD lanes: the generated stage code printed for ``LANES`` members at once.
 
 Every statement of a stage (``x[3]``, ``c0_5``, ``ex0[2]``…) is printed as the same statement
-over a lane index ``l`` (``x[3][l]``, ``c0_5[l]``, ``ex0[2][l]``; :class:`LanePrinter`), and the
-statements between two exp waves form one ``for (l…)`` loop, which the compiler turns into
-vector arithmetic (divisions, ``sqrt``, ``fmax``, the exp-based ``tanh``, the guards'
-comparisons); each exp wave is one ``cpg_exp_v`` call over every lane of the wave, so it runs in
-whole vectors. The arithmetic of a lane is the scalar code's, statement for statement
-(``-ffp-contract=off``), and the scalar code's exps come from the same vector exp
-(``cpg_exp_v``), so a member's results equal its single run to the bit. ``LANES`` is chosen
-when the library is built (``CPG_LANES``: 8 doubles with AVX-512, 4 with AVX2, else 2;
-:mod:`cpgblocks.native.build`); the fixed lane C is ``fmus/native/lanes.h``. The sampled blocks
-run per member on the lane arrays; the input look-up and the recording stay per member.
+over a lane index ``l`` (``x[3][l]``, ``c0_5[l]``, ``ex0[2][l]``; the shared C emitter's
+:func:`~cpgblocks.lowering.c_emitter.lane_lines`), and the statements between two exp waves
+form one ``for (l…)`` loop, which the compiler turns into vector arithmetic (divisions,
+``sqrt``, ``fmax``, the exp-based ``tanh``, the guards' comparisons); each exp wave is one
+``cpg_exp_v`` call over every lane of the wave, so it runs in whole vectors. The arithmetic of
+a lane is the scalar code's, statement for statement (``-ffp-contract=off``), and the scalar
+code's exps come from the same vector exp (``cpg_exp_v``), so a member's results equal its
+single run to the bit. ``LANES`` is chosen when the library is built (``CPG_LANES``: 8 doubles
+with AVX-512, 4 with AVX2, else 2; :mod:`cpgblocks.native.build`); the fixed lane C is
+``fmus/native/lanes.h``. The sampled blocks run per member on the lane arrays; the input
+look-up and the recording stay per member.
 """
 
 from __future__ import annotations
 
-import sympy as sp
-
-from cpgblocks.lowering.c_printer import CPrinter
+from cpgblocks.lowering.c_emitter import lane_lines
 from cpgblocks.lowering.integrators import c_step_weights
-from cpgblocks.lowering.nesting import nested_call
-from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, Statement
-
-
-class LanePrinter(CPrinter):
-    """The shared C printer over a lane index ``l``: an array element (``x[3]``, ``ex0[2]``, a
-    symbol whose name indexes) and a temporary in ``shared`` (read by a later loop) are rows of
-    ``LANES`` values (``x[3][l]``); time and the loop's own temporaries are scalars. Max/min and
-    ``tanh`` from its exp are the bit-mask selections of ``lanes.h``, ``||``/``&&`` of
-    comparisons are ``|``/``&`` (the same 0/1, both sides pure): no branch keeps the loop from
-    vectorising."""
-
-    _LANE_CALLS = {"fmax2": "max_x", "Max": "max_x", "fmin2": "min_x", "Min": "min_x"}
-
-    def __init__(self, shared: set[str]):
-        super().__init__()
-        self.shared = shared
-        self._operators = {**self._operators, "or": "|", "and": "&"}
-
-    def unnamed(self, expr: sp.Symbol) -> str:
-        name = expr.name
-        return f"{name}[l]" if "[" in name or name in self.shared else name
-
-    def _print(self, expr, **kwargs):
-        fn = self._LANE_CALLS.get(type(expr).__name__)
-        if fn is not None:
-            return nested_call(fn, [self._print(a) for a in expr.args])
-        return super()._print(expr, **kwargs)
-
-    def _print_TanhE(self, expr):
-        return f"tanh_e_x({self._print(expr.args[0])}, {self._print(expr.args[1])})"
-
-
-def _segments(items: list[Item]) -> list[list[Item]]:
-    """The statements between two exp waves (a wave alone in its segment)."""
-    segments: list[list[Item]] = [[]]
-    for it in items:
-        if isinstance(it, ExpWave):
-            segments += [[it], []]
-        elif isinstance(it, Statement):
-            segments[-1].append(it)
-    return [seg for seg in segments if seg]
-
-
-def _shared(segments: list[list[Item]]) -> set[str]:
-    """The temporaries read by a loop other than the one defining them."""
-    defined: dict[str, int] = {}
-    shared: set[str] = set()
-    for i, seg in enumerate(segments):
-        for st in seg:
-            if isinstance(st, Statement):
-                shared |= {s.name for s in st.expr.free_symbols if defined.get(s.name, i) != i}
-                if st.temporary:
-                    defined[st.target] = i
-    return shared
-
-
-def lane_body(items: list[Item]) -> list[str]:
-    """A stage function's body (see :mod:`cpgblocks.lowering.statements`) over ``LANES`` lanes:
-    every exp wave one ``exp_x`` call over every lane, the statements between two waves one
-    ``for (l…)`` loop."""
-    out = [f"    double ea{it.tag}[{it.n}][LANES], ex{it.tag}[{it.n}][LANES];"
-           for it in items if isinstance(it, ExpArrays)]
-    segments = _segments(items)
-    printer = LanePrinter(_shared(segments))
-    for seg in segments:
-        if isinstance(seg[0], ExpWave):
-            w = seg[0]
-            out.append(f"    exp_x(&ea{w.tag}[{w.first}][0], &ex{w.tag}[{w.first}][0], "
-                       f"{w.count} * LANES);")
-            continue
-        body = []
-        for st in seg:
-            expr = printer.doprint(st.expr)
-            if st.temporary and st.target in printer.shared:
-                out.append(f"    double {st.target}[LANES];")
-                body.append(f"{st.target}[l] = {expr};")
-            elif st.temporary:
-                body.append(f"double {st.target} = {expr};")
-            else:
-                body.append(f"{printer.unnamed(sp.Symbol(st.target))} = {expr};")
-        out.append("    for (int l = 0; l < LANES; l++) {")
-        out += [f"        {st}" for st in body]
-        out.append("    }")
-    return out
+from cpgblocks.lowering.statements import Item
 
 
 def lane_functions(stage0: list[Item], stage: list[Item], hit: list[Item],
@@ -121,13 +36,13 @@ def lane_functions(stage0: list[Item], stage: list[Item], hit: list[Item],
     return [f"static void stage0_x({args},\n    double (*restrict sig)[LANES], "
             "double (*restrict dx)[LANES], int (*restrict g)[LANES]) {",
             unused, "    (void)sig; (void)dx; (void)g;",
-            *lane_body(stage0), "}", "",
+            *lane_lines(stage0), "}", "",
             f"static inline void stage_x({args},\n    double (*restrict dx)[LANES]) {{",
             unused, "    (void)dx;",
-            *lane_body(stage), "}", "",
+            *lane_lines(stage), "}", "",
             f"static void sampler_inputs_x({args},\n    double (*restrict sig)[LANES]) {{",
             unused, "    (void)sig;",
-            *lane_body(hit), "}", "",
+            *lane_lines(hit), "}", "",
             "static void discrete_update_x(int i, Mem *m, int l, const double (*x)[LANES],",
             "                              const double (*p)[LANES], const double (*e)[LANES],",
             "                              double (*h)[LANES], const double (*sig)[LANES]) {",

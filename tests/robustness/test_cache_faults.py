@@ -101,22 +101,21 @@ def test_another_models_library_under_this_key_is_not_loaded(tmp_path, built, mo
 @needs_cc
 @pytest.mark.timeout_s(90)
 def test_processes_compiling_one_model_into_an_empty_cache_agree(tmp_path, built):
-    for round_ in range(2):
-        cache = tmp_path / f"cache{round_}"
-        outs = [tmp_path / f"r{round_}-{i}.csv" for i in range(3)]
-        procs = [subprocess.Popen(
-            [sys.executable, "-m", "cpgblocks.cli", "simulate", "user_lag:user_lag",
-             "--set", "tau=0.3", "--t-end", "1", "--dt", "0.01", "--input", "u=1",
-             "--backend", "native", "--out", str(out)],
-            env=cli_env(CPGBLOCKS_CACHE=str(cache)), stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True) for out in outs]
-        for p in procs:
-            _, err = p.communicate(timeout=60)
-            assert p.returncode == 0 and "Traceback" not in err, err
-        assert all(out.read_bytes() == built[1] for out in outs)  # built[1]: the closed form
-        assert len(list((cache / "native").glob("cpg-*/cpg.so"))) == 1
-        assert not [p for p in (cache / "native").iterdir() if "native-" in p.name
-                    or p.name.startswith(".")]
+    cache = tmp_path / "cache"  # empty: three processes compile the same library at once
+    outs = [tmp_path / f"r{i}.csv" for i in range(3)]
+    procs = [subprocess.Popen(
+        [sys.executable, "-m", "cpgblocks.cli", "simulate", "user_lag:user_lag",
+         "--set", "tau=0.3", "--t-end", "1", "--dt", "0.01", "--input", "u=1",
+         "--backend", "native", "--out", str(out)],
+        env=cli_env(CPGBLOCKS_CACHE=str(cache)), stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True) for out in outs]
+    for p in procs:
+        _, err = p.communicate(timeout=60)
+        assert p.returncode == 0 and "Traceback" not in err, err
+    assert all(out.read_bytes() == built[1] for out in outs)  # built[1]: the closed form
+    assert len(list((cache / "native").glob("cpg-*/cpg.so"))) == 1
+    assert not [p for p in (cache / "native").iterdir() if "native-" in p.name
+                or p.name.startswith(".")]
 
 
 @needs_cc

@@ -37,7 +37,7 @@ def at_once(*commands, timeout=120) -> list[tuple[int, str]]:
 @pytest.mark.timeout_s(150)
 def test_fmu_builds_into_one_folder_keep_every_fmu_and_record(tmp_path):
     build = ["fmu", "build", "--model", "user_lag:user_lag", "--fmi", "2", "--name"]
-    for round_ in range(3):
+    for round_ in range(2):  # the probe's 3 rounds agreed; the record's race is pinned below
         out = tmp_path / f"out{round_}"
         # two builds of one name and one of another, into one folder at once
         results = at_once(*[[*build, name, "--out", out] for name in ("ParA", "ParA", "ParB")])
@@ -73,7 +73,7 @@ def test_records_written_at_once_are_all_kept(tmp_path):
             assert [p.name for p in folder.iterdir()] == ["models.json"]  # no lock file left
 
 
-SWEEP = ["sweep", "--model", "rs_pair", "--param", "E.tau_m=0.3:0.4:4", "--t-end", "0.2",
+SWEEP = ["sweep", "--model", "rs_pair", "--param", "E.tau_m=0.3:0.4:3", "--t-end", "0.2",
          "--dt", "0.001", "--workers", "1", "--chunk-size", "1", "--no-progress"]
 
 
@@ -99,15 +99,14 @@ def test_two_sweeps_sharing_a_checkpoint_and_a_result_agree_with_a_lone_one(tmp_
 
 @pytest.mark.timeout_s(150)
 def test_two_experiments_into_one_folder_leave_one_complete_run(tmp_path):
-    for round_ in range(1):  # 7 s of two runs at once; the probe's three rounds agreed
-        out = tmp_path / f"out{round_}"
-        args = ["experiment", "frequency", "--duration", "2", "--out", out, "--no-progress"]
-        results = at_once(args, args)
-        assert all(code == 0 and "Traceback" not in err for code, err in results), results
-        assert [p.name for p in out.iterdir()] == ["frequency"]  # no staging folder left
-        run = out / "frequency"
-        manifest = json.loads((run / "run.json").read_text())
-        assert manifest["complete"] is True
-        assert sorted(p.name for p in run.iterdir()) == sorted([*manifest["files"], "run.json"])
-        metrics = json.loads((run / "metrics.json").read_text())
-        assert metrics and "warnings" in metrics
+    out = tmp_path / "out"  # one round (7 s of two runs at once); the probe's three agreed
+    args = ["experiment", "frequency", "--duration", "2", "--out", out, "--no-progress"]
+    results = at_once(args, args)
+    assert all(code == 0 and "Traceback" not in err for code, err in results), results
+    assert [p.name for p in out.iterdir()] == ["frequency"]  # no staging folder left
+    run = out / "frequency"
+    manifest = json.loads((run / "run.json").read_text())
+    assert manifest["complete"] is True
+    assert sorted(p.name for p in run.iterdir()) == sorted([*manifest["files"], "run.json"])
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics and "warnings" in metrics

@@ -66,8 +66,22 @@ def resolve_params(compiled: CompiledDiagram, params: Mapping | None) -> list[np
 
 
 def unknown_name(kind: str, name: str, known) -> str:
-    """The message for an unknown ``name`` of ``kind``, with the closest known names."""
-    close = difflib.get_close_matches(name, list(known), n=3)
+    """The message for an unknown ``name`` of ``kind``, with the closest known names. A bare
+    name close to none is compared with the last dotted component of each: the names ending
+    in it (``a``: ``osc.a``), else up to three whose ending is close (``yy``: ``osc.y2,
+    osc.y1``)."""
+    known = list(known)
+    close = difflib.get_close_matches(name, known, n=3)
+    if not close and "." not in name:
+        ends: dict[str, list[str]] = {}
+        for k in known:
+            if "." in k:
+                ends.setdefault(k.rsplit(".", 1)[1], []).append(k)
+        if name in ends:
+            close = ends[name]
+        else:  # cutoff 0.5: one slip in a two-letter name ('yy', 'y1') keeps half its letters
+            near = difflib.get_close_matches(name, list(ends), n=3, cutoff=0.5)
+            close = [k for e in near for k in ends[e]][:3]
     hint = f"; did you mean {', '.join(close)}?" if close else ""
     return f"unknown {kind} {name!r}{hint}"
 

@@ -31,10 +31,7 @@ def check_keys(compiled, specs: Mapping[str, list[float]], extra: Sequence[str] 
         if name in starts or name in extra or any(name.startswith(e + ".") for e in extra):
             continue
         if name not in params:
-            ends = [k for k in params if k.endswith("." + name)]
             said = unknown_name("parameter", name, [*params, *starts])
-            if ends and "did you mean" not in said:
-                said += f"; did you mean {', '.join(ends)}?"
             raise UsageError(
                 f"--param {name}: {said} "
                 f"(parameters: {_listed(list(params))}; start values: {_listed(starts, 6)})")

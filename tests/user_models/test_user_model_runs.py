@@ -32,11 +32,20 @@ def test_an_end_off_the_grid_names_the_two_nearest(capsys, tmp_path):
         load_model(VDP).compile().simulate(1.0, 0.3)
 
 
-def test_an_unknown_recorded_signal_is_a_usage_error(capsys, tmp_path):
+@pytest.mark.parametrize(("name", "hint"), [
+    ("osc.yy", "did you mean osc.y2, osc.y1"),
+    # a bare name is compared with the names' last components too: one letter off y1, y2;
+    # x1 is osc.x1's own; nope is close to none
+    ("yy", "did you mean osc.y2, osc.y1?"),
+    ("x1", "did you mean osc.x1?"),
+    ("nope", None),
+])
+def test_an_unknown_recorded_signal_is_a_usage_error(capsys, tmp_path, name, hint):
     rc, _, err = cli(["simulate", MATSUOKA, "--t-end", "1", "--dt", "0.1", "--input", "u=0",
-                      "--record", "osc.yy", "--out", str(tmp_path / "r.csv")], capsys)
+                      "--record", name, "--out", str(tmp_path / "r.csv")], capsys)
     assert rc == 2
-    assert "unknown signal to record 'osc.yy'; did you mean osc.y2, osc.y1" in err
+    said = f"unknown signal to record {name!r}"
+    assert f"{said}; {hint}" in err if hint else f"{said} (signals:" in err, err
     assert "(signals: osc.x1, osc.v1, osc.x2, osc.v2, osc.y1, osc.y2, u)" in err
     assert len(err.strip().splitlines()) == 1 and not list(tmp_path.iterdir())
 

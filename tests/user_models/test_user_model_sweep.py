@@ -73,6 +73,8 @@ ERRORS = [
     (["--param", "osc.tau=-1:1:3"], "LO = -1 is below the lower bound 0.001 of osc.tau"),
     (["--param", "osc.a=1:2:2", "--record", "osc.yy"],
      "unknown signal to record 'osc.yy'; did you mean osc.y2, osc.y1"),
+    (["--param", "osc.a=1:2:2", "--record", "yy"],
+     "unknown signal to record 'yy'; did you mean osc.y2, osc.y1? (signals: osc.x1, "),
     (["--param", "osc.a=1:2:2", "--out", "s2.csv"], "the suffix must be .npz or none; give a "
                                                     "name ending in '.npz', e.g. 's2.npz'"),
     (["--param", "osc.a=1:2:2", "--input", "v=1"], "the model has no input 'v' (inputs: u)"),

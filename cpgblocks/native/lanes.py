@@ -27,20 +27,16 @@ def lane_functions(stage0: list[Item], stage: list[Item], hit: list[Item],
     evaluation, from their bodies' items, over ``LANES`` lanes) and ``discrete_update_x`` (the
     sampled blocks' update of lane ``l``; ``update_lines``: the cases of ``discrete_update``
     printed for the lane arrays)."""
-    # restrict: the outputs alias no input, so every lane loop vectorises without alias checks
-    args = "\n".join(["const double (*restrict x)[LANES], const double (*restrict p)[LANES],",
-                      "    const double (*restrict q)[LANES], const double (*restrict e)[LANES],",
-                      "    const double (*restrict h)[LANES], double t"])
     unused = "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t;"
     # stage_x inlined (three calls per step): the call costs a quarter of a model-1 lane step
-    return [f"static void stage0_x({args},\n    double (*restrict sig)[LANES], "
-            "double (*restrict dx)[LANES], int (*restrict g)[LANES]) {",
+    return [*_lane_head("void stage0_x", "double (*restrict sig)[LANES], "
+                        "double (*restrict dx)[LANES], int (*restrict g)[LANES]"),
             unused, "    (void)sig; (void)dx; (void)g;",
             *lane_lines(stage0), "}", "",
-            f"static inline void stage_x({args},\n    double (*restrict dx)[LANES]) {{",
+            *_lane_head("inline void stage_x", "double (*restrict dx)[LANES]"),
             unused, "    (void)dx;",
             *lane_lines(stage), "}", "",
-            f"static void sampler_inputs_x({args},\n    double (*restrict sig)[LANES]) {{",
+            *_lane_head("void sampler_inputs_x", "double (*restrict sig)[LANES]"),
             unused, "    (void)sig;",
             *lane_lines(hit), "}", "",
             "static void discrete_update_x(int i, Mem *m, int l, const double (*x)[LANES],",
@@ -48,6 +44,16 @@ def lane_functions(stage0: list[Item], stage: list[Item], hit: list[Item],
             "                              double (*h)[LANES], const double (*sig)[LANES]) {",
             "    (void)m; (void)l; (void)x; (void)p; (void)e; (void)h; (void)sig;",
             "    switch (i) {", *update_lines, "    default:", "        break;", "    }", "}", ""]
+
+
+def _lane_head(name: str, outputs: str) -> list[str]:
+    """The first lines of the lane function ``static NAME``: the lane arrays it reads, time,
+    then ``outputs``."""
+    # restrict: the outputs alias no input, so every lane loop vectorises without alias checks
+    return [f"static {name}(const double (*restrict x)[LANES], const double (*restrict p)[LANES],",
+            "    const double (*restrict q)[LANES], const double (*restrict e)[LANES],",
+            "    const double (*restrict h)[LANES], double t,",
+            f"    {outputs}) {{"]
 
 
 def lane_run(method: str, stages, weights) -> list[str]:

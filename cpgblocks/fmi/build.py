@@ -3,7 +3,10 @@
 The archive holds ``modelDescription.xml``, the binary (``binaries/x86_64-linux/NAME.so`` for
 FMI 3, ``binaries/linux64/NAME.so`` for FMI 2; on request also the Windows x86-64 DLL,
 ``binaries/x86_64-windows`` / ``binaries/win64``) and every C source under ``sources/`` (with
-``buildDescription.xml`` for FMI 3). Builds are cached by a hash of everything that goes in.
+``buildDescription.xml`` for FMI 3). Builds are cached by a hash of everything that goes in;
+this module keeps every cache of an FMU build: the objects, the packed FMUs, the generated
+specs (:func:`kept_spec`, as JSON: data only, a cache entry cannot run code when it is read)
+and the catalog's copies.
 
 The catalog's fast path (:func:`prebuilt_entry`): a catalog FMU built before from the very same
 files is found by one hash of those files, without compiling the diagram. A catalog entry is
@@ -37,7 +40,7 @@ from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.build_description import LIBRARIES, build_description
 from cpgblocks.fmi.config_h import config_h
 from cpgblocks.fmi.model_description import model_description
-from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec
+from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec, spec_from_json, spec_to_json
 from cpgblocks.lowering.c_compiler import (
     compiler_env,
     compiler_identity,
@@ -321,3 +324,41 @@ def prebuilt_path(cache_dir: Path | str, name: str, fmi_version: int, step: floa
                   windows: bool = False) -> Path:
     """Where the catalog FMU ``name`` built from the current files is kept."""
     return prebuilt_entry(cache_dir, name, fmi_version, step, windows).path
+
+
+def prebuilt_copy(cache_dir: Path | str, name: str, fmi_version: int, step: float,
+                  windows: bool = False) -> Path | None:
+    """The catalog FMU ``name`` kept from a build of the current files, None if none is."""
+    return prebuilt_entry(cache_dir, name, fmi_version, step, windows).get()
+
+
+def keep_prebuilt(path: Path, cache_dir: Path | str, name: str, fmi_version: int, step: float,
+                  windows: bool = False) -> None:
+    """Keep the FMU ``path`` as the catalog FMU ``name`` built from the current files."""
+    prebuilt_entry(cache_dir, name, fmi_version, step, windows).put_file(path)
+
+
+# -- generated specs -------------------------------------------------------------------------
+
+def _spec_entry(cache_dir: Path | str, name: str, key: str) -> cache.Entry:
+    return cache.entry(cache_dir, f"spec-{name}", key, ".json")
+
+
+def kept_spec(cache_dir: Path | str, name: str, key: str) -> FmuSpec | None:
+    """The spec of FMU ``name`` kept under ``key``, None if none is (one this version does not
+    read is discarded)."""
+    kept = _spec_entry(cache_dir, name, key)
+    found = kept.get()
+    if found is None:
+        return None
+    spec = spec_from_json(found.read_bytes())
+    if spec is None:
+        kept.discard("not a spec this version reads")
+    return spec
+
+
+def keep_spec(cache_dir: Path | str, name: str, key: str, spec: FmuSpec) -> None:
+    """Keep ``spec`` under ``key``, unless it does not read back exactly as it is."""
+    data = spec_to_json(spec)
+    if data is not None:
+        _spec_entry(cache_dir, name, key).put_bytes(data)

@@ -9,15 +9,23 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from cpgblocks import lowering
-from cpgblocks.core import cache, functions
+from cpgblocks.core import functions
 from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.fmi import codegen_c, config_h
 from cpgblocks.fmi import spec as fmi_spec
-from cpgblocks.fmi.build import DEFAULT_CACHE, build_fmu, prebuilt_entry, shared_objects
+from cpgblocks.fmi.build import (
+    DEFAULT_CACHE,
+    build_fmu,
+    keep_prebuilt,
+    keep_spec,
+    kept_spec,
+    prebuilt_copy,
+    shared_objects,
+)
 from cpgblocks.fmi.catalog import Entry, entry
 from cpgblocks.fmi.codegen_c import fmu_spec
-from cpgblocks.fmi.spec import FmuSpec, spec_from_json, spec_to_json
+from cpgblocks.fmi.spec import FmuSpec
 from cpgblocks.lowering.c_compiler import publish
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 
@@ -56,20 +64,12 @@ def diagram_spec(diagram: Diagram, name: str | None = None, step: float = 1e-3,
     else:
         compiled.check_step(step)
     name = name or diagram.name
-    kept = None
-    if cache_dir is not None:
-        kept = cache.entry(cache_dir, f"spec-{name}", _fingerprint(compiled, name, step),
-                           ".json")
-        found = kept.get()
-        spec = spec_from_json(found.read_bytes()) if found is not None else None
-        if spec is not None:
-            return spec
-        if found is not None:
-            kept.discard("not a spec this version reads")
-    spec = fmu_spec(compiled, name, diagram.description, step)
-    data = spec_to_json(spec)
-    if kept is not None and data is not None:
-        kept.put_bytes(data)
+    key = _fingerprint(compiled, name, step) if cache_dir is not None else None
+    spec = kept_spec(cache_dir, name, key) if key is not None else None
+    if spec is None:
+        spec = fmu_spec(compiled, name, diagram.description, step)
+        if key is not None:
+            keep_spec(cache_dir, name, key, spec)
     return spec
 
 
@@ -148,17 +148,18 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
     internal step ``step`` (default: each entry's own); ``{(name, version): path}``.
 
     An entry built before from the same files is copied without compiling its diagram
-    (:func:`cpgblocks.fmi.build.prebuilt_entry`); the others are built largest first."""
+    (:func:`cpgblocks.fmi.build.prebuilt_copy`); the others are built largest first."""
     versions = tuple(versions)
     jobs = jobs or os.cpu_count() or 1
     entries = {n: entry(n) for n in names}  # each builds its own block only
     targets = {(n, v): Path(out_dir) / f"fmi{v}" / f"{n}.fmu" for n in names for v in versions}
-    kept = {(n, v): prebuilt_entry(cache_dir, n, v, step or entries[n].step, windows)
-            for n, v in targets} if cache_dir is not None else {}
+    steps = {n: step or entries[n].step for n in names}
+    keep = cache_dir is not None
     out: dict[tuple[str, int], Path] = {}
     todo = {}
     for name in names:
-        found = [kept[(name, v)].get() for v in versions] if kept else [None]
+        found = [prebuilt_copy(cache_dir, name, v, steps[name], windows)
+                 for v in versions] if keep else [None]
         if None in found:
             todo[name] = entries[name]
             continue
@@ -167,8 +168,8 @@ def export_catalog(names: list[str], versions=(2, 3), out_dir: Path | str = DEFA
             out[(name, v)] = targets[(name, v)]
     built = _build_catalog(_largest_first(todo), versions, out_dir, step, cache_dir, jobs,
                            windows)
-    for key, path in built.items():
-        if kept:
-            kept[key].put_file(path)
+    for (name, v), path in built.items():
+        if keep:
+            keep_prebuilt(path, cache_dir, name, v, steps[name], windows)
     out.update(built)
     return {key: out[key] for key in targets}

@@ -90,6 +90,82 @@ def test_paper_mode_holds_a_still_hand_with_its_option_only():
     assert abs(drift[-1] / drift[late][0] - 1) > 0.1
 
 
+# -- non-sine periodic inputs (one batched run of every input) ---------------------------------
+
+PERIODIC_FREQS = (0.5, 0.8, 1.2)
+#: (kind, f, φ, offset): sin θ + 0.2 sin(2θ + φ) + 0.1 sin 3θ (+ offset), and an input whose
+#: second harmonic carries 80 % of the power, 0.5 sin θ + sin(2θ + φ) (0.25 : 1).
+PERIODIC = ([("harmonics", f, phi, off) for f in PERIODIC_FREQS for phi in (0.0, math.pi / 2)
+             for off in (0.0, 0.1)]
+            + [("second", f, phi, 0.0) for f in PERIODIC_FREQS for phi in (0.0, math.pi / 2)])
+PERIODIC_T = 60.0
+
+
+def _periodic(case, t):
+    kind, f, phi, off = case
+    th = 2 * np.pi * f * t
+    if kind == "harmonics":
+        return np.sin(th) + 0.2 * np.sin(2 * th + phi) + 0.1 * np.sin(3 * th) + off
+    return 0.5 * np.sin(th) + np.sin(2 * th + phi)
+
+
+@pytest.fixture(scope="module")
+def periodic_runs():
+    """f0 over the last 20 s of 60 s and the whole σs of both cells, per input of PERIODIC."""
+    from cpgblocks.experiments.metrics import f0_from_sigma_s
+
+    def F(t):
+        t = np.asarray(t, float)
+        return np.stack([_periodic(c, t) for c in PERIODIC], axis=-1)
+
+    r = _top(False, entrainment="robust").simulate(
+        PERIODIC_T, DT, inputs={"F": F}, batch=len(PERIODIC),
+        record=["cpg.fl_E.sigma_s", "cpg.fl_F.sigma_s"])
+    t = np.asarray(r.time)
+    sig = {c: np.asarray(r[f"cpg.fl_{c}.sigma_s"]).reshape(len(t), -1) for c in ("E", "F")}
+    last = t >= PERIODIC_T - 20.0 - 1e-9
+    f0 = f0_from_sigma_s(0.5 * (sig["E"] + sig["F"]))[last]
+    return {case: (f0[:, b], sig["E"][:, b], sig["F"][:, b])
+            for b, case in enumerate(PERIODIC)}
+
+
+def _in_range(*sigmas):
+    lo, hi = SIGMA_RANGE
+    return all(lo <= np.min(s) and np.max(s) <= hi for s in sigmas)
+
+
+def test_harmonics_and_an_offset_do_not_move_the_learned_frequency(periodic_runs):
+    """The fundamental f of sin θ + 0.2 sin(2θ + φ) + 0.1 sin 3θ (+ 0.1), φ ∈ {0, π/2}, at
+    0.5, 0.8, 1.2 Hz: f0 over the last 20 s has a p5–p95 spread ≤ 5 % of f and a mean within
+    2 % of f (measured: spread ≤ 1.9 %, mean within 0.3 %)."""
+    for case, (f0, s_e, s_f) in periodic_runs.items():
+        if case[0] != "harmonics":
+            continue
+        f = case[1]
+        p5, p95 = np.percentile(f0, [5, 95])
+        assert (p95 - p5) / f <= 0.05, case
+        assert abs(np.mean(f0) / f - 1) <= 0.02, case
+        assert _in_range(s_e, s_f), case
+
+
+def test_second_harmonic_dominant_input_keeps_sigma_in_range(periodic_runs):
+    for case, (_, s_e, s_f) in periodic_runs.items():
+        if case[0] == "second":
+            assert _in_range(s_e, s_f), case
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured: with 80 % of the power in the second harmonic the loop settles between the two "
+    "(f0 over the last 20 s 0.82-1.02 of 2f, mean 5.6-17 % below 2f; docs/model.md §10 Limits)"))
+def test_second_harmonic_dominant_input_locks_to_one_of_them(periodic_runs):
+    """0.5 sin θ + sin(2θ + φ): every f0 of the last 20 s within 5 % of f or of 2f."""
+    for case, (f0, _, _) in periodic_runs.items():
+        if case[0] == "second":
+            f = case[1]
+            near = np.minimum(np.abs(f0 / f - 1), np.abs(f0 / (2 * f) - 1))
+            assert np.max(near) <= 0.05, case
+
+
 def test_reduced_grid_keeps_every_invariant_and_the_paper_rules_phase():
     """A reduced grid (1 seed, 2 × 2 × 2 cells) of the robustness analysis; the whole grid is
     ``cpgblocks analyze robustness``."""

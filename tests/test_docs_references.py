@@ -1,0 +1,254 @@
+"""What README.md and docs/*.md name exists: every file and module path, every dotted
+``cpgblocks.…`` name, every ``from cpgblocks… import …`` (in code blocks and inline code), every
+``cpgblocks COMMAND [SUB] --option`` and every ``test_file.py::test_name``; the short snippets a new
+user copies first (README's diagram, blocks.md's declarations) run as written. The checks are
+shown to catch a planted wrong name first, so a pass means something."""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib
+import re
+from pathlib import Path
+
+import pytest
+
+from cpgblocks import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+PACKAGES = sorted(p.name for p in (ROOT / "cpgblocks").iterdir()
+                  if (p / "__init__.py").exists())
+
+#: Paths a doc names that are not in the repository by design, each with where it is instead.
+ELSEWHERE = {
+    "cpgblocks/_fmus": "the copy of fmus/ inside an installed wheel (pyproject.toml)",
+    "cpgblocks/_models": "the copy of models/ inside an installed wheel (pyproject.toml)",
+}
+
+FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
+#: a path from the repository's root (not the tail of build/fmus/…, out/… or ../…)
+ROOTED = re.compile(r"(?<![\w./-])((?:cpgblocks|docs|tests|scripts|benchmarks|models|fmus)/"
+                    r"[\w./-]*\w)")
+#: a module path inside the package, as architecture.md's trees write them (core/compile.py)
+IN_PACKAGE = re.compile(r"(?<![\w./-])((?:" + "|".join(PACKAGES) + r")/[\w/]*\w\.py)\b")
+DOTTED = re.compile(r"(?<![\w./-])(cpgblocks(?:\.\w+)+)")
+FROM = re.compile(r"\bfrom[ \t]+(cpgblocks[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[\w \t,…]+)")
+TEST_REF = re.compile(r"\b(test_\w+\.py)::(\w+\*?)")
+LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
+COMMAND = re.compile(r"(?:^|(?<!from)[\s/(])cpgblocks((?:\s+[^\s#|;&`)]+)*)")
+BARE = re.compile(r"^(?:" + "|".join(cli.COMMANDS) + r")\s.*--")
+
+
+def code_texts(text: str) -> list[str]:
+    """The code a doc shows, one line each: fenced blocks, indented blocks, inline code
+    (a backslash-continued line joined)."""
+    lines = [ln for m in FENCE.finditer(text)
+             for ln in m.group(2).replace("\\\n", " ").splitlines()]
+    prose = FENCE.sub("", text).replace("\\\n", " ")
+    lines += [ln for ln in prose.splitlines() if ln.startswith("    ")]
+    return lines + re.findall(r"`([^`\n]+)`", prose)
+
+
+def missing_paths(text: str, doc_dir: Path) -> list[str]:
+    named = {m.rstrip(".") for m in ROOTED.findall(text)} - set(ELSEWHERE)
+    bad = [p for p in sorted(named) if not (ROOT / p).exists()]
+    bad += [p for p in sorted(set(IN_PACKAGE.findall(text)))
+            if not (ROOT / "cpgblocks" / p).exists() and not (ROOT / p).exists()]
+    bad += [t for t in sorted(set(LINK.findall(text)))
+            if "://" not in t and not t.startswith("mailto:") and not (doc_dir / t).exists()]
+    return bad
+
+
+def _resolves(dotted: str) -> bool:
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        try:
+            for name in parts[i:]:
+                obj = getattr(obj, name)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def unresolved_names(text: str) -> list[str]:
+    return [d for d in sorted({m.rstrip(".") for m in DOTTED.findall(text)}) if not _resolves(d)]
+
+
+def failed_imports(text: str) -> list[str]:
+    bad = []
+    for line in ["\n".join(m.group(2) for m in FENCE.finditer(text)), *code_texts(text)]:
+        for module, names in FROM.findall(line):
+            for name in re.findall(r"\w+", re.sub(r"#.*", "", names)):
+                if not _resolves(f"{module}.{name}"):
+                    bad.append(f"from {module} import {name}")
+    return sorted(set(bad))
+
+
+def _subparsers(parser):
+    return next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+
+
+def _options(parser) -> set[str]:
+    return {s for a in parser._actions for s in a.option_strings}
+
+
+def _check_command(tokens: list[str], root) -> list[str]:
+    """The problems of one shown command line (after ``cpgblocks``): an unknown command, or an
+    option its command does not have. ``{a,b}`` and an upper-case placeholder (KIND) stand for
+    alternatives: an option must belong to one of them."""
+    i = 0
+    while i < len(tokens) and tokens[i].startswith("-"):
+        i += 2 if tokens[i] == "--config" else 1
+    parsers, chain = [root], []
+    while i < len(tokens):
+        subs = [s for s in map(_subparsers, parsers) if s]
+        if not subs:
+            break
+        tok = tokens[i].strip("[]")
+        names = (tok.strip("{}").split(",") if tok.startswith("{") else
+                 [n for s in subs for n in s.choices] if tok.isupper() else [tok])
+        found = [s.choices[n] for s in subs for n in names if n in s.choices]
+        if not found:
+            if re.fullmatch(r"[a-z][a-z-]*", tok):
+                return [f"no command {' '.join([*chain, tok])!r}"]
+            break
+        parsers, chain = found, [*chain, tok]
+        i += 1
+    if not chain:
+        return []
+    known = set().union(*map(_options, parsers)) | _options(root)
+    return [f"{' '.join(chain)}: no option {o}" for t in tokens[i:]
+            for o in re.findall(r"(?<![\w-])(--?[a-zA-Z][\w-]*)", t) if o not in known]
+
+
+def bad_commands(text: str, root) -> list[str]:
+    bad = []
+    for line in code_texts(text):
+        shown = [m.group(1).split() for m in COMMAND.finditer(line)]
+        if BARE.match(line):                  # `fmu check --dir` in prose, without the prefix
+            shown.append(line.split())
+        bad += [f"{p} (in {line.strip()[:90]!r})" for tokens in shown
+                for p in _check_command(tokens, root)]
+    return bad
+
+
+def missing_tests(text: str) -> list[str]:
+    bad = []
+    for file, name in sorted(set(TEST_REF.findall(text))):
+        sources = [p.read_text(encoding="utf-8") for p in (ROOT / "tests").rglob(file)]
+        pattern = rf"\b(?:def|class) {re.escape(name.rstrip('*'))}" + ("" if "*" in name else r"\b")
+        if not any(re.search(pattern, s) for s in sources):
+            bad.append(f"{file}::{name}" + ("" if sources else " (no such file)"))
+    return bad
+
+
+@pytest.fixture(scope="module")
+def parser():
+    return cli.build_parser()
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_path_a_doc_names_exists(doc):
+    assert missing_paths(doc.read_text(encoding="utf-8"), doc.parent) == []
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_name_and_import_a_doc_shows_resolves(doc):
+    text = doc.read_text(encoding="utf-8")
+    assert unresolved_names(text) == [] and failed_imports(text) == []
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_command_a_doc_shows_has_its_options(doc, parser):
+    assert bad_commands(doc.read_text(encoding="utf-8"), parser) == []
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_test_a_doc_cites_exists(doc):
+    assert missing_tests(doc.read_text(encoding="utf-8")) == []
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+def test_every_python_block_parses(doc):
+    for lang, code in FENCE.findall(doc.read_text(encoding="utf-8")):
+        if lang == "python":
+            ast.parse(code)
+
+
+def test_the_checks_catch_a_wrong_name(parser):
+    """Each check on a text naming things that do not exist (and on one that names only real
+    things), so that the tests above cannot pass by finding nothing."""
+    wrong = ("See `cpgblocks/core/nothing.py`, `core/nothing.py`, [x](nothing.md) and\n"
+             "`cpgblocks.core.diagram.NoSuchThing`.\n\n"
+             "```python\nfrom cpgblocks.core.diagram import Diagram, NoSuchThing\n```\n\n"
+             "    cpgblocks fmu check --outdir x\n    cpgblocks nocommand --out x\n\n"
+             "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n")
+    assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
+                                                   "core/nothing.py", "nothing.md"]
+    assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
+    assert failed_imports(wrong) == ["from cpgblocks.core.diagram import NoSuchThing"]
+    assert [p.split(" (in")[0] for p in bad_commands(wrong, parser)] == [
+        "fmu check: no option --outdir", "no command 'nocommand'", "track: no option --configg"]
+    assert missing_tests(wrong) == ["test_docs_references.py::test_nothing_here"]
+    right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, [b](blocks.md),\n"
+             "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
+             "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"
+             "`test_docs_references.py::test_the_checks_*`\n")
+    assert (missing_paths(right, ROOT / "docs"), unresolved_names(right), failed_imports(right),
+            bad_commands(right, parser), missing_tests(right)) == ([], [], [], [], [])
+
+
+def _python_blocks(doc: str) -> list[str]:
+    return [code for lang, code in FENCE.findall((ROOT / doc).read_text(encoding="utf-8"))
+            if lang == "python"]
+
+
+def test_the_readme_diagram_runs_as_shown(tmp_path, monkeypatch):
+    pytest.importorskip("pandas")
+    pytest.importorskip("matplotlib").use("Agg")
+    monkeypatch.chdir(tmp_path)
+    (code,) = _python_blocks("README.md")
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    header = (tmp_path / "out.csv").read_text().splitlines()[0]
+    assert header == "time [s],lag.y [1],k.y [1],u [1]"
+    # the lag's step is 1 ms over 2 s; k.y = 2 lag.y, as the diagram wires it
+    assert len(scope["res"]["k.y"]) == 2001
+    assert max(abs(scope["res"]["k.y"] - 2 * scope["res"]["lag.y"])) == 0.0
+
+
+def test_the_blocks_page_declarations_run_as_shown():
+    """blocks.md's Spring, its subsystem and its two sampled blocks, in the order the page
+    shows them (the walkthrough has a test of its own)."""
+    blocks = _python_blocks("docs/blocks.md")
+    scope: dict = {}
+    for code in blocks[:2]:                  # Spring, then spring() and the outer diagram
+        exec(compile(code, "blocks.md", "exec"), scope)
+    sampled = next(c for c in blocks if "class MovingAverage5" in c)
+    exec(compile(sampled, "blocks.md", "exec"), scope)
+    assert scope["outer"].compile() is not None
+    assert scope["pi"].period == 0.01
+
+
+def test_the_fmu_interfaces_in_fmus_md_are_current(capsys):
+    """docs/fmus.md's "Interfaces of the composites" are what `cpgblocks fmu list --markdown`
+    prints (its counts line and its table; the prose between them is the page's own)."""
+    text = (ROOT / "docs" / "fmus.md").read_text(encoding="utf-8")
+    sections = text[text.index("## Interfaces of the composites"):].split("\n#### ")[1:]
+    assert sections
+
+    def facts(md: str) -> list[str]:
+        return [ln for ln in md.splitlines() if ln.startswith("|") or " states, " in ln]
+
+    for section in sections:
+        name = section.split("\n", 1)[0].strip()
+        assert cli.main(["fmu", "list", "--markdown", name]) == 0
+        assert facts(section) == facts(capsys.readouterr().out), (
+            f"docs/fmus.md, {name}: stale; run cpgblocks fmu list --markdown {name}")

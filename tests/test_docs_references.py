@@ -38,6 +38,7 @@ FROM = re.compile(r"\bfrom[ \t]+(cpgblocks[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[\
 TEST_REF = re.compile(r"\b(test_\w+\.py)::(\w+\*?)")
 LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
 COMMAND = re.compile(r"(?:^|(?<!from)[\s/(])cpgblocks((?:\s+[^\s#|;&`)]+)*)")
+SCRIPT = re.compile(r"\bpython\s+((?:benchmarks|scripts|docs)/[\w/]+\.py)((?:\s+[^\s#`|;&)]+)*)")
 BARE = re.compile(r"^(?:" + "|".join(cli.COMMANDS) + r")\s.*--")
 
 
@@ -139,6 +140,19 @@ def bad_commands(text: str, root) -> list[str]:
     return bad
 
 
+def bad_script_options(text: str) -> list[str]:
+    """``python benchmarks/x.py --option``: the script declares each option it is shown with."""
+    bad = []
+    for line in code_texts(text):
+        for script, args in SCRIPT.findall(line):
+            path = ROOT / script
+            source = path.read_text(encoding="utf-8") if path.exists() else ""
+            bad += [f"{script}: no option {o}"
+                    for o in re.findall(r"(?<![\w-])(--[a-z][\w-]*)", args)
+                    if f'"{o}"' not in source and f"'{o}'" not in source]
+    return sorted(set(bad))
+
+
 def missing_tests(text: str) -> list[str]:
     bad = []
     for file, name in sorted(set(TEST_REF.findall(text))):
@@ -167,7 +181,8 @@ def test_every_name_and_import_a_doc_shows_resolves(doc):
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
 def test_every_command_a_doc_shows_has_its_options(doc, parser):
-    assert bad_commands(doc.read_text(encoding="utf-8"), parser) == []
+    text = doc.read_text(encoding="utf-8")
+    assert bad_commands(text, parser) == [] and bad_script_options(text) == []
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
@@ -189,7 +204,8 @@ def test_the_checks_catch_a_wrong_name(parser):
              "`cpgblocks.core.diagram.NoSuchThing`.\n\n"
              "```python\nfrom cpgblocks.core.diagram import Diagram, NoSuchThing\n```\n\n"
              "    cpgblocks fmu check --outdir x\n    cpgblocks nocommand --out x\n\n"
-             "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n")
+             "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n"
+             "`python benchmarks/run.py --repeat 5 --fast`\n")
     assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
                                                    "core/nothing.py", "nothing.md"]
     assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
@@ -197,12 +213,15 @@ def test_the_checks_catch_a_wrong_name(parser):
     assert [p.split(" (in")[0] for p in bad_commands(wrong, parser)] == [
         "fmu check: no option --outdir", "no command 'nocommand'", "track: no option --configg"]
     assert missing_tests(wrong) == ["test_docs_references.py::test_nothing_here"]
+    assert bad_script_options(wrong) == ["benchmarks/run.py: no option --fast"]
     right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, [b](blocks.md),\n"
              "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
              "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"
-             "`test_docs_references.py::test_the_checks_*`\n")
+             "`test_docs_references.py::test_the_checks_*`,\n"
+             "`python benchmarks/run.py --repeat 5`\n")
     assert (missing_paths(right, ROOT / "docs"), unresolved_names(right), failed_imports(right),
-            bad_commands(right, parser), missing_tests(right)) == ([], [], [], [], [])
+            bad_commands(right, parser), missing_tests(right), bad_script_options(right)) == \
+        ([], [], [], [], [], [])
 
 
 def _python_blocks(doc: str) -> list[str]:

@@ -1,8 +1,8 @@
-"""What README.md and docs/*.md name exists: every file and module path, every dotted
-``cpgblocks.…`` name, every ``from cpgblocks… import …`` (in code blocks and inline code), every
-``cpgblocks COMMAND [SUB] --option`` and every ``test_file.py::test_name``; the short snippets a new
-user copies first (README's diagram, blocks.md's declarations) run as written. The checks are
-shown to catch a planted wrong name first, so a pass means something."""
+"""What README.md, docs/*.md and the other folders' notes name exists: every file and module
+path, every dotted ``cpgblocks.…`` name, every ``from cpgblocks… import …`` (in code blocks and
+inline code), every ``cpgblocks COMMAND [SUB] --option`` and every ``test_file.py::test_name``; the
+short snippets a new user copies first (README's diagram, blocks.md's declarations) run as
+written. The checks are shown to catch a planted wrong name first, so a pass means something."""
 
 from __future__ import annotations
 
@@ -17,7 +17,11 @@ import pytest
 from cpgblocks import cli
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+#: README.md, docs/ and the notes of the other folders (not what builds write under build/)
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+        *sorted((ROOT / "benchmarks").glob("*.md")),
+        *sorted(p for folder in ("fmus", "tests") for p in (ROOT / folder).rglob("README.md")
+                if "build" not in p.relative_to(ROOT).parts)]
 PACKAGES = sorted(p.name for p in (ROOT / "cpgblocks").iterdir()
                   if (p / "__init__.py").exists())
 
@@ -168,29 +172,29 @@ def parser():
     return cli.build_parser()
 
 
-@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_path_a_doc_names_exists(doc):
     assert missing_paths(doc.read_text(encoding="utf-8"), doc.parent) == []
 
 
-@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_name_and_import_a_doc_shows_resolves(doc):
     text = doc.read_text(encoding="utf-8")
     assert unresolved_names(text) == [] and failed_imports(text) == []
 
 
-@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_command_a_doc_shows_has_its_options(doc, parser):
     text = doc.read_text(encoding="utf-8")
     assert bad_commands(text, parser) == [] and bad_script_options(text) == []
 
 
-@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_test_a_doc_cites_exists(doc):
     assert missing_tests(doc.read_text(encoding="utf-8")) == []
 
 
-@pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
+@pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
 def test_every_python_block_parses(doc):
     for lang, code in FENCE.findall(doc.read_text(encoding="utf-8")):
         if lang == "python":

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from cpgblocks.core.compile import CompiledDiagram, SampledInfo
+from cpgblocks.core.compile import CompiledDiagram
 from cpgblocks.core.discrete import declared
 from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.build import SAMPLED_SOURCES
@@ -33,7 +33,7 @@ from cpgblocks.lowering.c_emitter import (
     temporaries,
 )
 from cpgblocks.lowering.c_printer import CPrinter
-from cpgblocks.lowering.discrete_c import discrete_c, sampled_param_index
+from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
 from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
 
 
@@ -365,6 +365,9 @@ class _Builder:
     def sampled(self) -> tuple[list[str], list[str], list[str], list[str], list[float]]:
         """DiscreteState fields, init lines, update cases, invariant checks, periods."""
         fields, init, update, checks, periods = [], [], [], [], []
+        host = DiscreteHost({sym: loc.c for sym, loc in self.loc.items()},
+                            {p.name: self.loc[p.symbol].c for p in self.sys.params},
+                            FmuError, f"FMU {self.name}")
         for i, info in enumerate(self.sys.sampled):
             key = info.block.type_name
             if not declared(info.block):
@@ -373,7 +376,7 @@ class _Builder:
                     "an FMU needs C, generated from a declared sampled block (DiscreteBlock, "
                     "docs/blocks.md)"
                 )
-            code = discrete_c(self, i, info)
+            code = discrete_c(host, i, info)
             fields += code.fields
             checks += code.checks
             init += code.init
@@ -396,12 +399,6 @@ class _Builder:
 
     def read(self, sym: sp.Symbol) -> str:
         return self.loc[sym].c
-
-    def param_c(self, info: SampledInfo, pname: str) -> str:
-        j = sampled_param_index(self.sys, info, pname)
-        if j is None:
-            raise FmuError(f"FMU {self.name}: no parameter {info.path}.{pname}")
-        return self.loc[self.sys.params[j].symbol].c
 
 
 def fmu_spec(compiled: CompiledDiagram, name: str, description: str = "",

@@ -8,30 +8,45 @@ integer field in its declared range, every declared invariant; nonzero with a me
 when one fails). The FMU runtime runs the checks on every state it did not compute itself (a
 deserialized FMU state), because the updates index arrays with that state. The C calls only the
 primitives of ``fmus/sampled/sampled.h``. Where a value lives in C is the back end's business,
-asked through :class:`DiscreteHost`; the discrete state is ``m->d`` in both back ends.
+passed down as a :class:`DiscreteHost`; the discrete state is ``m->d`` in both back ends.
 """
 
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import sympy as sp
 
 from cpgblocks.core.compile import FusedSystem, SampledInfo
 from cpgblocks.core.discrete import Discrete, Lowered, declared
+from cpgblocks.core.errors import CpgBlocksError
 from cpgblocks.lowering.c_printer import CPrinter
 
 
-class DiscreteHost(Protocol):
-    """What the generator asks of the back end that builds the C."""
+@dataclass(frozen=True)
+class DiscreteHost:
+    """Where the back end that builds the C keeps the values a block reads, passed down as
+    data: ``values`` by symbol (inputs, held outputs, states, signals), ``params`` by full name
+    (``"cpg1.hold.n"``), each location followed by ``lane`` (``"[l]"``: the lane arrays of the
+    native batch kernels); ``owner`` names the back end in an error raised as ``error``."""
+
+    values: dict[sp.Symbol, str]
+    params: dict[str, str]
+    error: type[CpgBlocksError]
+    owner: str
+    lane: str = ""
 
     def read(self, sym: sp.Symbol) -> str:
-        """The C location of ``sym``'s value (an input, held output, state or signal)."""
+        """The C location of ``sym``'s value."""
+        return self.values[sym] + self.lane
 
     def param_c(self, info: SampledInfo, pname: str) -> str:
         """The C location of parameter ``pname`` of the sampled block ``info``."""
+        full = f"{info.path}.{pname}"
+        if full not in self.params:
+            raise self.error(f"{self.owner}: no parameter {full} for a sampled block")
+        return self.params[full] + self.lane
 
 
 @dataclass
@@ -42,12 +57,6 @@ class DiscreteC:
     init: list[str] = field(default_factory=list)
     update: list[str] = field(default_factory=list)
     checks: list[str] = field(default_factory=list)
-
-
-def sampled_param_index(system: FusedSystem, info: SampledInfo, pname: str) -> int | None:
-    """Index in ``system.params`` of parameter ``pname`` of the sampled block ``info``."""
-    full = f"{info.path}.{pname}"
-    return next((j for j, p in enumerate(system.params) if p.name == full), None)
 
 
 def not_declared(system: FusedSystem) -> list[str]:

@@ -19,19 +19,19 @@ the method table are generated; the loop's fixed C is included from ``fmus/nativ
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
 from cpgblocks import lowering, native
 from cpgblocks.core import functions
-from cpgblocks.core.compile import FusedSystem, SampledInfo
+from cpgblocks.core.compile import FusedSystem
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.run import METHODS
 from cpgblocks.lowering.c_emitter import Assign, Style, c_lines, emit_body, invariants
 from cpgblocks.lowering.c_printer import CPrinter
 from cpgblocks.lowering.digest import generator_digest, structure_lines
-from cpgblocks.lowering.discrete_c import discrete_c, sampled_param_index
+from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
 from cpgblocks.lowering.hoisting import ParameterHoist
 from cpgblocks.lowering.integrators import TABLEAUX, c_step_weights
 from cpgblocks.lowering.statements import Item
@@ -64,26 +64,6 @@ class NativeSource:
     text: str
     in_c: bool  # sampled blocks run in C (from their declarations); else from Python between hits
     n_sampled: int
-
-
-class _NativeHost:
-    """Where the sampled blocks' C finds values, in the native layout (a
-    :class:`~cpgblocks.lowering.discrete_c.DiscreteHost`); ``lane`` = ``"[l]"``: in the lane
-    arrays of ``discrete_update_x``."""
-
-    def __init__(self, where: dict[sp.Symbol, str], system: FusedSystem, lane: str = ""):
-        self.where = where
-        self.system = system
-        self.lane = lane
-
-    def read(self, sym: sp.Symbol) -> str:
-        return self.where[sym] + self.lane
-
-    def param_c(self, info: SampledInfo, pname: str) -> str:
-        j = sampled_param_index(self.system, info, pname)
-        if j is None:
-            raise SimulationError(f"native: no parameter {info.path}.{pname} for a sampled block")
-        return f"p[{j}]{self.lane}"
 
 
 #: The native stage functions' bodies in the shared C emitter: expanded expressions over C
@@ -171,7 +151,9 @@ def _sampled_c(system: FusedSystem, where: dict[sp.Symbol, str], in_c: bool) -> 
     out = _SampledC([], [], [], [])
     if not (in_c and system.sampled):
         return out
-    host, host_x = _NativeHost(where, system), _NativeHost(where, system, lane="[l]")
+    host = DiscreteHost(where, {p.name: where[p.symbol] for p in system.params},
+                        SimulationError, "native")
+    host_x = replace(host, lane="[l]")  # the lane arrays of discrete_update_x
     for i, info in enumerate(system.sampled):
         # no invariant checks: this state is never read from outside
         code = discrete_c(host, i, info)

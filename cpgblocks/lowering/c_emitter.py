@@ -21,10 +21,9 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from cpgblocks.lowering.c_printer import CPrinter
+from cpgblocks.lowering.c_printer import CPrinter, LanePrinter
 from cpgblocks.lowering.exp_batch import ExpBatch
 from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
-from cpgblocks.lowering.nesting import nested_call
 from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, Statement, cse_items
 
 
@@ -136,35 +135,6 @@ def c_lines(items: list[Item], printer: CPrinter, exp_call: str) -> list[str]:
         else:
             out.append(f"    {it.target} = {printer.doprint(it.expr)};")
     return out
-
-
-class LanePrinter(CPrinter):
-    """The shared C printer over a lane index ``l``: an array element (``x[3]``, ``ex0[2]``, a
-    symbol whose name indexes) and a temporary in ``shared`` (read by a later loop) are rows of
-    ``LANES`` values (``x[3][l]``); time and the loop's own temporaries are scalars. Max/min and
-    ``tanh`` from its exp are the bit-mask selections of ``fmus/native/lanes.h``, ``||``/``&&``
-    of comparisons are ``|``/``&`` (the same 0/1, both sides pure): no branch keeps the loop
-    from vectorising."""
-
-    _LANE_CALLS = {"fmax2": "max_x", "Max": "max_x", "fmin2": "min_x", "Min": "min_x"}
-
-    def __init__(self, shared: set[str]):
-        super().__init__()
-        self.shared = shared
-        self._operators = {**self._operators, "or": "|", "and": "&"}
-
-    def unnamed(self, expr: sp.Symbol) -> str:
-        name = expr.name
-        return f"{name}[l]" if "[" in name or name in self.shared else name
-
-    def _print(self, expr, **kwargs):
-        fn = self._LANE_CALLS.get(type(expr).__name__)
-        if fn is not None:
-            return nested_call(fn, [self._print(a) for a in expr.args])
-        return super()._print(expr, **kwargs)
-
-    def _print_TanhE(self, expr):
-        return f"tanh_e_x({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 
 
 def _segments(items: list[Item]) -> list[list[Item]]:

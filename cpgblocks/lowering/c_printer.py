@@ -1,4 +1,5 @@
-"""The C99 printer of the fused system's expressions, shared by the FMUs and the native loop."""
+"""The C99 printers of the fused system's expressions: one member's, shared by the FMUs and the
+native loop, and its form over the SIMD lanes of the native batch kernels."""
 
 from __future__ import annotations
 
@@ -69,3 +70,32 @@ class CPrinter(C99CodePrinter):
 
     def _print_TanhE(self, expr):
         return f"cpg_tanh_e({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
+
+class LanePrinter(CPrinter):
+    """The shared C printer over a lane index ``l``: an array element (``x[3]``, ``ex0[2]``, a
+    symbol whose name indexes) and a temporary in ``shared`` (read by a later loop) are rows of
+    ``LANES`` values (``x[3][l]``); time and the loop's own temporaries are scalars. Max/min and
+    ``tanh`` from its exp are the bit-mask selections of ``fmus/native/lanes.h``, ``||``/``&&``
+    of comparisons are ``|``/``&`` (the same 0/1, both sides pure): no branch keeps the loop
+    from vectorising."""
+
+    _LANE_CALLS = {"fmax2": "max_x", "Max": "max_x", "fmin2": "min_x", "Min": "min_x"}
+
+    def __init__(self, shared: set[str]):
+        super().__init__()
+        self.shared = shared
+        self._operators = {**self._operators, "or": "|", "and": "&"}
+
+    def unnamed(self, expr: sp.Symbol) -> str:
+        name = expr.name
+        return f"{name}[l]" if "[" in name or name in self.shared else name
+
+    def _print(self, expr, **kwargs):
+        fn = self._LANE_CALLS.get(type(expr).__name__)
+        if fn is not None:
+            return nested_call(fn, [self._print(a) for a in expr.args])
+        return super()._print(expr, **kwargs)
+
+    def _print_TanhE(self, expr):
+        return f"tanh_e_x({self._print(expr.args[0])}, {self._print(expr.args[1])})"

@@ -28,7 +28,14 @@ from cpgblocks.core import functions
 from cpgblocks.core.compile import FusedSystem
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.run import METHODS
-from cpgblocks.lowering.c_emitter import Assign, Style, c_lines, emit_body, invariants
+from cpgblocks.lowering.c_emitter import (
+    Assign,
+    Style,
+    c_lines,
+    emit_body,
+    invariants,
+    lane_lines,
+)
 from cpgblocks.lowering.c_printer import CPrinter
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
@@ -209,9 +216,11 @@ def generate_c(system: FusedSystem, in_c: bool = True) -> NativeSource:
     # The batch kernels (two members in lockstep, SIMD lanes): about two thirds of the compile
     # time, left out of the library of single runs (built with CPG_SINGLE).
     L += ["#ifndef CPG_SINGLE", '#include "lanes.h"', ""]
-    L += lane_functions(bodies.stage0, bodies.stage, bodies.hit, sampled.update_x)
+    L += lane_functions(lane_lines(bodies.stage0), lane_lines(bodies.stage),
+                        lane_lines(bodies.hit), sampled.update_x)
     for method in METHODS:
-        L += _run_method(method, lanes=2) + lane_run(method, *TABLEAUX[method])
+        L += _run_method(method, lanes=2) + lane_run(method, *TABLEAUX[method],
+                                                     c_step_weights(method))
     L += method_switch("run_method_x2", "int b_a, int b_b", "r, b_a, b_b", "_x2")
     L += method_switch("run_method_x", "const int *b", "r, b", "_x")
     L += ["#endif", "", '#include "dispatch.h"']

@@ -16,29 +16,26 @@ look-up and the recording stay per member.
 
 from __future__ import annotations
 
-from cpgblocks.lowering.c_emitter import lane_lines
-from cpgblocks.lowering.integrators import c_step_weights
-from cpgblocks.lowering.statements import Item
 
-
-def lane_functions(stage0: list[Item], stage: list[Item], hit: list[Item],
+def lane_functions(stage0: list[str], stage: list[str], hit: list[str],
                    update_lines: list[str]) -> list[str]:
     """``stage0_x``, ``stage_x``, ``sampler_inputs_x`` (the stage functions and a sample hit's
-    evaluation, from their bodies' items, over ``LANES`` lanes) and ``discrete_update_x`` (the
-    sampled blocks' update of lane ``l``; ``update_lines``: the cases of ``discrete_update``
-    printed for the lane arrays)."""
+    evaluation around their bodies, printed over ``LANES`` lanes by
+    :func:`~cpgblocks.lowering.c_emitter.lane_lines`) and ``discrete_update_x`` (the sampled
+    blocks' update of lane ``l``; ``update_lines``: the cases of ``discrete_update`` printed for
+    the lane arrays)."""
     unused = "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t;"
-    # stage_x inlined (three calls per step): the call costs a quarter of a model-1 lane step
+    # stage_x inlined: it runs at three stages of every step (docs/performance.md)
     return [*_lane_head("void stage0_x", "double (*restrict sig)[LANES], "
                         "double (*restrict dx)[LANES], int (*restrict g)[LANES]"),
             unused, "    (void)sig; (void)dx; (void)g;",
-            *lane_lines(stage0), "}", "",
+            *stage0, "}", "",
             *_lane_head("inline void stage_x", "double (*restrict dx)[LANES]"),
             unused, "    (void)dx;",
-            *lane_lines(stage), "}", "",
+            *stage, "}", "",
             *_lane_head("void sampler_inputs_x", "double (*restrict sig)[LANES]"),
             unused, "    (void)sig;",
-            *lane_lines(hit), "}", "",
+            *hit, "}", "",
             "static void discrete_update_x(int i, Mem *m, int l, const double (*x)[LANES],",
             "                              const double (*p)[LANES], const double (*e)[LANES],",
             "                              double (*h)[LANES], const double (*sig)[LANES]) {",
@@ -56,12 +53,13 @@ def _lane_head(name: str, outputs: str) -> list[str]:
             f"    {outputs}) {{"]
 
 
-def lane_run(method: str, stages, weights) -> list[str]:
+def lane_run(method: str, stages, weights, step_weights: list[str]) -> list[str]:
     """``run_METHOD_x(r, b)``: steps k0..k1-1 of the ``LANES`` members ``b[]`` in lockstep,
-    the arithmetic of ``run_METHOD`` per lane. At the first non-finite member the group stops;
-    the others go on alone (``run_METHOD``)."""
+    the arithmetic of ``run_METHOD`` per lane (``step_weights``: the C declarations of the
+    tableau's weights times ``dt``, as ``run_METHOD``'s). At the first non-finite member the
+    group stops; the others go on alone (``run_METHOD``)."""
     L = _lane_setup(method, len(stages))
-    L += c_step_weights(method)
+    L += step_weights
     L += ["    long k;",
           "    for (k = r->k0; k < r->k1; k++) {",
           "        hits_x(k, dt, r->periods, m, (const double (*)[LANES])X,",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import importlib
 import re
 from pathlib import Path
@@ -31,6 +32,14 @@ ELSEWHERE = {
     "cpgblocks/_models": "the copy of models/ inside an installed wheel (pyproject.toml)",
 }
 
+#: Source files a doc names by file name alone that are not in the repository, and what they are.
+NOT_FILES = {
+    "config.h": "written per FMU by cpgblocks.fmi.config_h",
+    "key.c": "written per native library by cpgblocks.native.build",
+    "common.h": "a file of the authors' C++ code (docs/model.md, Sources)",
+    "pthread.h": "the system's header",
+}
+
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
 #: a path from the repository's root (not the tail of build/fmus/…, out/… or ../…)
 ROOTED = re.compile(r"(?<![\w./-])((?:cpgblocks|docs|tests|scripts|benchmarks|models|fmus)/"
@@ -40,6 +49,7 @@ IN_PACKAGE = re.compile(r"(?<![\w./-])((?:" + "|".join(PACKAGES) + r")/[\w/]*\w\
 DOTTED = re.compile(r"(?<![\w./-])(cpgblocks(?:\.\w+)+)")
 FROM = re.compile(r"\bfrom[ \t]+(cpgblocks[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[\w \t,…]+)")
 TEST_REF = re.compile(r"\b(test_\w+\.py)::(\w+\*?)")
+FILE_NAME = re.compile(r"`(\w+\.(?:py|c|h))`")
 LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
 COMMAND = re.compile(r"(?:^|(?<!from)[\s/(])cpgblocks((?:\s+[^\s#|;&`)]+)*)")
 SCRIPT = re.compile(r"\bpython\s+((?:benchmarks|scripts|docs)/[\w/]+\.py)((?:\s+[^\s#`|;&)]+)*)")
@@ -56,11 +66,21 @@ def code_texts(text: str) -> list[str]:
     return lines + re.findall(r"`([^`\n]+)`", prose)
 
 
+@functools.cache
+def _repository_file_names() -> frozenset[str]:
+    return frozenset(p.name for folder in ("cpgblocks", "tests", "scripts", "benchmarks", "fmus",
+                                           "docs")
+                     for p in (ROOT / folder).rglob("*.[pch]*")
+                     if "build" not in p.relative_to(ROOT).parts)
+
+
 def missing_paths(text: str, doc_dir: Path) -> list[str]:
     named = {m.rstrip(".") for m in ROOTED.findall(text)} - set(ELSEWHERE)
     bad = [p for p in sorted(named) if not (ROOT / p).exists()]
     bad += [p for p in sorted(set(IN_PACKAGE.findall(text)))
             if not (ROOT / "cpgblocks" / p).exists() and not (ROOT / p).exists()]
+    bad += [n for n in sorted(set(FILE_NAME.findall(text)) - set(NOT_FILES))
+            if n not in _repository_file_names()]
     bad += [t for t in sorted(set(LINK.findall(text)))
             if "://" not in t and not t.startswith("mailto:") and not (doc_dir / t).exists()]
     return bad
@@ -204,21 +224,21 @@ def test_every_python_block_parses(doc):
 def test_the_checks_catch_a_wrong_name(parser):
     """Each check on a text naming things that do not exist (and on one that names only real
     things), so that the tests above cannot pass by finding nothing."""
-    wrong = ("See `cpgblocks/core/nothing.py`, `core/nothing.py`, [x](nothing.md) and\n"
+    wrong = ("See `cpgblocks/core/nothing.py`, `core/nothing.py`, `nothing.c`, [x](nothing.md)\n"
              "`cpgblocks.core.diagram.NoSuchThing`.\n\n"
              "```python\nfrom cpgblocks.core.diagram import Diagram, NoSuchThing\n```\n\n"
              "    cpgblocks fmu check --outdir x\n    cpgblocks nocommand --out x\n\n"
              "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n"
              "`python benchmarks/run.py --repeat 5 --fast`\n")
     assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
-                                                   "core/nothing.py", "nothing.md"]
+                                                   "core/nothing.py", "nothing.c", "nothing.md"]
     assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
     assert failed_imports(wrong) == ["from cpgblocks.core.diagram import NoSuchThing"]
     assert [p.split(" (in")[0] for p in bad_commands(wrong, parser)] == [
         "fmu check: no option --outdir", "no command 'nocommand'", "track: no option --configg"]
     assert missing_tests(wrong) == ["test_docs_references.py::test_nothing_here"]
     assert bad_script_options(wrong) == ["benchmarks/run.py: no option --fast"]
-    right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, [b](blocks.md),\n"
+    right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, `instance.c`, [b](blocks.md),\n"
              "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
              "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"
              "`test_docs_references.py::test_the_checks_*`,\n"

@@ -13,6 +13,7 @@ import importlib
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cpgblocks import cli
@@ -295,3 +296,22 @@ def test_the_fmu_interfaces_in_fmus_md_are_current(capsys):
         assert cli.main(["fmu", "list", "--markdown", name]) == 0
         assert facts(section) == facts(capsys.readouterr().out), (
             f"docs/fmus.md, {name}: stale; run cpgblocks fmu list --markdown {name}")
+
+
+def test_the_fmu_snippets_run_as_shown(tmp_path, monkeypatch):
+    """fmus.md's one-version build command, then the two snippets that load its
+    build/fmus/fmi3/JointCPG.fmu: cosim.md's FmuUnit host and fmus.md's fmpy call."""
+    pytest.importorskip("fmpy")
+    monkeypatch.chdir(tmp_path)
+    (block,) = [code for lang, code in FENCE.findall((ROOT / "docs/fmus.md").read_text("utf-8"))
+                if lang == "sh"]
+    (build,) = [ln.split("#")[0].split() for ln in block.splitlines() if "--fmi 3 JointCPG" in ln]
+    assert build[0] == "cpgblocks" and cli.main(build[1:]) == 0
+    assert (tmp_path / "build/fmus/fmi3/JointCPG.fmu").is_file()
+    for doc, signal, points in (("docs/cosim.md", "cpg.offset", 1001),
+                                ("docs/fmus.md", "offset", 3001)):
+        (code,) = [c for c in _python_blocks(doc) if "build/fmus/fmi3/JointCPG.fmu" in c]
+        scope: dict = {}
+        exec(compile(code, doc, "exec"), scope)
+        values = np.asarray(scope["res"][signal])   # 10 s / 30 s at 10 ms, both ends included
+        assert values.shape == (points,) and np.isfinite(values).all(), doc

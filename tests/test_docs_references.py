@@ -51,6 +51,8 @@ DOTTED = re.compile(r"(?<![\w./-])(cpgblocks(?:\.\w+)+)")
 FROM = re.compile(r"\bfrom[ \t]+(cpgblocks[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[\w \t,…]+)")
 TEST_REF = re.compile(r"\b(test_\w+\.py)::(\w+\*?)")
 FILE_NAME = re.compile(r"`(\w+\.(?:py|c|h))`")
+#: a section cited by its title: docs/analysis.md, "Any model" or [blocks.md](blocks.md), "Units …"
+CITED = re.compile(r"(\w+\.md)`?\)?,\s*[\"“]([^\"”\n]+)[\"”]")
 LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
 COMMAND = re.compile(r"(?:^|(?<!from)[\s/(])cpgblocks((?:\s+[^\s#|;&`)]+)*)")
 SCRIPT = re.compile(r"\bpython\s+((?:benchmarks|scripts|docs)/[\w/]+\.py)((?:\s+[^\s#`|;&)]+)*)")
@@ -165,6 +167,21 @@ def bad_commands(text: str, root) -> list[str]:
     return bad
 
 
+def missing_sections(text: str) -> list[str]:
+    """A section cited by its title is a heading (or a bold lead-in) of the page it names."""
+    bad = []
+    for page, title in sorted(set(CITED.findall(text))):
+        target = ROOT / "docs" / page
+        if not target.exists():
+            continue                      # a file of another folder: missing_paths' concern
+        page_text = target.read_text(encoding="utf-8")
+        headings = [ln.lstrip("#").strip() for ln in page_text.splitlines() if ln.startswith("#")]
+        if (not any(h.startswith(title.strip()) for h in headings)
+                and f"**{title.strip()}" not in page_text):
+            bad.append(f'{page}, "{title}"')
+    return bad
+
+
 def bad_script_options(text: str) -> list[str]:
     """``python benchmarks/x.py --option``: the script declares each option it is shown with."""
     bad = []
@@ -202,6 +219,7 @@ def test_every_path_a_doc_names_exists(doc):
 def test_every_name_and_import_a_doc_shows_resolves(doc):
     text = doc.read_text(encoding="utf-8")
     assert unresolved_names(text) == [] and failed_imports(text) == []
+    assert missing_sections(text) == []
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
@@ -230,7 +248,8 @@ def test_the_checks_catch_a_wrong_name(parser):
              "```python\nfrom cpgblocks.core.diagram import Diagram, NoSuchThing\n```\n\n"
              "    cpgblocks fmu check --outdir x\n    cpgblocks nocommand --out x\n\n"
              "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n"
-             "`python benchmarks/run.py --repeat 5 --fast`\n")
+             "`python benchmarks/run.py --repeat 5 --fast`\n"
+             '(docs/blocks.md, "No such section"; docs/analysis.md, "Any model")\n')
     assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
                                                    "core/nothing.py", "nothing.c", "nothing.md"]
     assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
@@ -239,6 +258,7 @@ def test_the_checks_catch_a_wrong_name(parser):
         "fmu check: no option --outdir", "no command 'nocommand'", "track: no option --configg"]
     assert missing_tests(wrong) == ["test_docs_references.py::test_nothing_here"]
     assert bad_script_options(wrong) == ["benchmarks/run.py: no option --fast"]
+    assert missing_sections(wrong) == ['blocks.md, "No such section"']
     right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, `instance.c`, [b](blocks.md),\n"
              "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
              "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"

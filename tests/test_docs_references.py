@@ -299,6 +299,13 @@ def test_the_blocks_page_declarations_run_as_shown():
     exec(compile(sampled, "blocks.md", "exec"), scope)
     assert scope["outer"].compile() is not None
     assert scope["pi"].period == 0.01
+    # the moving average of a constant 1 from an empty buffer: k/5 at the k-th hit, then 1
+    d = scope["Diagram"]("ma")
+    d.add("ma", scope["MovingAverage5"](0.1))
+    d.expose_input("u", "ma.u")
+    for backend in ("python", "native"):
+        y = d.compile().simulate(1.0, 0.1, inputs={"u": 1.0}, backend=backend)["ma.y"]
+        assert np.allclose(y, [0.2, 0.4, 0.6, 0.8] + [1.0] * 7, rtol=0, atol=1e-15), backend
 
 
 def test_the_fmu_interfaces_in_fmus_md_are_current(capsys):

@@ -11,6 +11,7 @@ import ast
 import functools
 import importlib
 import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +54,7 @@ TEST_REF = re.compile(r"\b(test_\w+\.py)::(\w+\*?)")
 FILE_NAME = re.compile(r"`(\w+\.(?:py|c|h))`")
 #: a section cited by its title: docs/analysis.md, "Any model" or [blocks.md](blocks.md), "Units …"
 CITED = re.compile(r"(\w+\.md)`?\)?,\s*[\"“]([^\"”\n]+)[\"”]")
+EXTRAS = re.compile(r"(?:(?<![\w.])\.|\bcpgblocks)\[([\w,-]+)\]")   # not instance.[ch]
 LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
 COMMAND = re.compile(r"(?:^|(?<!from)[\s/(])cpgblocks((?:\s+[^\s#|;&`)]+)*)")
 SCRIPT = re.compile(r"\bpython\s+((?:benchmarks|scripts|docs)/[\w/]+\.py)((?:\s+[^\s#`|;&)]+)*)")
@@ -167,6 +169,13 @@ def bad_commands(text: str, root) -> list[str]:
     return bad
 
 
+def unknown_extras(text: str) -> list[str]:
+    """``pip install -e ".[all,dev]"``, ``cpgblocks[pandas]``: extras pyproject.toml declares."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    declared = set(project["optional-dependencies"])
+    return sorted({e for group in EXTRAS.findall(text) for e in group.split(",")} - declared)
+
+
 def missing_sections(text: str) -> list[str]:
     """A section cited by its title is a heading (or a bold lead-in) of the page it names."""
     bad = []
@@ -219,7 +228,7 @@ def test_every_path_a_doc_names_exists(doc):
 def test_every_name_and_import_a_doc_shows_resolves(doc):
     text = doc.read_text(encoding="utf-8")
     assert unresolved_names(text) == [] and failed_imports(text) == []
-    assert missing_sections(text) == []
+    assert missing_sections(text) == [] and unknown_extras(text) == []
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
@@ -249,7 +258,8 @@ def test_the_checks_catch_a_wrong_name(parser):
              "    cpgblocks fmu check --outdir x\n    cpgblocks nocommand --out x\n\n"
              "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n"
              "`python benchmarks/run.py --repeat 5 --fast`\n"
-             '(docs/blocks.md, "No such section"; docs/analysis.md, "Any model")\n')
+             '(docs/blocks.md, "No such section"; docs/analysis.md, "Any model")\n'
+             "`pip install -e '.[vision,gpu]'`\n")
     assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
                                                    "core/nothing.py", "nothing.c", "nothing.md"]
     assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
@@ -259,6 +269,7 @@ def test_the_checks_catch_a_wrong_name(parser):
     assert missing_tests(wrong) == ["test_docs_references.py::test_nothing_here"]
     assert bad_script_options(wrong) == ["benchmarks/run.py: no option --fast"]
     assert missing_sections(wrong) == ['blocks.md, "No such section"']
+    assert unknown_extras(wrong) == ["gpu"]
     right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, `instance.c`, [b](blocks.md),\n"
              "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
              "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"

@@ -55,6 +55,8 @@ FILE_NAME = re.compile(r"`(\w+\.(?:py|c|h))`")
 #: a section cited by its title: docs/analysis.md, "Any model" or [blocks.md](blocks.md), "Units …"
 CITED = re.compile(r"(\w+\.md)`?\)?,\s*[\"“]([^\"”\n]+)[\"”]")
 EXTRAS = re.compile(r"(?:(?<![\w.])\.|\bcpgblocks)\[([\w,-]+)\]")   # not instance.[ch]
+#: an environment variable or C macro of the project (CPGBLOCKS_CACHE, NAOQI_TOKEN, CPG_LANES)
+VARIABLE = re.compile(r"\b((?:CPGBLOCKS|NAOQI|CPG)_[A-Z0-9_]*[A-Z0-9])\b")
 LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
 COMMAND = re.compile(r"(?:^|(?<!from)[\s/(])cpgblocks((?:\s+[^\s#|;&`)]+)*)")
 SCRIPT = re.compile(r"\bpython\s+((?:benchmarks|scripts|docs)/[\w/]+\.py)((?:\s+[^\s#`|;&)]+)*)")
@@ -169,6 +171,21 @@ def bad_commands(text: str, root) -> list[str]:
     return bad
 
 
+@functools.cache
+def _sources() -> str:
+    return "\n".join(p.read_text(encoding="utf-8", errors="replace")
+                     for folder in ("cpgblocks", "fmus", "scripts", "benchmarks", "tests")
+                     for p in (ROOT / folder).rglob("*")
+                     if p.suffix in {".py", ".c", ".h", ".sh", ".txt"} and p.is_file()
+                     and "build" not in p.relative_to(ROOT).parts
+                     and p != Path(__file__).resolve())    # not the planted names below
+
+
+def unknown_variables(text: str) -> list[str]:
+    """Each environment variable or C macro a doc names is read somewhere in the sources."""
+    return sorted(v for v in set(VARIABLE.findall(text)) if v not in _sources())
+
+
 def unknown_extras(text: str) -> list[str]:
     """``pip install -e ".[all,dev]"``, ``cpgblocks[pandas]``: extras pyproject.toml declares."""
     project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
@@ -229,6 +246,7 @@ def test_every_name_and_import_a_doc_shows_resolves(doc):
     text = doc.read_text(encoding="utf-8")
     assert unresolved_names(text) == [] and failed_imports(text) == []
     assert missing_sections(text) == [] and unknown_extras(text) == []
+    assert unknown_variables(text) == []
 
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: str(p.relative_to(ROOT)))
@@ -259,7 +277,7 @@ def test_the_checks_catch_a_wrong_name(parser):
              "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n"
              "`python benchmarks/run.py --repeat 5 --fast`\n"
              '(docs/blocks.md, "No such section"; docs/analysis.md, "Any model")\n'
-             "`pip install -e '.[vision,gpu]'`\n")
+             "`pip install -e '.[vision,gpu]'`, `CPGBLOCKS_NO_SUCH_VARIABLE=1`\n")
     assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
                                                    "core/nothing.py", "nothing.c", "nothing.md"]
     assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
@@ -270,6 +288,7 @@ def test_the_checks_catch_a_wrong_name(parser):
     assert bad_script_options(wrong) == ["benchmarks/run.py: no option --fast"]
     assert missing_sections(wrong) == ['blocks.md, "No such section"']
     assert unknown_extras(wrong) == ["gpu"]
+    assert unknown_variables(wrong) == ["CPGBLOCKS_NO_SUCH_VARIABLE"]
     right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, `instance.c`, [b](blocks.md),\n"
              "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
              "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"

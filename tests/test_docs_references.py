@@ -1,8 +1,10 @@
 """What README.md, docs/*.md and the other folders' notes name exists: every file and module
 path, every dotted ``cpgblocks.…`` name, every ``from cpgblocks… import …`` (in code blocks and
-inline code), every ``cpgblocks COMMAND [SUB] --option`` and every ``test_file.py::test_name``; the
-short snippets a new user copies first (README's diagram, blocks.md's declarations) run as
-written. The checks are shown to catch a planted wrong name first, so a pass means something."""
+inline code), every ``cpgblocks COMMAND [SUB] --option`` and script option, every
+``test_file.py::test_name``, every section cited by its title, every extra and environment
+variable; the snippets a new user copies first (README's diagram, blocks.md's declarations,
+the FMU snippets) run as written, and fmus.md's interface tables are current. Each check is
+first shown to catch a planted wrong name, so a pass means something."""
 
 from __future__ import annotations
 

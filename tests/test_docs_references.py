@@ -158,8 +158,28 @@ def _check_command(tokens: list[str], root) -> list[str]:
     if not chain:
         return []
     known = set().union(*map(_options, parsers)) | _options(root)
-    return [f"{' '.join(chain)}: no option {o}" for t in tokens[i:]
-            for o in re.findall(r"(?<![\w-])(--?[a-zA-Z][\w-]*)", t) if o not in known]
+    bad = [f"{' '.join(chain)}: no option {o}" for t in tokens[i:]
+           for o in re.findall(r"(?<![\w-])(--?[a-zA-Z][\w-]*)", t) if o not in known]
+    return bad + _bad_choices(tokens[i:], parsers, " ".join(chain))
+
+
+def _bad_choices(tokens: list[str], parsers, chain: str) -> list[str]:
+    """A value shown for an option with choices (``--robot pybullet``, ``--fmi 2|3``,
+    ``--entrainment {paper,fast}``) is one of them; an upper-case placeholder is not checked."""
+    choices: dict[str, set[str]] = {}
+    for a in (a for p in parsers for a in p._actions if a.choices and a.option_strings):
+        for o in a.option_strings:
+            choices.setdefault(o, set()).update(map(str, a.choices))
+    bad = []
+    for k, tok in enumerate(tokens):
+        option, _, value = tok.strip("[]").partition("=")
+        if option not in choices or not (value or k + 1 < len(tokens)):
+            continue
+        value = value or tokens[k + 1].strip("[]")
+        bad += [f"{chain}: {option} {v} is not a choice"
+                for v in re.split(r"[,|]", value.strip("{}"))
+                if v and not v.isupper() and not v.startswith("-") and v not in choices[option]]
+    return bad
 
 
 def bad_commands(text: str, root) -> list[str]:
@@ -279,13 +299,15 @@ def test_the_checks_catch_a_wrong_name(parser):
              "`track VIDEO --configg y`, `test_docs_references.py::test_nothing_here`\n"
              "`python benchmarks/run.py --repeat 5 --fast`\n"
              '(docs/blocks.md, "No such section"; docs/analysis.md, "Any model")\n'
-             "`pip install -e '.[vision,gpu]'`, `CPGBLOCKS_NO_SUCH_VARIABLE=1`\n")
+             "`pip install -e '.[vision,gpu]'`, `CPGBLOCKS_NO_SUCH_VARIABLE=1`\n"
+             "`cpgblocks experiment all --robot {servo,gazebo}`\n")
     assert missing_paths(wrong, ROOT / "docs") == ["cpgblocks/core/nothing.py",
                                                    "core/nothing.py", "nothing.c", "nothing.md"]
     assert unresolved_names(wrong) == ["cpgblocks.core.diagram.NoSuchThing"]
     assert failed_imports(wrong) == ["from cpgblocks.core.diagram import NoSuchThing"]
     assert [p.split(" (in")[0] for p in bad_commands(wrong, parser)] == [
-        "fmu check: no option --outdir", "no command 'nocommand'", "track: no option --configg"]
+        "fmu check: no option --outdir", "no command 'nocommand'", "track: no option --configg",
+        "experiment: --robot gazebo is not a choice"]
     assert missing_tests(wrong) == ["test_docs_references.py::test_nothing_here"]
     assert bad_script_options(wrong) == ["benchmarks/run.py: no option --fast"]
     assert missing_sections(wrong) == ['blocks.md, "No such section"']
@@ -294,6 +316,8 @@ def test_the_checks_catch_a_wrong_name(parser):
     right = ("`cpgblocks/core/diagram.py`, `core/compile.py`, `instance.c`, [b](blocks.md),\n"
              "`from cpgblocks.core.diagram import Diagram`, `cpgblocks.core.diagram.Diagram`,\n"
              "`cpgblocks fmu check --dir x`, `cpgblocks analyze {bode,tongue} --freqs 1`,\n"
+             "`cpgblocks experiment all --robot {servo,pybullet} --entrainment=fast`,\n"
+             "`cpgblocks fmu build --fmi 3 JointCPG`\n"
              "`test_docs_references.py::test_the_checks_*`,\n"
              "`python benchmarks/run.py --repeat 5`\n")
     assert (missing_paths(right, ROOT / "docs"), unresolved_names(right), failed_imports(right),

@@ -26,13 +26,12 @@ from cpgblocks.fmi.spec import FmuSpec, Variable
 from cpgblocks.lowering.c_emitter import (
     Assign,
     Style,
-    c_lines,
     cse_statement,
     emit_body,
     invariants,
     temporaries,
 )
-from cpgblocks.lowering.c_printer import CPrinter
+from cpgblocks.lowering.c_printer import CPrinter, c_lines
 from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
 from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
 

@@ -4,8 +4,9 @@ A function body is a list of :class:`Assign` (``target = expr``). :func:`emit_bo
 into items (:mod:`cpgblocks.lowering.statements`): parameter-only subexpressions hoisted when a
 :class:`~cpgblocks.lowering.hoisting.ParameterHoist` is given, every ``exp`` batched into waves
 (:mod:`cpgblocks.lowering.exp_batch`), common subexpressions eliminated (``sympy.cse``);
-:func:`c_lines` prints them for one member, :func:`lane_lines` over ``LANES`` SIMD lanes. What
-differs between the back ends is a :class:`Style` (docs/architecture.md, "One C emitter"):
+the C printer prints them (:func:`~cpgblocks.lowering.c_printer.c_lines` for one member,
+:func:`~cpgblocks.lowering.c_printer.lane_lines` over ``LANES`` SIMD lanes). What differs
+between the back ends is a :class:`Style` (docs/architecture.md, "One C emitter"):
 
 - the native stage functions' expressions are fully expanded, already hoisted and written over
   their C locations; their exps are named in place (``ex0[2]``) before one CSE per block, and
@@ -21,10 +22,9 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from cpgblocks.lowering.c_printer import CPrinter, LanePrinter
 from cpgblocks.lowering.exp_batch import ExpBatch
 from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
-from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, Statement, cse_items
+from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, Statement
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,13 @@ def cse_statement(a: Assign) -> list[Statement]:
     """``a`` with its own common subexpressions first, as temporaries ``{a.tag}_N``."""
     reps, (red,) = cse_pairs([a.expr], f"{a.tag}_")
     return [Statement(str(sym), e, True) for sym, e in reps] + [Statement(a.target, red)]
+
+
+def cse_items(finals: list[tuple[str, sp.Expr]], tag: str) -> list[Statement]:
+    """``finals`` with their common subexpressions first, as temporaries ``c{tag}_N``."""
+    reps, reduced = cse_pairs([e for _, e in finals], f"c{tag}_")
+    return ([Statement(str(sym), e, True) for sym, e in reps]
+            + [Statement(name, e) for (name, _), e in zip(finals, reduced, strict=True)])
 
 
 def invariants(hoist: ParameterHoist, array: str, rep: dict | None = None) -> list[Statement]:
@@ -119,73 +126,3 @@ def _cse(assigns: list[Assign], style: Style, block: str) -> list[Statement]:
     if style.cse_per_statement:
         return [st for a in assigns for st in cse_statement(a)]
     return cse_items([(a.target, a.expr) for a in assigns], block)
-
-
-def c_lines(items: list[Item], printer: CPrinter, exp_call: str) -> list[str]:
-    """The body for one member, each wave one ``exp_call``."""
-    out = []
-    for it in items:
-        if isinstance(it, ExpArrays):
-            out.append(f"    double ea{it.tag}[{it.n}], ex{it.tag}[{it.n}];")
-        elif isinstance(it, ExpWave):
-            out.append(f"    {exp_call}(ea{it.tag} + {it.first}, ex{it.tag} + {it.first}, "
-                       f"{it.count});")
-        elif it.temporary:
-            out.append(f"    const double {it.target} = {printer.doprint(it.expr)};")
-        else:
-            out.append(f"    {it.target} = {printer.doprint(it.expr)};")
-    return out
-
-
-def _segments(items: list[Item]) -> list[list[Item]]:
-    """The statements between two exp waves (a wave alone in its segment)."""
-    segments: list[list[Item]] = [[]]
-    for it in items:
-        if isinstance(it, ExpWave):
-            segments += [[it], []]
-        elif isinstance(it, Statement):
-            segments[-1].append(it)
-    return [seg for seg in segments if seg]
-
-
-def _shared(segments: list[list[Item]]) -> set[str]:
-    """The temporaries read by a loop other than the one defining them."""
-    defined: dict[str, int] = {}
-    shared: set[str] = set()
-    for i, seg in enumerate(segments):
-        for st in seg:
-            if isinstance(st, Statement):
-                shared |= {s.name for s in st.expr.free_symbols if defined.get(s.name, i) != i}
-                if st.temporary:
-                    defined[st.target] = i
-    return shared
-
-
-def lane_lines(items: list[Item]) -> list[str]:
-    """The body over ``LANES`` lanes (a body of C-named symbols, as the native loop's): every
-    exp wave one ``exp_x`` call over every lane, the statements between two waves one
-    ``for (l…)`` loop."""
-    out = [f"    double ea{it.tag}[{it.n}][LANES], ex{it.tag}[{it.n}][LANES];"
-           for it in items if isinstance(it, ExpArrays)]
-    segments = _segments(items)
-    printer = LanePrinter(_shared(segments))
-    for seg in segments:
-        if isinstance(seg[0], ExpWave):
-            w = seg[0]
-            out.append(f"    exp_x(&ea{w.tag}[{w.first}][0], &ex{w.tag}[{w.first}][0], "
-                       f"{w.count} * LANES);")
-            continue
-        body = []
-        for st in seg:
-            expr = printer.doprint(st.expr)
-            if st.temporary and st.target in printer.shared:
-                out.append(f"    double {st.target}[LANES];")
-                body.append(f"{st.target}[l] = {expr};")
-            elif st.temporary:
-                body.append(f"double {st.target} = {expr};")
-            else:
-                body.append(f"{printer.unnamed(sp.Symbol(st.target))} = {expr};")
-        out.append("    for (int l = 0; l < LANES; l++) {")
-        out += [f"        {st}" for st in body]
-        out.append("    }")
-    return out

@@ -1,5 +1,10 @@
-"""The C99 printers of the fused system's expressions: one member's, shared by the FMUs and the
-native loop, and its form over the SIMD lanes of the native batch kernels."""
+"""The C printer of the generated model code, shared by the FMUs and the native loop.
+
+:class:`CPrinter` prints the fused system's expressions in C99; :func:`c_lines` prints a body
+of items (:mod:`cpgblocks.lowering.statements`, as the C emitter
+:mod:`cpgblocks.lowering.c_emitter` builds them) for one member, and :func:`lane_lines` prints
+it over the SIMD lanes of the native batch kernels (:class:`LanePrinter`).
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from cpgblocks.lowering.nesting import nested_call
+from cpgblocks.lowering.statements import ExpArrays, ExpWave, Item, Statement
 from cpgblocks.paths import FMUS_DIR
 
 #: The hand-written header of inline math (max/min, tanh from one exp, the vector exp of the
@@ -99,3 +105,73 @@ class LanePrinter(CPrinter):
 
     def _print_TanhE(self, expr):
         return f"tanh_e_x({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
+
+def c_lines(items: list[Item], printer: CPrinter, exp_call: str) -> list[str]:
+    """The body for one member, each wave one ``exp_call``."""
+    out = []
+    for it in items:
+        if isinstance(it, ExpArrays):
+            out.append(f"    double ea{it.tag}[{it.n}], ex{it.tag}[{it.n}];")
+        elif isinstance(it, ExpWave):
+            out.append(f"    {exp_call}(ea{it.tag} + {it.first}, ex{it.tag} + {it.first}, "
+                       f"{it.count});")
+        elif it.temporary:
+            out.append(f"    const double {it.target} = {printer.doprint(it.expr)};")
+        else:
+            out.append(f"    {it.target} = {printer.doprint(it.expr)};")
+    return out
+
+
+def _segments(items: list[Item]) -> list[list[Item]]:
+    """The statements between two exp waves (a wave alone in its segment)."""
+    segments: list[list[Item]] = [[]]
+    for it in items:
+        if isinstance(it, ExpWave):
+            segments += [[it], []]
+        elif isinstance(it, Statement):
+            segments[-1].append(it)
+    return [seg for seg in segments if seg]
+
+
+def _shared(segments: list[list[Item]]) -> set[str]:
+    """The temporaries read by a loop other than the one defining them."""
+    defined: dict[str, int] = {}
+    shared: set[str] = set()
+    for i, seg in enumerate(segments):
+        for st in seg:
+            if isinstance(st, Statement):
+                shared |= {s.name for s in st.expr.free_symbols if defined.get(s.name, i) != i}
+                if st.temporary:
+                    defined[st.target] = i
+    return shared
+
+
+def lane_lines(items: list[Item]) -> list[str]:
+    """The body over ``LANES`` lanes (a body of C-named symbols, as the native loop's): every
+    exp wave one ``exp_x`` call over every lane, the statements between two waves one
+    ``for (l…)`` loop."""
+    out = [f"    double ea{it.tag}[{it.n}][LANES], ex{it.tag}[{it.n}][LANES];"
+           for it in items if isinstance(it, ExpArrays)]
+    segments = _segments(items)
+    printer = LanePrinter(_shared(segments))
+    for seg in segments:
+        if isinstance(seg[0], ExpWave):
+            w = seg[0]
+            out.append(f"    exp_x(&ea{w.tag}[{w.first}][0], &ex{w.tag}[{w.first}][0], "
+                       f"{w.count} * LANES);")
+            continue
+        body = []
+        for st in seg:
+            expr = printer.doprint(st.expr)
+            if st.temporary and st.target in printer.shared:
+                out.append(f"    double {st.target}[LANES];")
+                body.append(f"{st.target}[l] = {expr};")
+            elif st.temporary:
+                body.append(f"double {st.target} = {expr};")
+            else:
+                body.append(f"{printer.unnamed(sp.Symbol(st.target))} = {expr};")
+        out.append("    for (int l = 0; l < LANES; l++) {")
+        out += [f"        {st}" for st in body]
+        out.append("    }")
+    return out

@@ -1,8 +1,9 @@
 """A generated C function body as data: statements, exp arrays and exp waves, printed later.
 
-The C emitter (:mod:`cpgblocks.lowering.c_emitter`) builds every body as these items and prints
-them for one member or, in the native loop, once more for the SIMD lanes (with a printer that
-knows which symbols are per lane), so a body is kept as items rather than as text.
+The C emitter (:mod:`cpgblocks.lowering.c_emitter`) builds every body as these items and the C
+printer (:mod:`cpgblocks.lowering.c_printer`) prints them for one member or, in the native loop,
+once more for the SIMD lanes (with a printer that knows which symbols are per lane), so a body
+is kept as items rather than as text.
 """
 
 from __future__ import annotations
@@ -10,8 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import sympy as sp
-
-from cpgblocks.lowering.hoisting import cse_pairs
 
 
 @dataclass(frozen=True)
@@ -41,10 +40,3 @@ class ExpWave:
 
 
 Item = Statement | ExpArrays | ExpWave
-
-
-def cse_items(finals: list[tuple[str, sp.Expr]], tag: str) -> list[Statement]:
-    """``finals`` with their common subexpressions first, as temporaries ``c{tag}_N``."""
-    reps, reduced = cse_pairs([e for _, e in finals], f"c{tag}_")
-    return ([Statement(str(sym), e, True) for sym, e in reps]
-            + [Statement(name, e) for (name, _), e in zip(finals, reduced, strict=True)])

@@ -28,15 +28,8 @@ from cpgblocks.core import functions
 from cpgblocks.core.compile import FusedSystem
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.run import METHODS
-from cpgblocks.lowering.c_emitter import (
-    Assign,
-    Style,
-    c_lines,
-    emit_body,
-    invariants,
-    lane_lines,
-)
-from cpgblocks.lowering.c_printer import CPrinter
+from cpgblocks.lowering.c_emitter import Assign, Style, emit_body, invariants
+from cpgblocks.lowering.c_printer import CPrinter, c_lines, lane_lines
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
 from cpgblocks.lowering.hoisting import ParameterHoist

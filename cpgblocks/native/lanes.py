@@ -1,8 +1,8 @@
 """Batch members in SIMD lanes: the generated stage code printed for ``LANES`` members at once.
 
 Every statement of a stage (``x[3]``, ``c0_5``, ``ex0[2]``…) is printed as the same statement
-over a lane index ``l`` (``x[3][l]``, ``c0_5[l]``, ``ex0[2][l]``; the shared C emitter's
-:func:`~cpgblocks.lowering.c_emitter.lane_lines`), and the statements between two exp waves
+over a lane index ``l`` (``x[3][l]``, ``c0_5[l]``, ``ex0[2][l]``; the shared C printer's
+:func:`~cpgblocks.lowering.c_printer.lane_lines`), and the statements between two exp waves
 form one ``for (l…)`` loop, which the compiler turns into vector arithmetic (divisions,
 ``sqrt``, ``fmax``, the exp-based ``tanh``, the guards' comparisons); each exp wave is one
 ``cpg_exp_v`` call over every lane of the wave, so it runs in whole vectors. The arithmetic of
@@ -21,7 +21,7 @@ def lane_functions(stage0: list[str], stage: list[str], hit: list[str],
                    update_lines: list[str]) -> list[str]:
     """``stage0_x``, ``stage_x``, ``sampler_inputs_x`` (the stage functions and a sample hit's
     evaluation around their bodies, printed over ``LANES`` lanes by
-    :func:`~cpgblocks.lowering.c_emitter.lane_lines`) and ``discrete_update_x`` (the sampled
+    :func:`~cpgblocks.lowering.c_printer.lane_lines`) and ``discrete_update_x`` (the sampled
     blocks' update of lane ``l``; ``update_lines``: the cases of ``discrete_update`` printed for
     the lane arrays)."""
     unused = "    (void)x; (void)p; (void)q; (void)e; (void)h; (void)t;"

@@ -15,8 +15,8 @@ import sympy as sp
 from cpgblocks.core.functions import fmax2
 from cpgblocks.fmi.codegen_c import FMU_STYLE
 from cpgblocks.lowering.c_compiler import find_compiler, vector_exp_flags
-from cpgblocks.lowering.c_emitter import Assign, c_lines, emit_body, invariants
-from cpgblocks.lowering.c_printer import CPrinter
+from cpgblocks.lowering.c_emitter import Assign, emit_body, invariants
+from cpgblocks.lowering.c_printer import CPrinter, c_lines
 from cpgblocks.lowering.hoisting import ParameterHoist
 from cpgblocks.lowering.statements import ExpArrays, ExpWave, Statement
 from cpgblocks.native.codegen import NATIVE_STYLE

@@ -40,7 +40,7 @@ from cpgblocks.core.errors import FmuError
 from cpgblocks.fmi.build_description import LIBRARIES, build_description
 from cpgblocks.fmi.config_h import config_h
 from cpgblocks.fmi.model_description import model_description
-from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec, spec_from_json, spec_to_json
+from cpgblocks.fmi.spec import FMUS_DIR, FmuSpec, Layout, spec_from_json, spec_to_json
 from cpgblocks.lowering.c_compiler import (
     compiler_env,
     compiler_identity,
@@ -90,14 +90,14 @@ def _compiler_id(cc: str) -> str:
     return ident
 
 
-def _sources(spec: FmuSpec, fmi_version: int) -> dict[str, bytes]:
-    """File name in ``sources/`` -> content."""
+def _sources(spec: FmuSpec, fmi_version: int, layout: Layout) -> dict[str, bytes]:
+    """File name in ``sources/`` -> content (``layout``: the spec's, :meth:`FmuSpec.layout`)."""
     files: dict[str, bytes] = {}
     for p in runtime_files(fmi_version) + [Path(s) for s in spec.sources]:
         if p.name in files:
             raise FmuError(f"FMU {spec.name}: two source files named {p.name}")
         files[p.name] = p.read_bytes()
-    files["config.h"] = config_h(spec).encode()
+    files["config.h"] = config_h(spec, layout).encode()
     files["model.c"] = spec.model_c.encode()
     return files
 
@@ -125,7 +125,7 @@ def write_sources(spec: FmuSpec, fmi_version: int, folder: Path | str) -> list[s
     """Write the FMU's ``sources/`` into ``folder``; returns the C files' names."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    files = _sources(spec, fmi_version)
+    files = _sources(spec, fmi_version, spec.layout())
     for name, data in files.items():
         (folder / name).write_bytes(data)
     return sorted(n for n in files if n.endswith(".c"))
@@ -230,9 +230,10 @@ def build_fmu(spec: FmuSpec, fmi_version: int, out: Path | str, *, cc: str = "gc
     if fmi_version not in PLATFORM:
         raise FmuError(f"FMU {spec.name}: FMI version {fmi_version!r} is not 2 or 3")
     out = Path(out)
-    files = _sources(spec, fmi_version)
+    layout = spec.layout()  # derived once, read by both writers
+    files = _sources(spec, fmi_version, layout)
     c_files = sorted(n for n in files if n.endswith(".c"))
-    md = model_description(spec, fmi_version, sorted(files))
+    md = model_description(spec, fmi_version, sorted(files), layout)
     extra = {}
     if fmi_version == 3:
         extra["sources/buildDescription.xml"] = build_description(spec.name, c_files).encode()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import re
 
-from cpgblocks.fmi.spec import FmuSpec
+from cpgblocks.fmi.spec import FmuSpec, Layout
 
 _CAUS = {
     "independent": "CAUSALITY_INDEPENDENT",
@@ -44,12 +44,13 @@ def _list(values: list[str]) -> str:
     return "{" + ", ".join(values or ["0"]) + "}"
 
 
-def config_h(spec: FmuSpec) -> str:
-    """The text of ``config.h`` for ``spec``."""
+def config_h(spec: FmuSpec, layout: Layout) -> str:
+    """The text of ``config.h`` for ``spec`` (``layout``: its :meth:`FmuSpec.layout`)."""
     states = spec.states
-    derivs = spec.derivatives
-    rows = [str(spec.vr(n)) for n in spec.jac_rows]
-    cols = [str(spec.vr(n)) for n in spec.jac_cols]
+    derivs = layout.derivatives
+    vr = layout.vr
+    rows = [str(vr[n]) for n in layout.jac_rows]
+    cols = [str(vr[n]) for n in layout.jac_cols]
     lines = [
         f"/* config.h of {spec.name}: written by cpgblocks from the model's declaration. */",
         f"#ifndef CONFIG_{spec.name.upper()}_H",
@@ -58,7 +59,7 @@ def config_h(spec: FmuSpec) -> str:
         "#include <math.h>",
         "",
         f"#define MODEL_IDENTIFIER {spec.name}",
-        f"#define INSTANTIATION_TOKEN {c_string(spec.token)}",
+        f"#define INSTANTIATION_TOKEN {c_string(layout.token)}",
         f"#define NV {len(spec.variables)}",
         f"#define NX {len(states)}",
         f"#define NJ_ROWS {len(rows)}",
@@ -95,12 +96,12 @@ def config_h(spec: FmuSpec) -> str:
         )
     lines += [
         "}",
-        f"#define STATE_VRS {_list([str(spec.vr(n)) for n in states])}",
-        f"#define DERIVATIVE_VRS {_list([str(spec.vr(n)) for n in derivs])}",
+        f"#define STATE_VRS {_list([str(vr[n]) for n in states])}",
+        f"#define DERIVATIVE_VRS {_list([str(vr[n]) for n in derivs])}",
         f"#define JAC_ROW_VRS {_list(rows)}",
         f"#define JAC_COL_VRS {_list(cols)}",
         f"#define SAMPLE_PERIODS {_list([c_double(p) for p in spec.sample_periods])}",
-        f"#define GUARD_VRS {_list([str(spec.vr(n)) for n in spec.guards])}",
+        f"#define GUARD_VRS {_list([str(vr[n]) for n in spec.guards])}",
         "",
         "#endif",
         "",

@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 
 from cpgblocks.core.errors import FmuError
 from cpgblocks.core.units import base_unit
-from cpgblocks.fmi.spec import FmuSpec, Variable
+from cpgblocks.fmi.spec import FmuSpec, Layout, Variable
 
 GENERATION_TOOL = "cpgblocks"
 LOG_CATEGORIES = (
@@ -43,18 +43,19 @@ def _log_categories(root: ET.Element) -> None:
         ET.SubElement(lc, "Category", name=name, description=desc)
 
 
-def _common_attrs(v: Variable, vr: int, version: int) -> dict[str, str]:
+def _common_attrs(v: Variable, vr: int, initial: str | None, version: int) -> dict[str, str]:
     a = {"name": v.name, "valueReference": str(vr)}
     if v.description:
         a["description"] = v.description
     a["causality"] = v.causality
     a["variability"] = v.variability
-    if v.initial and not (version == 2 and v.causality == "parameter"):
-        a["initial"] = v.initial
+    if initial and not (version == 2 and v.causality == "parameter"):
+        a["initial"] = initial
     return a
 
 
-def _type_attrs(spec: FmuSpec, v: Variable, version: int) -> dict[str, str]:
+def _type_attrs(layout: Layout, v: Variable, initial: str | None, version: int
+                ) -> dict[str, str]:
     a: dict[str, str] = {}
     if v.unit:
         a["unit"] = v.unit
@@ -63,24 +64,25 @@ def _type_attrs(spec: FmuSpec, v: Variable, version: int) -> dict[str, str]:
     if math.isfinite(v.max):
         a["max"] = _num(v.max)
     if v.derivative_of:
-        ref = spec.vr(v.derivative_of)
+        ref = layout.vr[v.derivative_of]
         a["derivative"] = str(ref + 1 if version == 2 else ref)
-    if v.start is not None and v.initial != "calculated":
+    if v.start is not None and initial != "calculated":
         a["start"] = _num(v.start)
     return a
 
 
-def _deps(spec: FmuSpec, name: str, version: int) -> dict[str, str]:
+def _deps(spec: FmuSpec, layout: Layout, name: str, version: int) -> dict[str, str]:
     deps = spec.dependencies.get(name)
     if deps is None:
         return {}
-    refs = [spec.vr(d) + (1 if version == 2 else 0) for d in deps]
+    refs = [layout.vr[d] + (1 if version == 2 else 0) for d in deps]
     return {"dependencies": " ".join(str(r) for r in sorted(refs))}
 
 
-def _initial_unknowns(spec: FmuSpec) -> list[str]:
-    outs = [n for n in spec.outputs if spec.var(n).initial == "calculated"]
-    return outs + spec.derivatives
+def _initial_unknowns(spec: FmuSpec, layout: Layout) -> list[str]:
+    """The initial unknowns, by value reference."""
+    outs = [n for n in spec.outputs if layout.initial[layout.vr[n]] == "calculated"]
+    return sorted(outs + layout.derivatives, key=layout.vr.__getitem__)
 
 
 def _shared_elements(root: ET.Element, spec: FmuSpec) -> ET.Element:
@@ -93,12 +95,12 @@ def _shared_elements(root: ET.Element, spec: FmuSpec) -> ET.Element:
     return ET.SubElement(root, "ModelVariables")
 
 
-def fmi2(spec: FmuSpec, source_files: list[str]) -> str:
+def fmi2(spec: FmuSpec, layout: Layout, source_files: list[str]) -> str:
     """The FMI 2.0 ``modelDescription.xml`` text (ME and CS)."""
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": spec.name,
-        "guid": spec.token,
+        "guid": layout.token,
         "description": spec.description,
         "generationTool": GENERATION_TOOL,
         "version": spec.version,
@@ -119,31 +121,34 @@ def fmi2(spec: FmuSpec, source_files: list[str]) -> str:
             ET.SubElement(sf, "File", name=f)
     mv = _shared_elements(root, spec)
     for i, v in enumerate(spec.variables):
-        sv = ET.SubElement(mv, "ScalarVariable", _common_attrs(v, i, 2))
-        ET.SubElement(sv, "Real", _type_attrs(spec, v, 2))
+        initial = layout.initial[i]
+        sv = ET.SubElement(mv, "ScalarVariable", _common_attrs(v, i, initial, 2))
+        ET.SubElement(sv, "Real", _type_attrs(layout, v, initial, 2))
     ms = ET.SubElement(root, "ModelStructure")
     if spec.outputs:
         outs = ET.SubElement(ms, "Outputs")
         for n in spec.outputs:
-            ET.SubElement(outs, "Unknown", {"index": str(spec.vr(n) + 1), **_deps(spec, n, 2)})
+            ET.SubElement(outs, "Unknown", {"index": str(layout.vr[n] + 1),
+                                            **_deps(spec, layout, n, 2)})
     if spec.states:
         ders = ET.SubElement(ms, "Derivatives")
-        for n in spec.derivatives:
-            ET.SubElement(ders, "Unknown", {"index": str(spec.vr(n) + 1), **_deps(spec, n, 2)})
-    init = _initial_unknowns(spec)
+        for n in layout.derivatives:
+            ET.SubElement(ders, "Unknown", {"index": str(layout.vr[n] + 1),
+                                            **_deps(spec, layout, n, 2)})
+    init = _initial_unknowns(spec, layout)
     if init:
         iu = ET.SubElement(ms, "InitialUnknowns")
-        for n in sorted(init, key=spec.vr):
-            ET.SubElement(iu, "Unknown", index=str(spec.vr(n) + 1))
+        for n in init:
+            ET.SubElement(iu, "Unknown", index=str(layout.vr[n] + 1))
     return xml_document(root)
 
 
-def fmi3(spec: FmuSpec) -> str:
+def fmi3(spec: FmuSpec, layout: Layout) -> str:
     """The FMI 3.0 ``modelDescription.xml`` text (ME and CS)."""
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0",
         "modelName": spec.name,
-        "instantiationToken": spec.token,
+        "instantiationToken": layout.token,
         "description": spec.description,
         "generationTool": GENERATION_TOOL,
         "version": spec.version,
@@ -162,23 +167,29 @@ def fmi3(spec: FmuSpec) -> str:
     })
     mv = _shared_elements(root, spec)
     for i, v in enumerate(spec.variables):
-        ET.SubElement(mv, "Float64", {**_common_attrs(v, i, 3), **_type_attrs(spec, v, 3)})
+        initial = layout.initial[i]
+        ET.SubElement(mv, "Float64", {**_common_attrs(v, i, initial, 3),
+                                      **_type_attrs(layout, v, initial, 3)})
     ms = ET.SubElement(root, "ModelStructure")
     for n in spec.outputs:
-        ET.SubElement(ms, "Output", {"valueReference": str(spec.vr(n)), **_deps(spec, n, 3)})
-    for n in spec.derivatives:
+        ET.SubElement(ms, "Output", {"valueReference": str(layout.vr[n]),
+                                     **_deps(spec, layout, n, 3)})
+    for n in layout.derivatives:
         ET.SubElement(ms, "ContinuousStateDerivative",
-                      {"valueReference": str(spec.vr(n)), **_deps(spec, n, 3)})
-    for n in sorted(_initial_unknowns(spec), key=spec.vr):
-        ET.SubElement(ms, "InitialUnknown", valueReference=str(spec.vr(n)))
+                      {"valueReference": str(layout.vr[n]), **_deps(spec, layout, n, 3)})
+    for n in _initial_unknowns(spec, layout):
+        ET.SubElement(ms, "InitialUnknown", valueReference=str(layout.vr[n]))
     return xml_document(root)
 
 
-def model_description(spec: FmuSpec, fmi_version: int, source_files: list[str]) -> str:
+def model_description(spec: FmuSpec, fmi_version: int, source_files: list[str],
+                      layout: Layout) -> str:
+    """The ``modelDescription.xml`` text of ``spec`` (``layout``: its :meth:`FmuSpec.layout`)
+    for FMI ``fmi_version``."""
     if fmi_version == 2:
-        return fmi2(spec, source_files)
+        return fmi2(spec, layout, source_files)
     if fmi_version == 3:
-        return fmi3(spec)
+        return fmi3(spec, layout)
     raise FmuError(f"FMU {spec.name}: FMI version {fmi_version!r} is not 2 or 3")
 
 

@@ -151,6 +151,18 @@ class FmuSpec:
         """Knowns of the directional derivatives: states, then inputs."""
         return self.states + self.inputs
 
+    def layout(self) -> Layout:
+        """What the writers of the FMU's files read beyond the fields (see :class:`Layout`),
+        derived once."""
+        vr = {v.name: i for i, v in enumerate(self.variables)}
+        unknown = [n for name, deps in self.dependencies.items() for n in [name, *(deps or [])]
+                   if n not in vr]
+        if unknown:
+            raise FmuError(f"FMU {self.name} has no variable {unknown[0]!r}")
+        derivatives = self.derivatives
+        return Layout(vr, derivatives, derivatives + self.outputs, self.states + self.inputs,
+                      [v.initial for v in self.variables], self.token)
+
     @property
     def token(self) -> str:
         """The instantiation token (GUID): a hash of everything the binary depends on."""
@@ -161,6 +173,22 @@ class FmuSpec:
         for p in self.sources:
             h.update(Path(p).read_bytes())
         return "{" + str(uuid.UUID(bytes=h.digest()[:16])) + "}"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """What ``config.h`` and ``modelDescription.xml`` read of an :class:`FmuSpec` beyond its
+    fields, derived once per build (:meth:`FmuSpec.layout`) and passed down to both writers as
+    data: each variable's value reference by name, the states' derivatives, the rows and
+    columns of the directional derivatives (:attr:`FmuSpec.jac_rows`, :attr:`FmuSpec.jac_cols`),
+    each variable's FMI ``initial`` by value reference and the instantiation token."""
+
+    vr: dict[str, int]
+    derivatives: list[str]
+    jac_rows: list[str]
+    jac_cols: list[str]
+    initial: list[str | None]
+    token: str
 
 
 def spec_to_json(spec: FmuSpec) -> bytes | None:

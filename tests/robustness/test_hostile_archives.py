@@ -240,8 +240,9 @@ def _hostile_md(md: str, kind: str) -> str:
     return f"{head}<!DOCTYPE fmiModelDescription [{entities}]>{body}"
 
 
+# VmHWM is this process's own peak: ru_maxrss would carry the forking pytest's peak over exec
 PEAK_RSS = textwrap.dedent("""
-    import resource, sys, time
+    import re, sys, time
     from cpgblocks.core.errors import FmuError
     from cpgblocks.cosim.fmu_unit import FmuUnit
     t0 = time.monotonic()
@@ -250,7 +251,8 @@ PEAK_RSS = textwrap.dedent("""
         print("loaded")
     except FmuError as exc:
         print("refused", exc)
-    print(time.monotonic() - t0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+    status = open("/proc/self/status").read()
+    print(time.monotonic() - t0, int(re.search(r"VmHWM:\\s+(\\d+) kB", status).group(1)) // 1024)
 """)
 
 

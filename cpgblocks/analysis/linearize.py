@@ -67,6 +67,11 @@ def _vector(value, default: np.ndarray, names: Sequence[str], what: str) -> np.n
     return arr
 
 
+def _default(signal) -> float:
+    """The value of an input that is not given: its declared default, else 0."""
+    return 0.0 if signal.default is None else float(signal.default)
+
+
 class NumericSystem:
     """Numpy functions of a compiled diagram: ``f``, ``g`` and their exact Jacobians.
 
@@ -123,18 +128,21 @@ class NumericSystem:
         return _vector(x, starts, self.state_names, "state")
 
     def u_vector(self, u: Mapping[str, float] | Sequence[float] | np.ndarray | None) -> np.ndarray:
-        """An input vector from a mapping (missing inputs are 0) or a sequence."""
-        return _vector(u, np.zeros(len(self.input_names)), self.input_names, "input")
+        """An input vector from a mapping (missing inputs take their default, else 0) or a
+        sequence."""
+        return _vector(u, np.array([_default(s) for s in self.system.inputs + self.system.held],
+                                   dtype=float), self.input_names, "input")
 
     def port_inputs(self, values: Mapping[str, Any]) -> dict[str, Any]:
         """Simulation inputs by port from values by input element (``"u"`` or ``"u[k]"``).
 
-        A value is a constant or a callable of time; elements not given are 0. A vector port
-        with any callable element becomes one callable giving ``(T, …, size)``.
+        A value is a constant or a callable of time; elements not given take their default
+        (else 0). A vector port with any callable element becomes one callable giving
+        ``(T, …, size)``.
         """
         ports: dict[str, list] = {}
         for s in self.system.inputs:
-            ports.setdefault(s.port, []).append(values.get(s.name, 0.0))
+            ports.setdefault(s.port, []).append(values.get(s.name, _default(s)))
         out = {}
         for port, elems in ports.items():
             if len(elems) == 1:

@@ -16,6 +16,7 @@ from cpgblocks.blocks.conditioning import (
 )
 from cpgblocks.blocks.frequency_estimation import (
     FrequencyLockedLoop,
+    GatedFrequencyLockedLoop,
     HarmonicFrequencyLockedLoop,
     LearningGate,
 )
@@ -28,6 +29,7 @@ from cpgblocks.blocks.plasticity import (
     GatedAmplitudeLearning,
     GatedFrequencyLearning,
     GatedInputWeightLearning,
+    GatedTrackedFrequencyLearning,
     InputWeightLearning,
     TrackedFrequencyLearning,
 )
@@ -42,7 +44,9 @@ __all__ = [
     "Gain",
     "GatedAmplitudeLearning",
     "GatedFrequencyLearning",
+    "GatedFrequencyLockedLoop",
     "GatedInputWeightLearning",
+    "GatedTrackedFrequencyLearning",
     "HarmonicFrequencyLockedLoop",
     "InputNormalizer",
     "InputWeightLearning",

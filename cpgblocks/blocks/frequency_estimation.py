@@ -66,15 +66,21 @@ class FrequencyLockedLoop(SymbolicBlock):
     )
 
     def equations(self, s):
+        return self.loop(s, trust=1, learn=1)
+
+    def loop(self, s, trust, learn) -> Equations:
+        """The equations with the residual u − v weighted by ``trust`` and the rates of ω̂ and
+        c by ``learn`` (1 and 1 here: the expressions are those of the loop without a gate;
+        :class:`GatedFrequencyLockedLoop` passes its inputs)."""
         p, x, u = s.p, s.x, s.u
         w = fmax2(x.omega, p.omega_min)
-        err = u.u - x.v
+        err = trust * (u.u - x.v)
         power = x.v**2 + x.q**2
         # u²/(u² + a_min²) stops the loop the instant the input stops: the resonator's own free
         # decay (at 0.71 ω̂ for k = √2) would otherwise pull ω̂ down as it rings out.
         present = u.u**2 / (u.u**2 + p.a_min**2)
         gate = power / (power + p.a_min**2)
-        dw = (-p.gamma * p.k * w**2 * err * x.q * present * x.c**p.n_c
+        dw = (-p.gamma * p.k * w**2 * err * x.q * present * x.c**p.n_c * learn
               / fmax2(power, p.a_min**2))
         # The decrease is limited as in eq. (8)'s floor: ω̂ approaches omega_min no faster
         # than a lag of FLOOR_TAU and never crosses it.
@@ -82,10 +88,36 @@ class FrequencyLockedLoop(SymbolicBlock):
         dw_floored = fmax2(dw, limit)
         return Equations(
             der={"v": w * (p.k * err - x.q), "q": w * x.v, "omega": dw_floored,
-                 "c": w / (2 * sp.pi) * (gate - x.c)},
+                 "c": learn * w / (2 * sp.pi) * (gate - x.c)},
             out={"omega": x.omega, "domega": dw_floored, "gate": gate},
             guards={"hold": power < p.a_min**2, "omega_floor": dw < limit},
         )
+
+
+#: The learning gate's outputs as the loops read them (:class:`LearningGate`).
+_TRUST = Port("trust", description="1 on detected frames, 0 on lost ones")
+_LEARN = Port("learn", description="learning gate: 1 learn, 0 hold")
+
+
+class GatedFrequencyLockedLoop(FrequencyLockedLoop):
+    """The fast mode's frequency-locked loop, paused on lost frames (docs/model.md §10).
+
+    :class:`FrequencyLockedLoop` with its residual u − v times ``trust`` and the rates of ω̂ and
+    c times ``learn``::
+
+        e = trust · (u − v),   dv/dt = ω̂ (k e − q),   dq/dt = ω̂ v
+        dc/dt = learn · ω̂/2π · (g − c)
+        dω̂/dt = −γ k ω̂² e q · h · c^n_c · learn / max(P, a_min²)   (floored as the loop's)
+
+    On a lost frame (trust = learn = 0) ω̂ and c hold and the resonator runs on as an
+    oscillator at ω̂, predicting the motion, as in :class:`HarmonicFrequencyLockedLoop`; with
+    trust = learn = 1 it is the loop without a gate, to the bit.
+    """
+
+    inputs = FrequencyLockedLoop.inputs + (_TRUST, _LEARN)
+
+    def equations(self, s):
+        return self.loop(s, s.u.trust, s.u.learn)
 
 
 #: Harmonics of the estimate that :class:`HarmonicFrequencyLockedLoop` models beside the
@@ -189,9 +221,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("c", 0.0, "1", "start-up confidence: the gate averaged over about one cycle"),
         State("E", 0.0, "1", "residual power averaged over about one cycle"),
     )
-    inputs = (Port("u", description="normalised input F"),
-              Port("trust", description="1 on detected frames, 0 on lost ones"),
-              Port("learn", description="learning gate: 1 learn, 0 hold"))
+    inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
         Port("omega", unit="rad/s", description="estimated angular frequency ω̂"),
         Port("domega", unit="rad/s2", description="dω̂/dt"),

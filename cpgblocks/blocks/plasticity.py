@@ -181,36 +181,40 @@ def _sigma_star(f_hz: float, tau_m: float = 0.35, tau_s: float = 3.5, sigma_f: f
 _LEARN = Port("learn", description="learning gate: 1 learn, 0 hold")
 
 
-class GatedFrequencyLearning(FrequencyLearning):
+class _Gated:
+    """Mixin for a rule paused by the learning gate ``learn`` (docs/model.md §10): every
+    derivative of the rule it precedes times ``learn`` (its outputs and guards unchanged)."""
+
+    def equations(self, s):
+        eq = super().equations(s)
+        return Equations(der={n: s.u.learn * e for n, e in eq.der.items()}, out=eq.out,
+                         guards=eq.guards)
+
+
+class GatedFrequencyLearning(_Gated, FrequencyLearning):
     """Eq. (7) times the learning gate ``learn`` (the paper mode's options ``pause_when_lost``
     and ``hold_when_still``, docs/model.md §10): dσs/dt = learn · (7)."""
 
     inputs = FrequencyLearning.inputs + (_LEARN,)
 
-    def equations(self, s):
-        eq = super().equations(s)
-        return Equations(der={"sigma_s": s.u.learn * eq.der["sigma_s"]}, out=eq.out,
-                         guards=eq.guards)
 
-
-class GatedAmplitudeLearning(AmplitudeLearning):
+class GatedAmplitudeLearning(_Gated, AmplitudeLearning):
     """Eq. (8) with its floor, times the learning gate: dA_f/dt = learn · (8)."""
 
     inputs = AmplitudeLearning.inputs + (_LEARN,)
 
-    def equations(self, s):
-        eq = super().equations(s)
-        return Equations(der={"A_f": s.u.learn * eq.der["A_f"]}, out=eq.out, guards=eq.guards)
 
-
-class GatedInputWeightLearning(InputWeightLearning):
+class GatedInputWeightLearning(_Gated, InputWeightLearning):
     """Eq. (9) times the learning gate: dε/dt = learn · (9)."""
 
     inputs = InputWeightLearning.inputs + (_LEARN,)
 
-    def equations(self, s):
-        eq = super().equations(s)
-        return Equations(der={"eps": s.u.learn * eq.der["eps"]}, out=eq.out)
+
+class GatedTrackedFrequencyLearning(_Gated, TrackedFrequencyLearning):
+    """The fast mode's σs rule times the learning gate (docs/model.md §10):
+    dσs/dt = learn · (κ · (7) + g · (2 τm τs ω̂ dω̂/dt + (σs*(ω̂) − σs)/τ_track))."""
+
+    inputs = TrackedFrequencyLearning.inputs + (_LEARN,)
 
 
 class BlendedFrequencyLearning(FrequencyLearning):

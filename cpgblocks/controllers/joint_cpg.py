@@ -13,9 +13,10 @@ Input split (docs/model.md §2.2): the extensor E receives −F and the flexor F
 each plasticity rule sees the forcing of its own cell. The cells inhibit each other (the y of
 each goes to the other's ``y_other``).
 
-``entrainment="fast"`` adds ``fll`` (:class:`FrequencyLockedLoop`, on F) and makes ``fl_E``/``fl_F``
-:class:`TrackedFrequencyLearning` (eq. 7 plus a drive of σs toward the σs of the estimated
-frequency; docs/model.md §10).
+``entrainment="fast"`` adds ``fll`` (:class:`GatedFrequencyLockedLoop`, on F) and makes
+``fl_E``/``fl_F`` :class:`GatedTrackedFrequencyLearning` (eq. 7 plus a drive of σs toward the σs
+of the estimated frequency), all learning paused on lost frames by ``gate``
+(:class:`LearningGate`, input ``detected``; docs/model.md §10).
 
 Exposed inputs: ``F`` (normalised input in [−1, 1]) and ``pos_mes`` (measured joint position, rad).
 Exposed outputs: ``offset`` (rad, eq. 10 or 6), ``sigma_s`` (the flexor's σs), ``range``.
@@ -28,7 +29,7 @@ import math
 from cpgblocks.blocks.basic import Gain
 from cpgblocks.blocks.conditioning import WindowRange
 from cpgblocks.blocks.frequency_estimation import (
-    FrequencyLockedLoop,
+    GatedFrequencyLockedLoop,
     HarmonicFrequencyLockedLoop,
     LearningGate,
 )
@@ -41,8 +42,8 @@ from cpgblocks.blocks.plasticity import (
     GatedAmplitudeLearning,
     GatedFrequencyLearning,
     GatedInputWeightLearning,
+    GatedTrackedFrequencyLearning,
     InputWeightLearning,
-    TrackedFrequencyLearning,
 )
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import ParameterError, check_choice
@@ -110,58 +111,29 @@ def joint_cpg(
     :class:`~cpgblocks.blocks.plasticity.BlendedFrequencyLearning`, docs/model.md §10).
 
     Input ``detected`` (1: the hand was found on the frame F comes from, 0: lost; left
-    unconnected it is 1): the robust mode pauses its learning on lost frames and holds it while
-    the hand is still (``gate``, :class:`~cpgblocks.blocks.frequency_estimation.LearningGate`);
-    the paper mode does so only with ``pause_when_lost`` / ``hold_when_still`` (each off by
-    default: eq. 7–9 as printed, and then the diagram has no ``detected`` input).
+    unconnected it is 1): the fast and robust modes pause their learning (σs, A_f, ε and the
+    loop's ω̂) on lost frames, and the robust mode holds it while the hand is still (``gate``,
+    :class:`~cpgblocks.blocks.frequency_estimation.LearningGate`); the paper mode does so only
+    with ``pause_when_lost`` / ``hold_when_still`` (each off by default: eq. 7–9 as printed,
+    and then the diagram has no ``detected`` input).
     """
-    unknown = set(values) - set(DEFAULTS)
-    if unknown:
-        raise ParameterError(
-            f"joint_cpg({name!r}): unknown value(s) {', '.join(sorted(unknown))} "
-            f"(known: {', '.join(DEFAULTS)})"
-        )
-    check_choice(f"joint_cpg({name!r}): entrainment", entrainment, ENTRAINMENT_MODES)
-    fast = entrainment in ("fast", "robust")
-    robust = entrainment == "robust"
-    gated = robust or pause_when_lost or hold_when_still
+    _check_options(name, values, entrainment, weighted)
     v = {**DEFAULTS, **values}
+    fast = entrainment != "paper"
+    gated = fast or pause_when_lost or hold_when_still
     d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
-    cell = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "W": v["W"], "sigma_f": v["sigma_f"]}
-    start = {"V": v["V0"], "y": v["y0"]}
-    d.add("neg", Gain(), k=-1.0)
-    d.add("E", RSCell(inhibition), start=start, **cell)
-    d.add("Fl", RSCell(inhibition), start=start, **cell)
-    d.connect("E.y", "Fl.y_other")
-    d.connect("Fl.y", "E.y_other")
+    _add_cells(d, inhibition, v)
     if gated:
-        d.add("gate", LearningGate(), pause=float(robust or pause_when_lost),
-              still=float(robust or hold_when_still))
+        d.add("gate", LearningGate(), pause=float(fast or pause_when_lost),
+              still=float(entrainment == "robust" or hold_when_still))
     if fast:
-        d.add("fll", HarmonicFrequencyLockedLoop() if robust else FrequencyLockedLoop(),
-              start={"omega": omega_for(v)})
-    cell_consts = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "sigma_f": v["sigma_f"]}
+        loop = HarmonicFrequencyLockedLoop if entrainment == "robust" else GatedFrequencyLockedLoop
+        d.add("fll", loop(), start={"omega": omega_for(v)})
     for c in ("E", "F"):
-        if robust:
-            rule = BlendedFrequencyLearning()
-            cell_consts.update(zip(("sigma_lo", "sigma_hi"), sigma_range(v), strict=True))
-        elif fast:
-            rule = TrackedFrequencyLearning()
-        else:
-            rule = GatedFrequencyLearning() if gated else FrequencyLearning()
-        d.add(f"fl_{c}", rule, start={"sigma_s": v["sigma_s0"]}, sign=frequency_sign,
-              **cell_consts)
-        d.add(f"al_{c}", GatedAmplitudeLearning() if gated else AmplitudeLearning(),
-              start={"A_f": v["A_f0"]}, mu=v["mu"], nu=v["nu"], sigma_f=v["sigma_f"])
-        d.add(f"wl_{c}", (GatedInputWeightLearning if gated else InputWeightLearning)(eps_gate),
-              start={"eps": v["eps0"]}, lam=v["lam"], xi=v["xi"])
+        _add_learning(d, c, entrainment, gated, eps_gate, frequency_sign, v)
         d.add(f"pf_{c}", PatternFormation())
         d.add(f"mn_{c}", Motoneuron(), alpha_m=v["alpha_m"])
     d.add("sn", SensoryNeuron(), alpha_s=v["alpha_s"])
-    if weighted not in (True, False, "external"):
-        raise ParameterError(
-            f"joint_cpg({name!r}): weighted={weighted!r} must be True, False or 'external'"
-        )
     internal = weighted is True
     if internal:
         d.add("rng", WindowRange(window=window, period=period))
@@ -171,25 +143,11 @@ def joint_cpg(
                    *(("rng.u",) if internal else ()), *(("gate.u",) if gated else ()),
                    *(("fll.u",) if fast else ()), description="normalised input")
     if gated:
-        d.expose_input("detected", "gate.detected", default=1.0,
-                       description="1: hand found on the frame F comes from, 0: lost")
-        learners = [f"{r}_{c}.learn" for r in ("fl", "al", "wl") for c in ("E", "F")]
-        d.connect("gate.gate", *learners, *(("fll.learn",) if robust else ()))
-    if robust:
-        d.connect("gate.trust", "fll.trust")
+        _wire_gate(d, fast)
     d.connect("neg.y", "E.F", "fl_E.F", "al_E.F", "wl_E.F")
     d.expose_input("pos_mes", "sn.pos", unit="rad", description="measured joint position")
     for c, cellname in (("E", "E"), ("F", "Fl")):
-        d.connect(f"{cellname}.V", f"fl_{c}.V", f"al_{c}.V", f"pf_{c}.V")
-        d.connect(f"{cellname}.y", f"fl_{c}.y")
-        d.connect(f"wl_{c}.eps", f"{cellname}.eps", f"fl_{c}.eps")
-        d.connect(f"fl_{c}.sigma_s", f"{cellname}.sigma_s")
-        d.connect(f"al_{c}.A_f", f"{cellname}.A_f")
-        if fast:
-            for port in ("omega", "domega", "gate") + (("quality",) if robust else ()):
-                d.connect(f"fll.{port}", f"fl_{c}.{port}")
-        d.connect(f"pf_{c}.PF", f"mn_{c}.PF")
-        d.connect(f"mn_{c}.MN", f"out.MN_{c}")
+        _wire_side(d, c, cellname, entrainment)
     d.connect("sn.SN", "mn_E.SN", "mn_F.SN")
     if internal:
         d.connect("rng.range", "out.range")
@@ -199,6 +157,78 @@ def joint_cpg(
     d.expose_output("offset", "out.out")
     d.expose_output("sigma_s", "fl_F.sigma_s")
     return d
+
+
+def _check_options(name: str, values: dict, entrainment: str, weighted) -> None:
+    """Refuse unknown ``values``, an unknown ``entrainment`` and a bad ``weighted``."""
+    unknown = set(values) - set(DEFAULTS)
+    if unknown:
+        raise ParameterError(
+            f"joint_cpg({name!r}): unknown value(s) {', '.join(sorted(unknown))} "
+            f"(known: {', '.join(DEFAULTS)})"
+        )
+    check_choice(f"joint_cpg({name!r}): entrainment", entrainment, ENTRAINMENT_MODES)
+    if weighted not in (True, False, "external"):
+        raise ParameterError(
+            f"joint_cpg({name!r}): weighted={weighted!r} must be True, False or 'external'"
+        )
+
+
+def _add_cells(d: Diagram, inhibition: str, v: dict) -> None:
+    """The input split's ``neg`` and the two RS cells E and Fl, inhibiting each other."""
+    cell = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "W": v["W"], "sigma_f": v["sigma_f"]}
+    start = {"V": v["V0"], "y": v["y0"]}
+    d.add("neg", Gain(), k=-1.0)
+    d.add("E", RSCell(inhibition), start=start, **cell)
+    d.add("Fl", RSCell(inhibition), start=start, **cell)
+    d.connect("E.y", "Fl.y_other")
+    d.connect("Fl.y", "E.y_other")
+
+
+def _add_learning(d: Diagram, c: str, entrainment: str, gated: bool, eps_gate: str,
+                  frequency_sign: float, v: dict) -> None:
+    """Cell ``c``'s plasticity: σs (eq. 7, or the mode's rule), A_f (8) and ε (9), each
+    with the learning gate's input where the diagram has a gate."""
+    consts = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "sigma_f": v["sigma_f"]}
+    if entrainment == "robust":
+        rule = BlendedFrequencyLearning()
+        consts.update(zip(("sigma_lo", "sigma_hi"), sigma_range(v), strict=True))
+    elif entrainment == "fast":
+        rule = GatedTrackedFrequencyLearning()
+    else:
+        rule = GatedFrequencyLearning() if gated else FrequencyLearning()
+    d.add(f"fl_{c}", rule, start={"sigma_s": v["sigma_s0"]}, sign=frequency_sign, **consts)
+    d.add(f"al_{c}", GatedAmplitudeLearning() if gated else AmplitudeLearning(),
+          start={"A_f": v["A_f0"]}, mu=v["mu"], nu=v["nu"], sigma_f=v["sigma_f"])
+    d.add(f"wl_{c}", (GatedInputWeightLearning if gated else InputWeightLearning)(eps_gate),
+          start={"eps": v["eps0"]}, lam=v["lam"], xi=v["xi"])
+
+
+def _wire_gate(d: Diagram, fast: bool) -> None:
+    """``detected`` into the gate, the gate into every rule (and the loop's residual and rate
+    in the fast and robust modes: docs/model.md §10)."""
+    d.expose_input("detected", "gate.detected", default=1.0,
+                   description="1: hand found on the frame F comes from, 0: lost")
+    learners = [f"{r}_{c}.learn" for r in ("fl", "al", "wl") for c in ("E", "F")]
+    d.connect("gate.gate", *learners, *(("fll.learn",) if fast else ()))
+    if fast:
+        d.connect("gate.trust", "fll.trust")
+
+
+def _wire_side(d: Diagram, c: str, cellname: str, entrainment: str) -> None:
+    """Cell ``cellname``'s loop through its rules (side ``c``), pattern formation and
+    motoneuron, and the loop's estimate into its σs rule."""
+    d.connect(f"{cellname}.V", f"fl_{c}.V", f"al_{c}.V", f"pf_{c}.V")
+    d.connect(f"{cellname}.y", f"fl_{c}.y")
+    d.connect(f"wl_{c}.eps", f"{cellname}.eps", f"fl_{c}.eps")
+    d.connect(f"fl_{c}.sigma_s", f"{cellname}.sigma_s")
+    d.connect(f"al_{c}.A_f", f"{cellname}.A_f")
+    if entrainment != "paper":
+        for port in ("omega", "domega", "gate") + (("quality",) if entrainment == "robust"
+                                                   else ()):
+            d.connect(f"fll.{port}", f"fl_{c}.{port}")
+    d.connect(f"pf_{c}.PF", f"mn_{c}.PF")
+    d.connect(f"mn_{c}.MN", f"out.MN_{c}")
 
 
 def close_joint_loop(d: Diagram, cpg: str, cmd: str, command_to: str | None,

@@ -33,9 +33,9 @@
   Pass ``arm=`` a sampled unit with ports ``cmd_<joint>``/``pos_<joint>`` (PyBullet, NAOqi;
   :func:`cpgblocks.robot.backend.make_backend`) to close the loop through it instead.
 
-``detected`` (robust mode, or the paper mode's options; 1 when left unconnected): the tracker's
-detection of the frame, held by ``cam_D`` (a second :class:`SampleHold`, like the positions)
-into CPG1 and CPG2 (docs/model.md §10).
+``detected`` (fast and robust modes, or the paper mode's options; 1 when left unconnected): the
+tracker's detection of the frame, held by ``cam_D`` (a second :class:`SampleHold`, like the
+positions) into CPG1 and CPG2, whose learning pauses on lost frames (docs/model.md §10).
 
 Exposed inputs ``F_H``, ``F_V``; outputs ``cmd_<joint>``, ``pos_<joint>``, ``offset_<joint>``,
 ``input_<joint>`` (the CPG input) and ``sigma_s_<joint>`` for the three joints.
@@ -227,7 +227,7 @@ def _cpg3_input(d: Diagram, renormalize_cpg3, cpg3_window: float, period: float,
 
 def uses_detected(cpg_options: dict) -> bool:
     """Whether a :func:`joint_cpg` built with ``cpg_options`` has the ``detected`` input."""
-    return (cpg_options.get("entrainment") == "robust"
+    return (cpg_options.get("entrainment", "paper") != "paper"
             or bool(cpg_options.get("pause_when_lost"))
             or bool(cpg_options.get("hold_when_still")))
 

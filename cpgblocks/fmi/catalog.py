@@ -2,12 +2,12 @@
 
 Every symbolic block of the library (that builds with its default arguments), the declared
 sampled blocks (:class:`~cpgblocks.core.discrete.DiscreteBlock`), the composites ``JointCPG``,
-``PepperLeftArm``, their fast-entrainment variants ``JointCPGFast`` and ``PepperLeftArmFast``,
-the robust-entrainment ``JointCPGRobust`` (with the input ``detected``, start 1),
-``PepperJointHoldServo`` (ALMotion's command hold and the joint servo) with its compatibility
-name ``PepperJointServo`` (:data:`COMPATIBILITY_NAMES`), and the variants that need
-constructor arguments (the printed forms of the paper's equations, the unweighted output, …)
-under names of their own.
+``PepperLeftArm``, their fast-entrainment variants ``JointCPGFast`` and ``PepperLeftArmFast``
+and robust-entrainment variants ``JointCPGRobust`` and ``PepperLeftArmRobust`` (these four with
+the input ``detected``, start 1), ``PepperJointHoldServo`` (ALMotion's command hold and the
+joint servo) with its compatibility name ``PepperJointServo`` (:data:`COMPATIBILITY_NAMES`),
+and the variants that need constructor arguments (the printed forms of the paper's equations,
+the unweighted output, …) under names of their own.
 Each entry makes a :class:`~cpgblocks.core.diagram.Diagram`; a single block is wrapped in a
 diagram that exposes all its ports under their own names, so its parameters and states are
 ``NAME.param`` and ``NAME.state``.
@@ -51,7 +51,8 @@ DEFAULT_STEP = 1e-3
 #: ("Co-simulation", tested in tests/fmi/test_fmi_me_flags.py).
 FAST_ARM_STEP = 2.5e-4
 COMPOSITES = ("JointCPG", "PepperLeftArm", "PepperJointServo", "JointCPGFast",
-              "PepperLeftArmFast", "JointCPGRobust", "PepperJointHoldServo")
+              "PepperLeftArmFast", "JointCPGRobust", "PepperLeftArmRobust",
+              "PepperJointHoldServo")
 #: FMU names kept for the FMUs users built before a clearer name was given: old -> new. Each
 #: builds the same content as the new name (under its own model name); the Python class
 #: ``PepperJointServo`` (:mod:`cpgblocks.robot.servo`) is the servo alone, the FMU of that name
@@ -202,7 +203,9 @@ def _composite_entries() -> dict[str, Entry]:
             ("JointCPGRobust", ("JointCPG", "joint_cpg"), {"entrainment": "robust"},
              DEFAULT_STEP),
             ("PepperLeftArmFast", ("PepperLeftArm", "pepper_left_arm"), {"entrainment": "fast"},
-             FAST_ARM_STEP)):
+             FAST_ARM_STEP),
+            ("PepperLeftArmRobust", ("PepperLeftArm", "pepper_left_arm"),
+             {"entrainment": "robust"}, DEFAULT_STEP)):
         factory = _from_controllers(candidates)
         if factory is None:
             log.info("catalog: composite %s not available yet", name)

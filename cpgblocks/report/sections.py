@@ -24,6 +24,9 @@ JOINT_SHORT = {"LShoulderRoll": "SR", "LShoulderPitch": "SP", "LElbowYaw": "EY"}
 #: blocks. The main job validates and simulates them but leaves their comparison with the
 #: project's paths (a compile of each) to the tests, to keep its time.
 FAST_VARIANTS = ("JointCPGFast", "PepperLeftArmFast")
+#: The composites the main job validates and simulates only: the fast variants and the robust
+#: arm (the largest compile); the tests compare them with the project's paths.
+TESTED_ONLY = (*FAST_VARIANTS, "PepperLeftArmRobust")
 
 #: Captions of the interaction figures, by file stem ({name}: the interaction).
 INTERACTION_CAPTIONS = {
@@ -73,8 +76,9 @@ FMUS_INTRO = (
     "CS (RK4 at the internal step) and ME (fmpy's Euler), against the project's own "
     "simulation (its Python/numpy path, at the same step and method; the tests also compare "
     "the composites with the native path). The fast-entrainment variants JointCPGFast and "
-    "PepperLeftArmFast come from `cpgblocks fmu build` like the rest; here they are "
-    "validated and simulated, and the tests compare them the same way."
+    "PepperLeftArmFast and the robust PepperLeftArmRobust come from `cpgblocks fmu build` "
+    "like the rest; here they are validated and simulated, and the tests compare them the "
+    "same way."
 )
 #: Opening paragraph of the analysis section.
 ANALYSIS_INTRO = (
@@ -198,9 +202,9 @@ def fmus(out: Path, say) -> Section:
     steps = Steps(say, len(catalog()))
     for name, ent in catalog().items():
         steps(f"FMU {name}: validate, simulate in CS and ME, compare")
-        # the fast variants: validated and simulated, compared with the project's paths in
-        # the tests (tests/fmi/test_fmi_me_flags.py)
-        compiled = None if name in FAST_VARIANTS else ent.make().compile(dt=1e-3)
+        # validated and simulated only, compared with the project's paths in the tests
+        # (tests/fmi/test_fmi_catalog.py, test_fmi_me_flags.py)
+        compiled = None if name in TESTED_ONLY else ent.make().compile(dt=1e-3)
         for v in (2, 3):
             path = built[(name, v)]
             res = check_fmu(path, compiled)
@@ -212,7 +216,7 @@ def fmus(out: Path, say) -> Section:
               rows, caption=f"Every FMU built, in {fmu_dir.name}/fmi2 and {fmu_dir.name}/fmi3: "
               "validation, and the largest error of 1 s of co-simulation (CS) and model "
               "exchange (ME) against the project's own run; – : simulated, compared in the "
-              f"tests only ({', '.join(FAST_VARIANTS)})")
+              f"tests only ({', '.join(TESTED_ONLY)})")
 
     t = table_rows()
     sec.heading("Co-simulation error against the communication step")

@@ -44,7 +44,7 @@ def test_paper_mode_has_no_detected_input_unless_an_option_asks():
     assert "detected" not in joint_cpg("c").inputs_exposed
     assert "detected" in joint_cpg("c", pause_when_lost=True).inputs_exposed
     assert "detected" in joint_cpg("c", entrainment="robust").inputs_exposed
-    assert "detected" not in joint_cpg("c", entrainment="fast").inputs_exposed
+    assert "detected" in joint_cpg("c", entrainment="fast").inputs_exposed
 
 
 @pytest.mark.parametrize("options", [{"entrainment": "robust"}, {"pause_when_lost": True}])

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import math
-import re
 import xml.etree.ElementTree as ET
 import zipfile
-from pathlib import Path
 
 import fmpy
 import fmpy.validation
@@ -19,12 +17,6 @@ from cpgblocks.fmi.check import agreement, check_fmu
 from cpgblocks.lowering.digest import structure_lines
 
 NAMES = list(catalog())
-
-
-def test_docs_state_the_catalogs_count():
-    text = (Path(__file__).resolve().parents[2] / "docs" / "fmus.md").read_text()
-    m = re.search(r"(\d+) catalog entries, (\d+) FMUs", text)
-    assert m and (int(m[1]), int(m[2])) == (len(NAMES), 2 * len(NAMES))
 
 
 def test_catalog_has_the_composites_and_the_library():

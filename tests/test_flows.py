@@ -67,9 +67,16 @@ def test_the_tracer_follows_calls_between_files():
     assert found.climbs() == [("cpgblocks/core/declaration.py", "cpgblocks/blocks/basic.py")]
 
 
+#: The re-entries each flow may make (docs/architecture.md, "Two flows, file by file"): ten for
+#: the simulation; the FMU build's eleven are second callers in core (compile, declarations,
+#: fmax2), of the option table, the catalog, the spec and the units.
+REENTRIES = {"simulate": 10, "fmu-build": 11}
+
+
 @pytest.mark.parametrize("flow", ["simulate", "fmu-build"])
-def test_each_flow_climbs_back_up_at_most_three_times(flow):
-    # the bound of docs/architecture.md ("Two flows, file by file"), measured in a fresh
+def test_each_flow_climbs_at_most_three_times_and_re_enters_within_its_bound(flow):
+    # the bounds of docs/architecture.md ("Two flows, file by file"), measured in a fresh
     # interpreter with an empty build cache
     found = _tracer().measure(flow)
     assert found["climbs"] <= 3, found["climb_edges"]
+    assert found["reentries"] <= REENTRIES[flow], found["reentry_edges"]

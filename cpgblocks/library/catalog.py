@@ -19,6 +19,7 @@ import sympy as sp
 
 from cpgblocks import blocks
 from cpgblocks.core.declaration import Block, Param, Port, SampledBlock, SymbolicBlock
+from cpgblocks.core.discrete import Lowered, declared
 from cpgblocks.core.errors import CpgBlocksError, UsageError
 from cpgblocks.core.run import unknown_name
 from cpgblocks.robot import servo
@@ -65,6 +66,29 @@ def library() -> dict[str, BlockInfo]:
                 instance = None
             out[name] = BlockInfo(f"{mod.__name__}:{name}", cls, instance)
     return out
+
+
+#: The library's diagrams that carry a block-like name (the FMU catalog builds them under it):
+#: name -> the factory that builds the diagram.
+DIAGRAMS: dict[str, str] = {
+    "JointCPG": "cpgblocks.controllers.joint_cpg:joint_cpg",
+    "PepperLeftArm": "cpgblocks.controllers.pepper_left_arm:pepper_left_arm",
+    "PepperJointHoldServo": "cpgblocks.robot.servo:pepper_joint_hold_servo",
+}
+
+
+def diagram_lines(name: str) -> list[str] | None:
+    """``cpgblocks blocks NAME`` for a diagram of :data:`DIAGRAMS` (any case): what builds it and
+    its blocks; None when ``name`` is none of them."""
+    found = next((k for k in DIAGRAMS if k.lower() == name.lower()), None)
+    if found is None:
+        return None
+    module, factory = DIAGRAMS[found].split(":")
+    diagram = getattr(importlib.import_module(module), factory)()
+    lines = [f"{found} is a diagram, not a block: {DIAGRAMS[found]}() builds it "
+             f"(its FMU: cpgblocks fmu build {found})", f"    {diagram.description}".rstrip()]
+    lines += [f"    block {b}: {type(blk).__name__}" for b, blk in diagram.blocks.items()]
+    return lines + ["(each block: cpgblocks blocks CLASS)"]
 
 
 def find(name: str) -> BlockInfo:
@@ -124,9 +148,10 @@ def _state_line(x) -> str:
 
 def equations(block: Block, latex: bool = False) -> list[str]:
     """The block's equations, one line each: ``d(x)/dt = …``, ``y = …``, guards ``g: cond``."""
+    if declared(block):
+        return discrete_equations(block.lowered, latex)
     if not isinstance(block, SymbolicBlock):
-        return ["(a sampled block: its update is hand-written Python with a C twin, "
-                "no symbolic equations)"]
+        return ["(a sampled block with a hand-written Python update: no declared equations)"]
     if latex:
         return block.latex() + [rf"\mathrm{{guard}}_{{{k}}}: {sp.latex(v)}"
                                 for k, v in block.eqs.guards.items()]
@@ -137,6 +162,24 @@ def equations(block: Block, latex: bool = False) -> list[str]:
         text = "[" + ", ".join(map(_text, rhs)) + "]" if isinstance(rhs, list) else _text(rhs)
         lines.append(f"{port.name} = {text}")
     lines += [f"guard {k}: engaged while {_text(v)}" for k, v in e.guards.items()]
+    return lines
+
+
+def discrete_equations(low: Lowered, latex: bool = False) -> list[str]:
+    """A declared sampled block's hit, one line each: ``field ← …`` (``field[i] ← …`` for a
+    store), ``y = …`` of the new state, and its invariants (docs/blocks.md, "A sampled block")."""
+    text = sp.latex if latex else _text
+    arrow = r" \leftarrow " if latex else " ← "
+    lines = ["at each hit, from the state before it:"]
+    for name, (index, exprs) in low.update.items():
+        target = f"{name}[{text(index)}]" if index is not None else name
+        rhs = "[" + ", ".join(map(text, exprs)) + "]" if len(exprs) > 1 else text(exprs[0])
+        lines.append(f"  {target}{arrow}{rhs}")
+    lines.append("then, from the new state:")
+    for port, exprs in low.out.items():
+        rhs = "[" + ", ".join(map(text, exprs)) + "]" if len(exprs) > 1 else text(exprs[0])
+        lines.append(f"  {port} = {rhs}")
+    lines += [f"invariant: {text(i.holds)} ({i.meaning})" for i in low.invariants]
     return lines
 
 

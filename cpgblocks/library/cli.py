@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from cpgblocks.library.catalog import describe, find, library, show
+from cpgblocks.library.catalog import describe, diagram_lines, find, library, show
 
 DESCRIPTION = ("Without NAME: every block of the library as module:Class, what it is, its "
                "ports, parameters (default, unit, range) and states. With NAME (a class name, "
@@ -23,5 +23,6 @@ def _run(args) -> int:
         for info in library().values():
             print("\n".join(describe(info)))
         return 0
-    print("\n".join(show(find(args.name), latex=args.latex)))
+    lines = diagram_lines(args.name)
+    print("\n".join(lines if lines is not None else show(find(args.name), latex=args.latex)))
     return 0

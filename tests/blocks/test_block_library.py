@@ -14,6 +14,7 @@ import sympy as sp
 import cpgblocks.blocks
 from cpgblocks.cli import main
 from cpgblocks.core.declaration import Block, Equations, Param, Port, State, SymbolicBlock
+from cpgblocks.core.discrete import Discrete, DiscreteBlock, Invariant, Step, Store
 from cpgblocks.library.catalog import equations, library
 
 
@@ -96,6 +97,34 @@ def test_equations_of_a_block_the_library_does_not_ship():
     assert lines[0] == "dth/dt = w"
     assert lines[1] == "dw/dt = u - 9.81*sin(th)/l"
     assert lines[-1] == "guard upright: engaged while cos(th) < 0"
+
+
+class Delay2(DiscreteBlock):
+    """Two samples of delay in a ring of 2: y = u two hits ago."""
+
+    inputs = (Port("u"),)
+    outputs = (Port("y"),)
+    discrete = (Discrete("buf", 2), Discrete("head", integer=True, range=(0, 1)))
+
+    def step(self, s):
+        d = s.d
+        return Step(update={"buf": Store(d.head, s.u.u), "head": 1 - d.head},
+                    out={"y": d.buf[d.head]},
+                    invariants=[Invariant(sp.Ge(d.head, 0), "the head indexes the ring")])
+
+
+def test_equations_of_a_declared_sampled_block_the_library_does_not_ship():
+    lines = equations(Delay2(period=0.1))
+    assert lines == ["at each hit, from the state before it:", "  buf[head] ← u",
+                     "  head ← 1 - head", "then, from the new state:", "  y = buf[head]",
+                     "invariant: head >= 0 (the head indexes the ring)"]
+
+
+def test_a_diagram_name_says_what_builds_it(capsys):
+    rc, out, _ = run(["blocks", "PepperJointHoldServo"], capsys)
+    assert rc == 0 and out.startswith("PepperJointHoldServo is a diagram, not a block: "
+                                      "cpgblocks.robot.servo:pepper_joint_hold_servo()")
+    assert "    block hold: CommandHold\n    block servo: PepperJointServo\n" in out
 
 
 @pytest.mark.parametrize("name", ["Lag", "PepperJointServo", "CommandHold", "RSCell"])

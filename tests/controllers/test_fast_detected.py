@@ -178,3 +178,28 @@ def test_the_fast_mode_agrees_with_section_10_written_out(lost):
                     (7, "cpg.al_F.A_f"), (9, "cpg.wl_F.eps"), (15, "cpg.fll.c")):
         scale = max(1.0, np.max(np.abs(ref[:, i])))
         assert np.max(np.abs(r[name] - ref[:, i])) <= 1e-9 * scale, name
+
+
+def test_dropouts_in_the_frequency_interaction_lock_with_the_flag(monkeypatch):
+    """10 % of the frames lost (the scenario's camera holds the last detection): with the flag
+    on ``detected`` the shoulders lock in the fast half; with every frame taken as detected the
+    held frames kick the loop (docs/model.md §10, Limits)."""
+    from cpgblocks.experiments import runner
+    from cpgblocks.scenarios import ScenarioOptions
+
+    def run():
+        m = runner.run_experiment("frequency", None, figures=False, entrainment="fast",
+                                  options=ScenarioOptions(dropout=0.1))
+        return [m["joints"][j]["halves"][1] for j in ("LShoulderRoll", "LShoulderPitch")]
+
+    for h in run():
+        assert h["f_input_hz"] == 0.9 and h["time_to_lock_cycles"] <= 5.0, h
+        assert h["f0_wobble"] <= 0.03, h
+    samples = runner.input_samples
+
+    def every_frame_detected(*args, **kwargs):
+        s, source = samples(*args, **kwargs)
+        return {**s, "detected": np.ones(len(s["detected"]), bool)}, source
+
+    monkeypatch.setattr(runner, "input_samples", every_frame_detected)
+    assert all(h["f0_wobble"] > 0.1 for h in run())

@@ -20,9 +20,12 @@ valid), and the state invariants.
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -248,3 +251,62 @@ def heat_maps(result: dict):
             fig.colorbar(im, ax=ax)
     fig.tight_layout()
     return fig
+
+
+def markdown_tables(result: dict, command: str, variants=("paper", "robust")) -> list[str]:
+    """docs/model.md §11's robustness tables of ``result`` (:func:`robustness`'s JSON content,
+    as written by ``command``): the invariant counts of every variant and, per variant of
+    ``variants``, the whole grid (cycles to lock / PLV over the last 10 s, mean over seeds)."""
+    counts = result["invariant_counts"]
+    names = list(counts)
+    g = result["grid"]
+    def values(xs, fmt="{:g}"):
+        return "{" + ", ".join(fmt.format(x) for x in xs) + "}"
+
+    out = [f"### Robustness through the camera (`{command}`)", "",
+           f"{result['runs']} runs per variant, one batched simulation each: noise "
+           f"{values(g['noise'])} × drop {values(g['drop'], '{:.0%}')} × f {values(g['f_hz'])} "
+           f"Hz × seeds 0…{g['seeds'] - 1} (§10, *Robustness*), {g['duration_s']:g} s each. "
+           "Invariants broken (runs):", "",
+           "| invariant | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    out += [f"| {k} | " + " | ".join(str(counts[n][k]) for n in names) + " |"
+            for k in counts[names[0]]]
+    for name in variants:
+        out += ["", f"**{name}**: cycles to lock (runs of the {g['seeds']} that never lock) / PLV "
+                "over the last 10 s; means over the seeds that lock (cycles) and over all (PLV).",
+                "",
+                "| noise | drop | " + " | ".join(f"{f:g} Hz" for f in g["f_hz"]) + " |",
+                "|---|---|" + "---|" * len(g["f_hz"])]
+        rows: dict[tuple, list[str]] = {}
+        for c in result["cells"]:
+            v = c[name]
+            cyc = v["cycles_to_lock"]
+            text = "never" if cyc is None or not math.isfinite(cyc) else f"{cyc:.1f}"
+            if v["never"] and text != "never":
+                text += f" ({v['never']})"
+            rows.setdefault((c["noise"], c["drop"]), []).append(
+                f"{text} / {v['plv_last_10s']:.3f}")
+        out += [f"| {n:g} | {d:.0%} | " + " | ".join(r) + " |" for (n, d), r in rows.items()]
+    return out + [""]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cpgblocks.analysis.robustness DIR/robustness.json``: §11's tables."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m cpgblocks.analysis.robustness ROBUSTNESS_JSON", file=sys.stderr)
+        return 2
+    try:
+        result = json.loads(Path(args[0]).read_text(encoding="utf-8"))
+        command = f"cpgblocks analyze robustness --seeds {result['grid']['seeds']}"
+        text = "\n".join(markdown_tables(result, command, tuple(result["invariant_counts"])))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        print(f"{args[0]}: not a robustness.json of `cpgblocks analyze robustness` ({e})",
+              file=sys.stderr)
+        return 2
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -160,7 +160,18 @@ def metrics_section() -> list[str]:
                             or "none") for n, m in res.items()) + f" (of {m['guard_steps']} "
             "steps).", ""]
     out += modes_table(res)
-    return out
+    return out + robustness_tables()
+
+
+def robustness_tables() -> list[str]:
+    """§11's robustness tables: ``docs/templates/robustness.md``, written from a real run by
+    ``cpgblocks analyze robustness --seeds 3 --out DIR`` then
+    ``python -m cpgblocks.analysis.robustness DIR/robustness.json`` (its 17 s are not spent
+    at every regeneration of this document)."""
+    path = TEMPLATE.parent / "robustness.md"
+    if not path.is_file():
+        return []
+    return path.read_text(encoding="utf-8").rstrip("\n").split("\n") + [""]
 
 
 def modes_table(paper: dict) -> list[str]:

@@ -79,6 +79,22 @@ def test_robust_sigma_s_holds_while_the_hand_is_still_off_centre(phase):
     assert np.ptp(sig[late]) <= 1e-4 * sig[i]
 
 
+_STILL_GAP = ("measured: σs moves by {} % before the stop has passed the 5 Hz low-pass; the "
+              "acceptance asks ≤ 1 % (docs/model.md §10 Limits)")
+
+
+@pytest.mark.parametrize("phase", [
+    pytest.param(0.0, marks=pytest.mark.xfail(strict=True, reason=_STILL_GAP.format(2.4))),
+    pytest.param(0.1, marks=pytest.mark.xfail(strict=True, reason=_STILL_GAP.format(1.4))),
+    0.3])
+def test_robust_sigma_s_holds_a_still_hand_within_one_percent(phase):
+    c = R.harness("robust", False).compile(DT)
+    stop = round((20.0 + phase / 0.8) / DT) * DT
+    sig = _stop_at_half(c, stop)["cpg.fl_F.sigma_s"]
+    i = int(round(stop / DT))
+    assert np.max(np.abs(sig[i:] / sig[i] - 1)) <= 0.01
+
+
 def test_paper_mode_holds_a_still_hand_with_its_option_only():
     stop = round((20.0 + 0.1 / 0.8) / DT) * DT
     held = _stop_at_half(R.harness("paper", False, hold_when_still=True).compile(DT), stop)
@@ -304,6 +320,38 @@ def test_robustness_summary_counts_and_cells():
     assert set(means) == {(0.0, 0.0, 0.6)} and means[(0.0, 0.0, 0.6)][1] == 0
 
 
+def _one_cell_result():
+    cell = {"paper": {"cycles_to_lock": None, "never": 1, "plv_last_10s": 0.99},
+            "robust": {"cycles_to_lock": 2.5, "never": 1, "plv_last_10s": 0.999}}
+    return {"runs": 2, "grid": {"noise": [0.0], "drop": [0.05], "f_hz": [0.6], "seeds": 2,
+                                "duration_s": 60.0},
+            "invariant_counts": {"paper": {"non_finite": 0}, "robust": {"non_finite": 1}},
+            "cells": [{"noise": 0.0, "drop": 0.05, "f_hz": 0.6, **cell}]}
+
+
+def test_robustness_tables_for_the_model_doc():
+    text = "\n".join(R.markdown_tables(_one_cell_result(), "cmd"))
+    assert "### Robustness through the camera (`cmd`)" in text
+    assert "| non_finite | 0 | 1 |" in text
+    assert "| 0 | 5% | never / 0.990 |" in text  # no seed locks: never
+    assert "| 0 | 5% | 2.5 (1) / 0.999 |" in text  # one of the two seeds never locks
+    assert "seeds 0…1" in text and "2 runs per variant" in text
+
+
+def test_robustness_tables_command_refuses_what_is_not_a_result(tmp_path, capsys):
+    import json
+
+    assert R.main([]) == 2 and "usage" in capsys.readouterr().err
+    bad = tmp_path / "r.json"
+    bad.write_text(json.dumps({"runs": 1}))
+    assert R.main([str(bad)]) == 2
+    assert "not a robustness.json" in capsys.readouterr().err
+    good = tmp_path / "g.json"
+    good.write_text(json.dumps(_one_cell_result()))
+    assert R.main([str(good)]) == 0
+    assert "--seeds 2" in capsys.readouterr().out
+
+
 def test_report_shows_a_robustness_result_or_says_how_to_make_one(tmp_path):
     import json
 
@@ -335,6 +383,24 @@ def test_f0_overshoot_is_the_excursion_outside_the_band():
     assert f0_overshoot(t, f0, 15.0, 30.0, 0.5) == pytest.approx(0.1, rel=1e-3)
     # Inside the band: none; from the start value at a = 0.
     assert f0_overshoot(t, np.linspace(0.45, 0.9, t.size), 0.0, 30.0, 0.9) == 0.0
+
+
+def _step_f0(f1, f2, tc=20.0):
+    from cpgblocks.experiments.metrics import f0_from_sigma_s
+
+    r = _top(False, entrainment="robust").simulate(40.0, DT, inputs={"F": lambda t: np.sin(
+        2 * np.pi * np.where(np.asarray(t) < tc, f1 * np.asarray(t),
+                             f1 * tc + f2 * (np.asarray(t) - tc)))})
+    return r.time, f0_from_sigma_s(0.5 * (r["cpg.fl_E.sigma_s"] + r["cpg.fl_F.sigma_s"]))
+
+
+@pytest.mark.xfail(strict=True, reason="measured: 3.2 and 3.4 cycles; the acceptance asks 3 "
+                   "(docs/model.md §10 Limits)")
+def test_robust_steps_lock_within_three_cycles():
+    for f1, f2 in ((0.6, 1.1), (1.0, 0.5)):
+        t, f0 = _step_f0(f1, f2)
+        k = t >= 20.0
+        assert R.cycles_to_lock(t[k] - 20.0, f0[k], f2) <= 3.0, (f1, f2)
 
 
 @pytest.mark.parametrize("f1, f2", [(0.6, 1.1), (1.0, 0.5)])

@@ -116,31 +116,46 @@ def window_extremes(buf: np.ndarray, count, head) -> tuple[np.ndarray, np.ndarra
     """numpy twin of ``cpg_window_extremes``: per member, max and min of the last ``count``
     samples of ``buf`` (batch, n) ending before ``head``; (0, 0) for ``count`` 0."""
     batch, n = buf.shape
-    count = np.broadcast_to(np.asarray(count, dtype=np.int64), (batch,))
-    head = np.broadcast_to(np.asarray(head, dtype=np.int64), (batch,))
+    count, head = np.asarray(count, dtype=np.int64), np.asarray(head, dtype=np.int64)
+    if count.size == 1 and head.size == 1:  # one window for every member: no grouping
+        return _extremes(buf, count.item(), head.item(), n, batch)
+    count, head = np.broadcast_to(count, (batch,)), np.broadcast_to(head, (batch,))
     hi, lo = np.zeros(batch), np.zeros(batch)
     for c, h in {(int(c), int(h)) for c, h in zip(count, head, strict=True)}:
         rows = (count == c) & (head == h)
-        c = min(c, n)
-        if c <= 0:
-            continue
-        seen = buf[rows] if c == n else buf[rows][:, [(h - 1 - k) % n for k in range(c)]]
-        hi[rows], lo[rows] = seen.max(axis=1), seen.min(axis=1)
+        hi[rows], lo[rows] = _extremes(buf[rows], c, h, n, int(rows.sum()))
     return hi, lo
 
 
+def _extremes(buf: np.ndarray, c: int, h: int, n: int, batch: int):
+    # max and min are exact: any grouping of the members gives the same values
+    c = min(c, n)
+    if c <= 0:
+        return np.zeros(batch), np.zeros(batch)
+    seen = buf if c == n else buf[:, [(h - 1 - k) % n for k in range(c)]]
+    return seen.max(axis=1), seen.min(axis=1)
+
+
 def _take(buf: np.ndarray, index) -> np.ndarray:
-    index = np.broadcast_to(np.asarray(index), buf.shape[:1]).astype(np.int64)
+    index = np.asarray(index).astype(np.int64)
+    if index.ndim == 0:  # one index for every member (a constant): a column, no gather
+        _check_index(index, buf.shape[1])
+        return buf[:, int(index)]
+    index = np.broadcast_to(index, buf.shape[:1])
     _check_index(index, buf.shape[1])
     return buf[np.arange(buf.shape[0]), index]
 
 
 def _check_index(index: np.ndarray, n: int) -> None:
     # numpy would wrap a negative index; the C code clamps: neither is the declaration's intent
-    bad = (index < 0) | (index >= n)
-    if np.any(bad):
-        raise SimulationError(f"sampled block: array index {int(index[bad][0])} outside "
-                              f"[0, {n - 1}] in a declared update or output")
+    if index.size == 1:  # one member or one index for all: no array of flags
+        if 0 <= index.item() < n:
+            return
+    elif not np.any(bad := (index < 0) | (index >= n)):
+        return
+    first = index.item() if index.size == 1 else int(index[bad][0])
+    raise SimulationError(f"sampled block: array index {first} outside "
+                          f"[0, {n - 1}] in a declared update or output")
 
 
 class _Take(sp.Function):
@@ -228,57 +243,61 @@ class DiscreteBlock(SampledBlock):
 
     def update(self, state: dict[str, np.ndarray], u: dict[str, np.ndarray], t: float,
                params: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        low = self.lowered
-        env = self._env(state, params)
-        for port, syms in low.inputs.items():
+        plan = _plan(self)
+        fn, names = plan.update
+        env = self._env(state, params, plan)
+        for port, syms in plan.inputs:
             cols = np.asarray(u[port], dtype=float).reshape(-1, len(syms))
-            env.update({s.name: cols[:, k] for k, s in enumerate(syms)})
+            for k, name in enumerate(syms):
+                env[name] = cols[:, k]
         batch = next(iter(state.values())).shape[0] if state else 1
-        fn, names = _compiled(self, "update")
-        values = iter(fn(*(env[n] for n in names)))
-        fields = {f.name: f for f in low.fields}
-        new = {name: [_column(next(values), batch) for _ in exprs]
-               for name, (_, exprs) in low.update.items()}
-        for name, (index, _) in low.update.items():
-            f = fields[name]
-            if index is None:
-                value = np.stack(new[name], axis=-1) if f.size else new[name][0]
-            else:
+        values = fn(*[env[n] for n in names])
+        out = dict(state)
+        i, at = 0, plan.n_values  # the new values, then the store indices
+        for name, size, integer, stored, count in plan.fields:
+            if stored:
                 value = state[name].copy()
-                at = _column(next(values), batch).astype(np.int64)
-                _check_index(at, f.size)
-                value[np.arange(batch), at] = new[name][0]
-            new[name] = np.trunc(value).astype(np.int64) if f.integer else value
-        out = {**state, **new}
-        self._check_ranges(out)
+                index = _column(values[at], batch).astype(np.int64)
+                at += 1
+                _check_index(index, size)
+                value[np.arange(batch), index] = values[i]
+            else:
+                value = _columns(values, i, count, batch, size)
+            i += count
+            out[name] = np.trunc(value).astype(np.int64) if integer else value
+        self._check_ranges(out, plan.ranges)
         return out
 
     def output(self, state: dict[str, np.ndarray], params: dict[str, np.ndarray]
                ) -> dict[str, np.ndarray]:
-        env = self._env(state, params)
+        plan = _plan(self)
+        fn, names = plan.output
+        env = self._env(state, params, plan)
         batch = next(iter(state.values())).shape[0] if state else 1
-        fn, names = _compiled(self, "output")
-        values = iter(fn(*(env[n] for n in names)))
-        return {port: np.stack([_column(next(values), batch) for _ in exprs], axis=-1)
-                for port, exprs in self.lowered.out.items()}
+        values = fn(*[env[n] for n in names])
+        out, i = {}, 0
+        for port, count in plan.out:
+            out[port] = _columns(values, i, count, batch, count)
+            i += count
+        return out
 
-    def _env(self, state: dict[str, np.ndarray], params: dict[str, np.ndarray]
+    def _env(self, state: dict[str, np.ndarray], params: dict[str, np.ndarray], plan: _Plan
              ) -> dict[str, Any]:
         env: dict[str, Any] = dict(state)
-        env.update({name: np.asarray(params.get(name, self.param(name).default), dtype=float)
-                    for name in self.lowered.params})
+        for name, default in plan.params:
+            env[name] = np.asarray(params.get(name, default), dtype=float)
         return env
 
-    def _check_ranges(self, state: dict[str, np.ndarray]) -> None:
-        for f in self.lowered.fields:
-            if f.integer:
-                lo, hi = f.range
-                v = state[f.name]
-                if v.min() < lo or v.max() > hi:
-                    bad = v[(v < lo) | (v > hi)][0]
-                    raise SimulationError(
-                        f"sampled block {self.type_name}: {f.name} = {bad} after an update, "
-                        f"outside its declared range [{lo}, {hi}]")
+    def _check_ranges(self, state: dict[str, np.ndarray], ranges) -> None:
+        for name, lo, hi in ranges:
+            v = state[name]
+            # one member and a scalar field (the common case): no reductions
+            low, high = (v.item(), v.item()) if v.size == 1 else (v.min(), v.max())
+            if low < lo or high > hi:
+                bad = v[(v < lo) | (v > hi)][0]
+                raise SimulationError(
+                    f"sampled block {self.type_name}: {name} = {bad} after an update, "
+                    f"outside its declared range [{lo}, {hi}]")
 
 
 #: block -> its Lowered: kept out of the block's attributes, which the FMU cache key hashes.
@@ -420,21 +439,61 @@ def _numpy_function(exprs: list[sp.Basic]):
     return scope["_f"], names
 
 
-def _compiled(block: DiscreteBlock, what: str):
-    """``block``'s update (the new values, then the store indices) or output function."""
+@dataclass
+class _Plan:
+    """What one hit of the Python path reads, laid out once per block: the update and output
+    functions with their argument names, the parameters they read (with defaults), the input
+    symbols per port, per updated field (name, size, integer, stored, values), the number of
+    new values (the store indices follow them), the integer fields' ranges and per output port
+    its number of values."""
+
+    update: tuple[Any, list[str]]
+    output: tuple[Any, list[str]]
+    params: list[tuple[str, Any]]
+    inputs: list[tuple[str, list[str]]]
+    fields: list[tuple[str, int, bool, bool, int]]
+    n_values: int
+    ranges: list[tuple[str, int, int]]
+    out: list[tuple[str, int]]
+
+
+def _plan(block: DiscreteBlock) -> _Plan:
+    """``block``'s :class:`_Plan` (made once)."""
     code = _CODE.setdefault(block, {})
-    if what not in code:
+    plan = code.get("plan")
+    if plan is None:
         low = block.lowered
-        if what == "update":
-            exprs = [e for _, es in low.update.values() for e in es]
-            exprs += [i for i, _ in low.update.values() if i is not None]
-        else:
-            exprs = [e for es in low.out.values() for e in es]
-        code[what] = _numpy_function(exprs)
-    return code[what]
+        fields = {f.name: f for f in low.fields}
+        exprs = [e for _, es in low.update.values() for e in es]
+        n_values = len(exprs)
+        update = _numpy_function(exprs + [i for i, _ in low.update.values() if i is not None])
+        output = _numpy_function([e for es in low.out.values() for e in es])
+        read = set(update[1]) | set(output[1])
+        plan = code["plan"] = _Plan(
+            update, output,
+            [(name, block.param(name).default) for name in low.params if name in read],
+            [(port, [s.name for s in syms]) for port, syms in low.inputs.items()],
+            [(name, fields[name].size, fields[name].integer, index is not None, len(es))
+             for name, (index, es) in low.update.items()],
+            n_values, [(f.name, *f.range) for f in low.fields if f.integer],
+            [(port, len(es)) for port, es in low.out.items()])
+    return plan
 
 
 def _column(value, batch: int) -> np.ndarray:
     if isinstance(value, np.ndarray) and value.shape == (batch,):
         return np.array(value, dtype=float)  # never a view of an input or of the old state
     return np.full(batch, value, dtype=float)  # a constant, or a scalar parameter's term
+
+
+def _columns(values, first: int, count: int, batch: int, size: int) -> np.ndarray:
+    """``values[first:first + count]`` as a new float array: (batch,) for a scalar (``size``
+    0), else (batch, size) with one column per value (a constant broadcast down its column)."""
+    if not size:
+        out = np.empty(batch)
+        out[:] = values[first]
+        return out
+    out = np.empty((batch, size))
+    for k in range(count):
+        out[:, k] = values[first + k]
+    return out

@@ -353,9 +353,9 @@ class SampledUpdate:
         """The values of ``ports`` (port -> its source symbols), shape (members, size) each."""
         u = {}
         for port, syms in ports.items():
-            cols = [np.broadcast_to(np.asarray(value_of(sym), float), (members,))
-                    for sym in syms]
-            u[port] = np.stack(cols, axis=-1)
+            u[port] = cols = np.empty((members, len(syms)))
+            for k, sym in enumerate(syms):
+                cols[:, k] = value_of(sym)  # a float, or one value per member
         return u
 
     def held_columns(self) -> Iterator[tuple[sp.Symbol, np.ndarray]]:

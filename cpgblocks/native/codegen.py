@@ -337,8 +337,14 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
         if si == 0:
             L += [*each("        stage0(X{s}, p{s}, q{s}, e{s}, h{s}, k * dt, sig{s}, d{s}[0], "
                         "g{s});"),
-                  *each("        for (int j = 0; j < NG; j++) gc[j] += g{s}[j] != 0;"),
-                  "        for (int j = 0; j < NG; j++) if (!gf[j] && gc[j]) gf[j] = k + 1;",
+                  # one pass: the counts start at 0, so a guard's first step is the first
+                  # on which it engages (a second loop testing the counts cost ~1 % a step)
+                  "        for (int j = 0; j < NG; j++) {",
+                  "            const int on = " + " + ".join(f"(g{x}[j] != 0)" for x in sfx)
+                  + ";",
+                  "            gf[j] = (gf[j] || !on) ? gf[j] : k + 1;",
+                  "            gc[j] += on;",
+                  "        }",
                   "        if (r->nrec && k % r->rec_every == 0) {",
                   *each("            record(r->REC, r->T, r->nb, b{s}, k / r->rec_every, "
                         "r->nrec, r->rec_idx, X{s}, sig{s}, e{s}, h{s});"),

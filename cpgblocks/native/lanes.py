@@ -118,11 +118,16 @@ def _lane_stages(stages) -> list[str]:
         if si == 0:
             L += [f"        stage0_x({cst}X, {cst}P, {cst}Q, {cst}e, {cst}H, k * dt, sig, d[0], "
                   "g);",
-                  "        for (int j = 0; j < NG; j++)",
-                  "            for (int l = 0; l < LANES; l++) gc[j][l] += g[j][l] != 0;",
-                  "        for (int j = 0; j < NG; j++)",
-                  "            for (int l = 0; l < LANES && !gf[j]; l++)",
-                  "                if (gc[j][l]) gf[j] = k + 1;",
+                  # counts and first steps in one vector pass (an early-exit scan of the
+                  # counts per guard cost ~4 % of a model-2 lane step)
+                  "        for (int j = 0; j < NG; j++) {",
+                  "            int on = 0;",
+                  "            for (int l = 0; l < LANES; l++) {",
+                  "                gc[j][l] += g[j][l] != 0;",
+                  "                on |= g[j][l] != 0;",
+                  "            }",
+                  "            if (on && !gf[j]) gf[j] = k + 1;",
+                  "        }",
                   "        if (r->nrec && k % r->rec_every == 0) {",
                   "            for (int i = 0; i < r->nrec; i++) {",
                   f"                const double *v = lane_value(r->rec_idx[i], {cst}X, "

@@ -26,25 +26,7 @@ from __future__ import annotations
 
 import math
 
-from cpgblocks.blocks.basic import Gain
-from cpgblocks.blocks.conditioning import WindowRange
-from cpgblocks.blocks.frequency_estimation import (
-    GatedFrequencyLockedLoop,
-    HarmonicFrequencyLockedLoop,
-    LearningGate,
-)
-from cpgblocks.blocks.neurons import Motoneuron, PatternFormation, RSCell, SensoryNeuron
-from cpgblocks.blocks.output import MotorOutput
-from cpgblocks.blocks.plasticity import (
-    AmplitudeLearning,
-    BlendedFrequencyLearning,
-    FrequencyLearning,
-    GatedAmplitudeLearning,
-    GatedFrequencyLearning,
-    GatedInputWeightLearning,
-    GatedTrackedFrequencyLearning,
-    InputWeightLearning,
-)
+from cpgblocks import blocks as lib
 from cpgblocks.core.diagram import Diagram
 from cpgblocks.core.errors import ParameterError, check_choice
 
@@ -124,20 +106,21 @@ def joint_cpg(
     d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
     _add_cells(d, inhibition, v)
     if gated:
-        d.add("gate", LearningGate(), pause=float(fast or pause_when_lost),
+        d.add("gate", lib.LearningGate(), pause=float(fast or pause_when_lost),
               still=float(entrainment == "robust" or hold_when_still))
     if fast:
-        loop = HarmonicFrequencyLockedLoop if entrainment == "robust" else GatedFrequencyLockedLoop
+        loop = (lib.HarmonicFrequencyLockedLoop if entrainment == "robust"
+                else lib.GatedFrequencyLockedLoop)
         d.add("fll", loop(), start={"omega": omega_for(v)})
     for c in ("E", "F"):
         _add_learning(d, c, entrainment, gated, eps_gate, frequency_sign, v)
-        d.add(f"pf_{c}", PatternFormation())
-        d.add(f"mn_{c}", Motoneuron(), alpha_m=v["alpha_m"])
-    d.add("sn", SensoryNeuron(), alpha_s=v["alpha_s"])
+        d.add(f"pf_{c}", lib.PatternFormation())
+        d.add(f"mn_{c}", lib.Motoneuron(), alpha_m=v["alpha_m"])
+    d.add("sn", lib.SensoryNeuron(), alpha_s=v["alpha_s"])
     internal = weighted is True
     if internal:
-        d.add("rng", WindowRange(window=window, period=period))
-    d.add("out", MotorOutput(weighted=bool(weighted), sign=output_sign))
+        d.add("rng", lib.WindowRange(window=window, period=period))
+    d.add("out", lib.MotorOutput(weighted=bool(weighted), sign=output_sign))
 
     d.expose_input("F", "neg.u", "Fl.F", "fl_F.F", "al_F.F", "wl_F.F",
                    *(("rng.u",) if internal else ()), *(("gate.u",) if gated else ()),
@@ -178,9 +161,9 @@ def _add_cells(d: Diagram, inhibition: str, v: dict) -> None:
     """The input split's ``neg`` and the two RS cells E and Fl, inhibiting each other."""
     cell = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "W": v["W"], "sigma_f": v["sigma_f"]}
     start = {"V": v["V0"], "y": v["y0"]}
-    d.add("neg", Gain(), k=-1.0)
-    d.add("E", RSCell(inhibition), start=start, **cell)
-    d.add("Fl", RSCell(inhibition), start=start, **cell)
+    d.add("neg", lib.Gain(), k=-1.0)
+    d.add("E", lib.RSCell(inhibition), start=start, **cell)
+    d.add("Fl", lib.RSCell(inhibition), start=start, **cell)
     d.connect("E.y", "Fl.y_other")
     d.connect("Fl.y", "E.y_other")
 
@@ -191,16 +174,16 @@ def _add_learning(d: Diagram, c: str, entrainment: str, gated: bool, eps_gate: s
     with the learning gate's input where the diagram has a gate."""
     consts = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "sigma_f": v["sigma_f"]}
     if entrainment == "robust":
-        rule = BlendedFrequencyLearning()
+        rule = lib.BlendedFrequencyLearning()
         consts.update(zip(("sigma_lo", "sigma_hi"), sigma_range(v), strict=True))
     elif entrainment == "fast":
-        rule = GatedTrackedFrequencyLearning()
+        rule = lib.GatedTrackedFrequencyLearning()
     else:
-        rule = GatedFrequencyLearning() if gated else FrequencyLearning()
+        rule = lib.GatedFrequencyLearning() if gated else lib.FrequencyLearning()
     d.add(f"fl_{c}", rule, start={"sigma_s": v["sigma_s0"]}, sign=frequency_sign, **consts)
-    d.add(f"al_{c}", GatedAmplitudeLearning() if gated else AmplitudeLearning(),
+    d.add(f"al_{c}", lib.GatedAmplitudeLearning() if gated else lib.AmplitudeLearning(),
           start={"A_f": v["A_f0"]}, mu=v["mu"], nu=v["nu"], sigma_f=v["sigma_f"])
-    d.add(f"wl_{c}", (GatedInputWeightLearning if gated else InputWeightLearning)(eps_gate),
+    d.add(f"wl_{c}", (lib.GatedInputWeightLearning if gated else lib.InputWeightLearning)(eps_gate),
           start={"eps": v["eps0"]}, lam=v["lam"], xi=v["xi"])
 
 

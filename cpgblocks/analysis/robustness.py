@@ -185,8 +185,10 @@ def run_mode(mode: str, grid: Sequence[Member], detected: bool = True,
     return out
 
 
-#: The runs of :func:`robustness`: name -> (mode, detected wired).
-VARIANTS = {"paper": ("paper", False), "fast": ("fast", False), "robust": ("robust", True),
+#: The runs of :func:`robustness`: name -> (mode, detected wired). Names are keys of
+#: robustness.json (``fast`` is the fast mode without ``detected``, as first measured).
+VARIANTS = {"paper": ("paper", False), "fast": ("fast", False),
+            "fast_with_detected": ("fast", True), "robust": ("robust", True),
             "robust_without_detected": ("robust", False)}
 
 

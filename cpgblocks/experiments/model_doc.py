@@ -166,7 +166,7 @@ def metrics_section() -> list[str]:
 def robustness_tables() -> list[str]:
     """§11's robustness tables: ``docs/templates/robustness.md``, written from a real run by
     ``cpgblocks analyze robustness --seeds 3 --out DIR`` then
-    ``python -m cpgblocks.analysis.robustness DIR/robustness.json`` (its 17 s are not spent
+    ``python -m cpgblocks.analysis.robustness DIR/robustness.json`` (its 20-odd s are not spent
     at every regeneration of this document)."""
     path = TEMPLATE.parent / "robustness.md"
     if not path.is_file():

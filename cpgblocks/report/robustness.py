@@ -1,6 +1,6 @@
 """The report's robustness subsection: ``cpgblocks analyze robustness``'s result, if present.
 
-The grid (3 variants × 192 runs of 60 s) takes minutes, more than the report's main job, so the
+The grid (5 variants × 192 runs of 60 s) takes minutes, more than the report's main job, so the
 report shows a ``robustness.json`` already written into its ``analysis/`` folder and otherwise
 says how to make one.
 """

@@ -194,6 +194,20 @@ def test_reduced_grid_keeps_every_invariant_and_the_paper_rules_phase():
         margin = 0.01 if detected else 0.02
         for m, p, q in zip(grid, paper["plv"], fast["plv"], strict=True):
             assert q >= p - margin, (m, p, q)
+    # The fast mode: with every frame seen, wiring ``detected`` (then 1, the unconnected
+    # default) changes nothing; with lost frames it keeps σs in range where the ungated loop
+    # learns from the held frames' steps and leaves it.
+    bare, gated = (R.run_mode("fast", grid, detected=d, duration=40.0) for d in (False, True))
+    for inv in gated["invariants"]:
+        assert not any(inv.values()), inv
+    lost = [i for i, m in enumerate(grid) if m.drop > 0]
+    assert any(bare["invariants"][i]["sigma_out_of_range"] for i in lost)
+    for i, m in enumerate(grid):
+        if m.drop == 0:
+            assert gated["plv"][i] == bare["plv"][i], m
+            assert gated["cycles_to_lock"][i] == bare["cycles_to_lock"][i], m
+        else:
+            assert gated["plv"][i] >= bare["plv"][i], (m, gated["plv"][i], bare["plv"][i])
 
 
 def test_lock_needs_the_band_for_three_cycles():

@@ -110,7 +110,10 @@ def _leaf_blocks(diagram: Diagram) -> int:
 
 def _largest_first(entries: dict[str, Entry]) -> list[str]:
     """The entries' names by the size of their diagrams, largest first: on a pool of workers
-    the longest builds start first and the short ones fill in behind them."""
+    the longest builds start first and the short ones fill in behind them (one entry: nothing
+    to order, and its diagram is not made twice)."""
+    if len(entries) < 2:
+        return list(entries)
     return sorted(entries, key=lambda n: -_leaf_blocks(entries[n].make()))
 
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import cv2
 import numpy as np
 import pytest
@@ -48,9 +46,12 @@ def test_missing_and_corrupt_files(tmp_path):
     with pytest.raises(FrameSourceError, match="does not exist"):
         VideoFileSource(tmp_path / "nope.avi")
     garbage = tmp_path / "garbage.avi"
-    garbage.write_bytes(os.urandom(40000))
-    with pytest.raises(FrameSourceError, match="cannot be opened: corrupt"):
-        VideoFileSource(garbage)
+    # random bytes may pass OpenCV's probe (ffmpeg reads some as a VVC stream): then the refusal
+    # comes at the first frame, as the class promises
+    for seed in range(8):
+        garbage.write_bytes(np.random.default_rng(seed).bytes(40000))
+        with pytest.raises(FrameSourceError, match="corrupt"):
+            list(VideoFileSource(garbage))
     empty = tmp_path / "empty.avi"
     empty.write_bytes(b"")
     with pytest.raises(FrameSourceError, match="corrupt"):

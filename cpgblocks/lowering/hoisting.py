@@ -11,6 +11,34 @@ import sympy as sp
 
 PYTHON_STATEMENT = "{name} = {expr}"
 
+INEQUALITIES = (sp.StrictLessThan, sp.LessThan, sp.StrictGreaterThan, sp.GreaterThan)
+
+
+def rebuilt(e: sp.Basic, args: list) -> sp.Basic:
+    """``e`` with new ``args``; an inequality unevaluated: evaluating one asks sympy whether each
+    side is real, which for the tanh of a large expanded sum (the robust entrainment's gates)
+    runs for minutes and decides nothing the generated code needs."""
+    return e.func(*args, evaluate=False) if isinstance(e, INEQUALITIES) else e.func(*args)
+
+
+def substitute(e: sp.Basic, mapping: dict) -> sp.Basic:
+    """``e.xreplace(mapping)``, its inequalities rebuilt unevaluated (:func:`rebuilt`) and each
+    shared subtree rebuilt once."""
+    memo: dict = {}
+
+    def walk(x):
+        if x in mapping:
+            return mapping[x]
+        if not x.args:
+            return x
+        if x not in memo:
+            args = [walk(a) for a in x.args]
+            memo[x] = x if all(a is b for a, b in zip(args, x.args, strict=True)) \
+                else rebuilt(x, args)
+        return memo[x]
+
+    return walk(e)
+
 
 class ParameterHoist:
     """Loop-invariant code motion: parameter-only subexpressions become named symbols.
@@ -54,7 +82,7 @@ class ParameterHoist:
                     group = self.symbol_of(e.func(*fixed))
                     out = e.func(group, *[self(a) for a in e.args if a not in fixed])
             if out is None:
-                out = e.func(*[self(a) for a in e.args])
+                out = rebuilt(e, [self(a) for a in e.args])
         self.memo[e] = out
         return out
 

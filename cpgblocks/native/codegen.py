@@ -32,7 +32,7 @@ from cpgblocks.lowering.c_emitter import Assign, Style, emit_body, invariants
 from cpgblocks.lowering.c_printer import CPrinter, c_lines, lane_lines
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
-from cpgblocks.lowering.hoisting import ParameterHoist
+from cpgblocks.lowering.hoisting import ParameterHoist, substitute
 from cpgblocks.lowering.integrators import TABLEAUX, c_step_weights
 from cpgblocks.lowering.statements import Item
 from cpgblocks.native.lanes import lane_functions, lane_run
@@ -118,7 +118,7 @@ def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol]) -> _Bodies:
 
     stage0 = ([(f"sig[{j}]", prep(expanded[s.symbol])) for j, s in enumerate(system.signals)]
               + [(f"dx[{i}]", prep(d)) for i, d in enumerate(derivs)]
-              + [(f"g[{k}]", prep(g.xreplace(expanded))) for k, (_, g) in
+              + [(f"g[{k}]", prep(substitute(g, expanded))) for k, (_, g) in
                  enumerate(system.guards)])
     stage = [(f"dx[{i}]", prep(d)) for i, d in enumerate(derivs)]
     # What a sample hit evaluates: only the signals the sampled blocks read
@@ -130,7 +130,7 @@ def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol]) -> _Bodies:
     allrep = {**rep, **qrep}
 
     def fin(items):
-        return [(n, e.xreplace(allrep)) for n, e in items]
+        return [(n, substitute(e, allrep)) for n, e in items]
 
     return _Bodies(invariants(hoist, "q", rep), _stage_items(fin(stage0), "0"),
                    _stage_items(fin(stage), "s"), _stage_items(fin(sampler_in), "h"))

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sympy as sp
 
 from cpgblocks.core.compile import FusedSystem
-from cpgblocks.lowering.hoisting import ParameterHoist, cse_statements
+from cpgblocks.lowering.hoisting import ParameterHoist, cse_statements, substitute
 from cpgblocks.lowering.integrators import TABLEAUX
 from cpgblocks.lowering.python_printer import python_namespace, python_printer
 
@@ -97,7 +97,7 @@ def _first_stage(system: FusedSystem, flavour: str, printer, hoist: ParameterHoi
     sfin = [(n, e.xreplace(main)) for n, e in sig_finals]
     gfin = []
     for i, (_, g) in enumerate(system.guards):
-        ge = g.xreplace(expanded).xreplace(main)
+        ge = substitute(substitute(g, expanded), main)
         if ge.free_symbols <= invariant:
             invariant_guards.append((i, ge))
         else:

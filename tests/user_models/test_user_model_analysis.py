@@ -3,29 +3,16 @@ package (``tests/user_models/models/``), against closed forms and published valu
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
+from model_refs import FHN, MATSUOKA, NORMAL_FORM, VDP, cli
 
 from cpgblocks.analysis.equilibria import RESIDUAL_TOL, find_equilibria
 from cpgblocks.analysis.hopf import max_real_eig
 from cpgblocks.analysis.linearize import NumericSystem
-from cpgblocks.cli import main
 from cpgblocks.core.model_ref import load_model
-
-MODELS = Path(__file__).parent / "models"
-MATSUOKA = f"{MODELS / 'matsuoka.py'}:matsuoka"
-FHN = f"{MODELS / 'fhn.py'}:fhn"
-VDP = f"{MODELS / 'vdp.py'}:vdp"
-NORMAL_FORM = f"{MODELS / 'normal_form.py'}:normal_form"
-
-
-def cli(args, capsys):
-    rc = main(args)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def run_json(args, capsys, tmp_path, name):

@@ -7,8 +7,8 @@ import fmpy
 import fmpy.validation
 import numpy as np
 import pytest
+from model_refs import cli
 
-from cpgblocks.cli import main
 from cpgblocks.core.model_ref import load_model
 from cpgblocks.core.result_views import split_header
 
@@ -22,12 +22,6 @@ def closed_form_poles(k=K, c=C, m=M):
 def transfer(f_hz, k=K, c=C, m=M):
     w = 2 * np.pi * np.asarray(f_hz)
     return 1.0 / (k - m * w ** 2 + 1j * c * w)
-
-
-def cli(args, capsys):
-    rc = main(args)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".npz"])

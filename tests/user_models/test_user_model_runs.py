@@ -2,24 +2,13 @@
 off the step grid, an unknown recorded signal, a run that reaches inf and one that merely
 explodes (both an error with the run so far in a named file)."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
+from model_refs import MATSUOKA, VDP, cli
 
-from cpgblocks.cli import main
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.model_ref import load_model
-
-MODELS = Path(__file__).parent / "models"
-MATSUOKA = f"{MODELS / 'matsuoka.py'}:matsuoka"
-VDP = f"{MODELS / 'vdp.py'}:vdp"
-
-
-def cli(args, capsys):
-    rc = main(args)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def test_an_end_off_the_grid_names_the_two_nearest(capsys, tmp_path):

@@ -3,19 +3,9 @@ fmpy and by the project's master, which must agree."""
 
 import re
 import zipfile
-from pathlib import Path
 
 import pytest
-
-from cpgblocks.cli import main
-
-MATSUOKA = f"{Path(__file__).parent / 'models' / 'matsuoka.py'}:matsuoka"
-
-
-def cli(args, capsys):
-    rc = main(args)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
+from model_refs import MATSUOKA, cli
 
 
 @pytest.mark.parametrize("nested", [False, True])

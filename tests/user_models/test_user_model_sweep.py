@@ -3,21 +3,12 @@ package): driven inputs, names checked against the model, and the result equal p
 to the same runs made one at a time by ``simulate``."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from model_refs import MATSUOKA, cli
 
-from cpgblocks.cli import main
-
-MATSUOKA = f"{Path(__file__).parent / 'models' / 'matsuoka.py'}:matsuoka"
 RUN = ["--t-end", "4", "--dt", "0.01", "--record-every", "5", "--no-progress"]
-
-
-def cli(args, capsys):
-    rc = main(args)
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 def test_sweep_input_equals_the_runs_one_by_one(capsys, tmp_path):

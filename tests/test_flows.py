@@ -67,10 +67,10 @@ def test_the_tracer_follows_calls_between_files():
     assert found.climbs() == [("cpgblocks/core/declaration.py", "cpgblocks/blocks/basic.py")]
 
 
-#: The re-entries each flow may make (docs/architecture.md, "Two flows, file by file"): ten for
-#: the simulation; the FMU build's eleven are second callers in core (compile, declarations,
+#: The re-entries each flow may make (docs/architecture.md, "Two flows, file by file"): eight for
+#: the simulation; the FMU build's ten are second callers in core (compile, declarations,
 #: fmax2), of the option table, the catalog, the spec and the units.
-REENTRIES = {"simulate": 10, "fmu-build": 11}
+REENTRIES = {"simulate": 8, "fmu-build": 10}
 
 
 @pytest.mark.parametrize("flow", ["simulate", "fmu-build"])

@@ -29,11 +29,12 @@ from cpgblocks.lowering.c_emitter import (
     cse_statement,
     emit_body,
     invariants,
+    parameter_hoist,
+    statement_cse,
     temporaries,
 )
 from cpgblocks.lowering.c_printer import CPrinter, c_lines
 from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
-from cpgblocks.lowering.hoisting import ParameterHoist, cse_pairs
 
 
 class FmuCPrinter(CPrinter):
@@ -88,8 +89,7 @@ class _Builder:
         self.output_vr: dict[str, int] = {}
         # parameter-only subexpressions, computed once per parameter change in model_prepare
         # (ModelData.c), like the Python code's hoisted lines
-        self.hoist = ParameterHoist({p.symbol for p in self.sys.params}, prefix="_k",
-                                    constants=False)
+        self.hoist = parameter_hoist(self.sys.params, prefix="_k", constants=False)
         self.jumps_symbol = sp.Symbol(f"_{JUMPS_STATE}", real=True)
 
     # -- variables -----------------------------------------------------------------------------
@@ -243,7 +243,7 @@ class _Builder:
     def emit(self, target: str, expr: sp.Expr, local: dict[sp.Symbol, str], tag: str,
              lines: list[str]) -> None:
         """``target = expr;`` with the expression's own common subexpressions hoisted."""
-        items = cse_statement(Assign(target, self.hoist(sp.sympify(expr)), tag=tag))
+        items = cse_statement(Assign(target, expr, tag=tag), self.hoist)
         self.printer.names = self.names({**local, **temporaries(items)})
         lines += c_lines(items, self.printer, FMU_STYLE.exp_call)
 
@@ -331,7 +331,7 @@ class _Builder:
         def pieces(expr: sp.Expr, tag: str) -> sp.Expr:
             """Common subexpressions as C temporaries with their own derivatives (small
             pieces keep sympy's differentiation cheap); returns the reduced expression."""
-            reps, (red,) = cse_pairs([sp.sympify(expr)], f"{tag}_")
+            reps, red = statement_cse(sp.sympify(expr), tag)
             for sym, e in reps:
                 lines.append(f"    const double {sym} = {self.c_expr(e, local)};")
                 lines.append(f"    (void){sym};")

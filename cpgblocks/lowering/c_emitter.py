@@ -57,9 +57,24 @@ class Body:
     names: dict[sp.Symbol, str]
 
 
-def cse_statement(a: Assign) -> list[Statement]:
-    """``a`` with its own common subexpressions first, as temporaries ``{a.tag}_N``."""
-    reps, (red,) = cse_pairs([a.expr], f"{a.tag}_")
+def parameter_hoist(params, prefix: str = "q", constants: bool = True) -> ParameterHoist:
+    """The hoist of a generated model's parameter-only subexpressions: ``params`` (entries
+    with a ``symbol``) are the invariants, the hoisted symbols ``{prefix}N``
+    (:class:`~cpgblocks.lowering.hoisting.ParameterHoist`)."""
+    return ParameterHoist({p.symbol for p in params}, prefix=prefix, constants=constants)
+
+
+def statement_cse(expr: sp.Expr, tag: str) -> tuple[list[tuple[sp.Symbol, sp.Expr]], sp.Expr]:
+    """One expression's own common subexpressions, as ``(temporary, expr)`` pairs named
+    ``{tag}_N``, and what is left of it."""
+    reps, (red,) = cse_pairs([expr], f"{tag}_")
+    return reps, red
+
+
+def cse_statement(a: Assign, hoist: ParameterHoist | None = None) -> list[Statement]:
+    """``a`` with its own common subexpressions first, as temporaries ``{a.tag}_N``; its
+    parameter-only parts go to ``hoist`` first when given."""
+    reps, red = statement_cse(a.expr if hoist is None else hoist(sp.sympify(a.expr)), a.tag)
     return [Statement(str(sym), e, True) for sym, e in reps] + [Statement(a.target, red)]
 
 

@@ -28,11 +28,11 @@ from cpgblocks.core import functions
 from cpgblocks.core.compile import FusedSystem
 from cpgblocks.core.errors import SimulationError
 from cpgblocks.core.run import METHODS
-from cpgblocks.lowering.c_emitter import Assign, Style, emit_body, invariants
+from cpgblocks.lowering.c_emitter import Assign, Style, emit_body, invariants, parameter_hoist
 from cpgblocks.lowering.c_printer import CPrinter, c_lines, lane_lines
 from cpgblocks.lowering.digest import generator_digest, structure_lines
 from cpgblocks.lowering.discrete_c import DiscreteHost, discrete_c
-from cpgblocks.lowering.hoisting import ParameterHoist, substitute
+from cpgblocks.lowering.hoisting import substitute
 from cpgblocks.lowering.integrators import TABLEAUX, c_step_weights
 from cpgblocks.lowering.statements import Item
 from cpgblocks.native.lanes import lane_functions, lane_run
@@ -111,7 +111,7 @@ class _Bodies:
 
 def _bodies(system: FusedSystem, rep: dict[sp.Symbol, sp.Symbol]) -> _Bodies:
     derivs, expanded = system.expanded
-    hoist = ParameterHoist({p.symbol for p in system.params})
+    hoist = parameter_hoist(system.params)
 
     def prep(e):
         return hoist(sp.sympify(e))

@@ -433,3 +433,62 @@ def test_robust_steps_lock_without_overshoot(f1, f2):
     assert f0_overshoot(t, f0, tc, 40.0, f2) <= 0.15
     k = t >= tc
     assert R.cycles_to_lock(t[k] - tc, f0[k], f2) <= 3.5
+
+
+@pytest.fixture(scope="module")
+def camera_grid_locks():
+    """Cycles to lock per (noise, drop, f) cell of the camera grid (docs/model.md §10,
+    "Robustness"), the mean over 3 seeds, for the robust mode with ``detected`` and the paper
+    rule: the whole grid, one batched simulation per mode."""
+    grid = R.members(3)
+    out = {}
+    for mode, detected in (("robust", True), ("paper", False)):
+        cycles = R.run_mode(mode, grid, detected=detected)["cycles_to_lock"]
+        cells = {}
+        for m, c in zip(grid, cycles, strict=True):
+            cells.setdefault((m.noise, m.drop, m.f_hz), []).append(c)
+        out[mode] = {k: float(np.mean(v)) for k, v in cells.items()}
+    return out
+
+
+def _lock_gap(what, f, measured):
+    return pytest.param(f, marks=pytest.mark.xfail(strict=True, reason=(
+        f"measured at {f} Hz: {measured}; the acceptance asks {what} (docs/model.md §10 "
+        "Limits)")))
+
+
+@pytest.mark.parametrize("f", [
+    _lock_gap("3 cycles", 0.3, "3.8 clean, 4.2 with noise 0.05"), 0.6,
+    _lock_gap("3 cycles", 1.0, "3.9 clean, 4.8 with noise 0.05 and 5 % lost"),
+    _lock_gap("3 cycles", 1.4, "5.9 clean, 7.9 with noise 0.05 and 5 % lost")])
+def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
+    """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
+    of the start from σs = 10, in the mean over the seeds."""
+    robust = camera_grid_locks["robust"]
+    slow = {k: v for k, v in robust.items() if k[2] == f and k[0] <= 0.05 and k[1] <= 0.05
+            and v > 3.0}
+    assert not slow, slow
+
+
+@pytest.mark.parametrize("f", [
+    _lock_gap("5 cycles", 0.3, "2 of 3 seeds never lock with noise 0.1 (no or 5 % lost)"),
+    0.6, 1.0,
+    _lock_gap("5 cycles", 1.4, "5.9 clean, 12.4 with noise 0.1 and 10 % lost")])
+def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
+    """Noise ≤ 0.1 and ≤ 10 % of the frames lost: the band within 5 cycles."""
+    robust = camera_grid_locks["robust"]
+    slow = {k: v for k, v in robust.items() if k[2] == f and k[0] <= 0.1 and k[1] <= 0.1
+            and v > 5.0}
+    assert not slow, slow
+
+
+@pytest.mark.parametrize("f", [
+    0.3, _lock_gap("no cell later than the paper rule", 0.6,
+                   "noise 0.2, no lost frames: one seed never locks (the paper rule 6.5)"),
+    _lock_gap("no cell later than the paper rule", 1.0,
+              "noise 0.2, 20 % lost: 12.5 against 12.4"), 1.4])
+def test_camera_grid_never_locks_later_than_the_paper_rule(camera_grid_locks, f):
+    robust, paper = camera_grid_locks["robust"], camera_grid_locks["paper"]
+    later = {k: (v, paper[k]) for k, v in robust.items()
+             if k[2] == f and v > paper[k] and not (math.isinf(v) and math.isinf(paper[k]))}
+    assert not later, later

@@ -68,29 +68,20 @@ static void discrete_update_x(int i, Mem *m, int l, const double (*x)[LANES],
                               const double (*p)[LANES], const double (*e)[LANES],
                               double (*h)[LANES], const double (*sig)[LANES]);
 
-/* hits() of the LANES members b[] (their sampled blocks updated lane by lane). */
+/* The sample hits at step k of the LANES members b[] (SAMPLE_HITS, loop.h), their sampled
+ * blocks updated lane by lane. */
 static void hits_x(long k, double dt, const long *periods, Mem *const *m,
                    const double (*x)[LANES], const double (*p)[LANES],
                    const double (*q)[LANES], const Inputs *in, const int *b,
                    double (*h)[LANES], double (*sig)[LANES]) {
     if (NS == 0 || periods == 0) return;
     double e[A1(NE)][LANES];
-    int fresh = 0;
-    uint64_t changed = 0;
-    for (int i = 0; i < NS; i++) {
-        if (k % periods[i]) continue;
-        if (!fresh || (DEPS[i] & changed)) {
-            load_e_x(in, 2 * k, b, e);
-            sampler_inputs_x(x, p, q, (const double (*)[LANES])e, (const double (*)[LANES])h,
-                             k * dt, sig);
-            fresh = 1;
-            changed = 0;
-        }
-        for (int l = 0; l < LANES; l++)
-            discrete_update_x(i, m[l], l, x, p, (const double (*)[LANES])e, h,
-                              (const double (*)[LANES])sig);
-        changed |= (i < 63) ? (1ULL << i) : ~0ULL;
-    }
+    SAMPLE_HITS((load_e_x(in, 2 * k, b, e),
+                 sampler_inputs_x(x, p, q, (const double (*)[LANES])e,
+                                  (const double (*)[LANES])h, k * dt, sig)),
+                for (int l = 0; l < LANES; l++)
+                    discrete_update_x(i, m[l], l, x, p, (const double (*)[LANES])e, h,
+                                      (const double (*)[LANES])sig));
 }
 
 #endif

@@ -15,27 +15,36 @@ static inline void load_e(const Inputs *in, long idx, int b, double *e) {
         e[i] = in->E[in->e_off[i] + idx * in->e_ts[i] + (long)b * in->e_bs[i]];
 }
 
-/* The sample hits at step k of member b, in diagram order; the sampled blocks' inputs are
- * evaluated again only when a block depends on a held output updated since the last
- * evaluation (DEPS: bit masks of the earlier blocks each one reads). */
+/* The sample hits at step k (periods: each sampled block's, in steps; both the expanding
+ * function's), in diagram order: for each block i due, EVALUATE (the sampled blocks' inputs,
+ * one expression) and then UPDATE (block i). The inputs are evaluated again only when a block
+ * depends on a held output updated since the last evaluation (DEPS: bit masks of the earlier
+ * blocks each one reads). One definition for one member (hits) and for LANES of them (hits_x,
+ * lanes.h), expanded in place in each: the same code as written out twice. */
+#define SAMPLE_HITS(EVALUATE, UPDATE)                                                          \
+    do {                                                                                       \
+        int fresh = 0;                                                                         \
+        uint64_t changed = 0;                                                                  \
+        for (int i = 0; i < NS; i++) {                                                         \
+            if (k % periods[i]) continue;                                                      \
+            if (!fresh || (DEPS[i] & changed)) {                                               \
+                EVALUATE;                                                                      \
+                fresh = 1;                                                                     \
+                changed = 0;                                                                   \
+            }                                                                                  \
+            UPDATE;                                                                            \
+            changed |= (i < 63) ? (1ULL << i) : ~0ULL;                                         \
+        }                                                                                      \
+    } while (0)
+
+/* The sample hits at step k of member b (SAMPLE_HITS). */
 static void hits(long k, double dt, const long *periods, Mem *m,
                  const double *x, const double *p, const double *q,
                  const Inputs *in, int b, double *h, double *sig) {
     if (NS == 0 || periods == 0) return;
     double e[A1(NE)];
-    int fresh = 0;
-    uint64_t changed = 0;
-    for (int i = 0; i < NS; i++) {
-        if (k % periods[i]) continue;
-        if (!fresh || (DEPS[i] & changed)) {
-            load_e(in, 2 * k, b, e);
-            sampler_inputs(x, p, q, e, h, k * dt, sig);
-            fresh = 1;
-            changed = 0;
-        }
-        discrete_update(i, m, x, p, e, h, sig);
-        changed |= (i < 63) ? (1ULL << i) : ~0ULL;
-    }
+    SAMPLE_HITS((load_e(in, 2 * k, b, e), sampler_inputs(x, p, q, e, h, k * dt, sig)),
+                discrete_update(i, m, x, p, e, h, sig));
 }
 
 static inline void record(double *REC, long T, int nb, int b, long row, int nrec,

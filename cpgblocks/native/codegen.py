@@ -356,22 +356,28 @@ def _run_method(method: str, lanes: int = 1) -> list[str]:
                         f"d{{s}}[{si}]);")]
     acc = " + ".join(f"b{st} * d{{s}}[{st}][i]" for st in range(len(weights)))
     L += each(f"        for (int i = 0; i < NX; i++) X{{s}}[i] = X{{s}}[i] + {acc};")
-    if lanes == 1:
-        L += ["        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
-              "    }",
-              "    add_guards(r, gc, gf);",
-              "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
-              "}", ""]
-        return L
-    L += ["        const int ok_a = finite_all(X_a), ok_b = finite_all(X_b);",
-          "        if (!(ok_a && ok_b)) {",
-          "            if (!ok_a) r->bad[b_a] = k + 1;",
-          "            if (!ok_b) r->bad[b_b] = k + 1;",
-          "            k++;",
-          "            break;",
-          "        }",
-          "    }",
-          "    add_guards(r, gc, gf);"]
+    return L + _run_end(method, sfx)
+
+
+def _run_end(method: str, sfx: list[str]) -> list[str]:
+    """The end of ``run_METHOD`` (``sfx`` = ``[""]``) or of its pair's step loop: a member gone
+    non-finite stops it, the guards' counts are added and a member at the end is finished; in a
+    pair, a member that can go on does so alone."""
+    if sfx == [""]:
+        return ["        if (!finite_all(X)) { r->bad[b] = k + 1; k++; break; }",
+                "    }",
+                "    add_guards(r, gc, gf);",
+                "    if (k == r->n_total && !r->bad[b]) finish(r, b, X, p, q, h, m);",
+                "}", ""]
+    L = ["        const int ok_a = finite_all(X_a), ok_b = finite_all(X_b);",
+         "        if (!(ok_a && ok_b)) {",
+         "            if (!ok_a) r->bad[b_a] = k + 1;",
+         "            if (!ok_b) r->bad[b_b] = k + 1;",
+         "            k++;",
+         "            break;",
+         "        }",
+         "    }",
+         "    add_guards(r, gc, gf);"]
     for x in sfx:
         L += [f"    if (!r->bad[b{x}]) {{",
               "        if (k < r->k1) {",

@@ -144,8 +144,8 @@ class LearningGate(SymbolicBlock):
     params = (
         Param("tau_lost", 0.02, "s", (1e-3, 10.0), "fall time of the trust on a lost frame"),
         Param("tau_back", 0.1, "s", (1e-3, 10.0), "recovery time of the trust"),
-        Param("tau_d", 0.05, "s", (1e-3, 10.0), "time constant of the input's rate estimate"),
-        Param("v_still", 0.05, "1/s", (1e-6, 100.0), "input rate below which the hand is still"),
+        Param("tau_d", 0.04, "s", (1e-3, 10.0), "time constant of the input's rate estimate"),
+        Param("v_still", 0.2, "1/s", (1e-6, 100.0), "input rate below which the hand is still"),
         Param("pause", 1.0, "1", (0.0, 1.0), "1: pause on lost frames"),
         Param("still", 1.0, "1", (0.0, 1.0), "1: hold while the hand is still"),
     )

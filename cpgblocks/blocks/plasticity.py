@@ -222,8 +222,15 @@ class BlendedFrequencyLearning(FrequencyLearning):
     gated, and kept inside [σ_lo, σ_hi] (docs/model.md §10)::
 
         drive = g (2 τm τs ω̂ dω̂/dt + (σs*(ω̂) − σs)/τ_track),  σs*(ω̂) = τm τs ω̂² − 1 + σf
-        raw = learn · ((1 − β (1 − κ)) · (7) + β · drive)
+        dp/dt = (learn · ((1 − β (1 − κ)) · (7) + β · drive) − trust · p)/τ_p
+        raw = learn · p
         dσs/dt = min(max(raw, (σ_lo − σs)/τ_b), (σ_hi − σs)/τ_b)
+
+    σs takes its rate through the pending rate p, a lag τ_p of the gated rule: a stop of the
+    hand, which the gate sees only once it has passed the camera's low-pass, closes ``learn``
+    before most of what the stop did to ω̂ and eq. (7) has reached σs, and the pending part is
+    dropped (p falls over τ_p while learn = 0 and trust = 1); on a lost frame (trust = 0) p
+    holds. The lag shapes σs's approach to σs* but not its mean delay, which stays τ_track.
 
     With a clean periodic input (β = 1) this is :class:`TrackedFrequencyLearning`; where the
     loop cannot explain its input (β → 0: noise, held frames) it falls back to eq. (7) at full
@@ -240,10 +247,15 @@ class BlendedFrequencyLearning(FrequencyLearning):
         Param("sigma_hi", _sigma_star(3.0), "1", (-1e3, 1e4), "upper bound σ_hi of σs (3 Hz)"),
         Param("tau_bound", 0.05, "s", (1e-4, 100.0), "time constant τ_b at the bounds"),
         Param("feedforward", 0.0, "1", (0.0, 1.0), "weight of the feed-forward term"),
+        Param("tau_p", 0.2, "s", (1e-3, 10.0), "lag τ_p of the pending rate"),
+    )
+    states = FrequencyLearning.states + (
+        State("p", 0.0, "1/s", "pending rate of σs (dropped on a stop, held on a lost frame)"),
     )
     inputs = TrackedFrequencyLearning.inputs + (
         Port("quality", description="quality β of the estimate"),
         _LEARN,
+        Port("trust", description="z² of the gate: 1 on detected frames, 0 on lost ones"),
     )
 
     def equations(self, s):
@@ -253,9 +265,11 @@ class BlendedFrequencyLearning(FrequencyLearning):
         drive = u.gate * (p.feedforward * 2 * p.tau_m * p.tau_s * u.omega * u.domega
                           + (target - x.sigma_s) / p.tau_track)
         weight = 1 - u.quality * (1 - p.paper_gain)
-        raw = u.learn * (weight * paper.der["sigma_s"] + u.quality * drive)
+        pending = u.learn * (weight * paper.der["sigma_s"] + u.quality * drive)
+        raw = u.learn * x.p
         low = (p.sigma_lo - x.sigma_s) / p.tau_bound
         high = (p.sigma_hi - x.sigma_s) / p.tau_bound
-        return Equations(der={"sigma_s": fmin2(fmax2(raw, low), high)}, out=paper.out,
+        return Equations(der={"sigma_s": fmin2(fmax2(raw, low), high),
+                              "p": (pending - u.trust * x.p) / p.tau_p}, out=paper.out,
                          guards={**paper.guards, "sigma_floor": raw < low,
                                  "sigma_ceiling": raw > high})

@@ -126,7 +126,7 @@ def joint_cpg(
                    *(("rng.u",) if internal else ()), *(("gate.u",) if gated else ()),
                    *(("fll.u",) if fast else ()), description="normalised input")
     if gated:
-        _wire_gate(d, fast)
+        _wire_gate(d, fast, entrainment == "robust")
     d.connect("neg.y", "E.F", "fl_E.F", "al_E.F", "wl_E.F")
     d.expose_input("pos_mes", "sn.pos", unit="rad", description="measured joint position")
     for c, cellname in (("E", "E"), ("F", "Fl")):
@@ -187,15 +187,15 @@ def _add_learning(d: Diagram, c: str, entrainment: str, gated: bool, eps_gate: s
           start={"eps": v["eps0"]}, lam=v["lam"], xi=v["xi"])
 
 
-def _wire_gate(d: Diagram, fast: bool) -> None:
+def _wire_gate(d: Diagram, fast: bool, robust: bool) -> None:
     """``detected`` into the gate, the gate into every rule (and the loop's residual and rate
-    in the fast and robust modes: docs/model.md §10)."""
+    in the fast and robust modes, the robust σs rules' pending rate: docs/model.md §10)."""
     d.expose_input("detected", "gate.detected", default=1.0,
                    description="1: hand found on the frame F comes from, 0: lost")
     learners = [f"{r}_{c}.learn" for r in ("fl", "al", "wl") for c in ("E", "F")]
     d.connect("gate.gate", *learners, *(("fll.learn",) if fast else ()))
     if fast:
-        d.connect("gate.trust", "fll.trust")
+        d.connect("gate.trust", "fll.trust", *(("fl_E.trust", "fl_F.trust") if robust else ()))
 
 
 def _wire_side(d: Diagram, c: str, cellname: str, entrainment: str) -> None:

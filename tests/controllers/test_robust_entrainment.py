@@ -79,15 +79,10 @@ def test_robust_sigma_s_holds_while_the_hand_is_still_off_centre(phase):
     assert np.ptp(sig[late]) <= 1e-4 * sig[i]
 
 
-_STILL_GAP = ("measured: σs moves by {} % before the stop has passed the 5 Hz low-pass; the "
-              "acceptance asks ≤ 1 % (docs/model.md §10 Limits)")
-
-
-@pytest.mark.parametrize("phase", [
-    pytest.param(0.0, marks=pytest.mark.xfail(strict=True, reason=_STILL_GAP.format(2.4))),
-    pytest.param(0.1, marks=pytest.mark.xfail(strict=True, reason=_STILL_GAP.format(1.4))),
-    0.3])
+@pytest.mark.parametrize("phase", [0.0, 0.1, 0.3, 1 / 12, 5 / 12])
 def test_robust_sigma_s_holds_a_still_hand_within_one_percent(phase):
+    """The acceptance's 1 %, from the instant of the stop on: at 1/12 and 5/12 of the period
+    the sine passes 0.5 at full speed, a stop without a jump."""
     c = R.harness("robust", False).compile(DT)
     stop = round((20.0 + phase / 0.8) / DT) * DT
     sig = _stop_at_half(c, stop)["cpg.fl_F.sigma_s"]
@@ -240,10 +235,10 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF) = x
     dd = min(max(d, 0.0), 1.0)
-    rate = (F - w) / 0.05
-    m = rate**2 / (rate**2 + 0.05**2)
+    rate = (F - w) / 0.04
+    m = rate**2 / (rate**2 + 0.2**2)
     trust = z**2
     gate = trust * m
     wmin, wmax = 2 * math.pi * 0.1, 2 * math.pi * 3.0
@@ -261,18 +256,18 @@ def _deriv(x, F, d):
     lim = big * math.tanh(raw / big)
     dom = min(max(lim, (wmin - om) / 0.05), (wmax - om) / 0.05)
     cyc = wh / (2 * math.pi)
-    out = []
+    out, dp = [], []
     dVE, dyE = _rs(VE, yE, -F, yF, sE, aE, eE)
     dVF, dyF = _rs(VF, yF, F, yE, sF, aF, eF)
     lo = TAU_M * TAU_S * (2 * math.pi * 0.1) ** 2 - 1 + SIGMA_F
     hi = TAU_M * TAU_S * (2 * math.pi * 3.0) ** 2 - 1 + SIGMA_F
     target = TAU_M * TAU_S * om**2 - 1 + SIGMA_F
-    for Fc, V, y, s, eps in ((-F, VE, yE, sE, eE), (F, VF, yF, sF, eF)):
+    for Fc, V, y, s, eps, pend in ((-F, VE, yE, sE, eE, pE), (F, VF, yF, sF, eF, pF)):
         p7 = (2 * eps * Fc * math.sqrt(TAU_M * TAU_S * max(1 + s - SIGMA_F, 1e-3)) * y
               / max(math.hypot(V, y), 1e-6))
         drive = g * (target - s) / 0.6
-        raw_s = gate * ((1 - beta * 0.9) * p7 + beta * drive)
-        out.append(min(max(raw_s, (lo - s) / 0.05), (hi - s) / 0.05))
+        dp.append((gate * ((1 - beta * 0.9) * p7 + beta * drive) - trust * pend) / 0.2)
+        out.append(min(max(gate * pend, (lo - s) / 0.05), (hi - s) / 0.05))
     dsE, dsF = out
     da = []
     for Fc, V, a in ((-F, VE, aE), (F, VF, aF)):
@@ -286,7 +281,7 @@ def _deriv(x, F, d):
                      wh * (k * r - q), wh * v,
                      2 * wh * (kh * (h2 * r - (1 - h2) * v2) - q2), 2 * wh * v2,
                      3 * wh * (kh * (h3 * r - (1 - h3) * v3) - q3), 3 * wh * v3,
-                     kdc * wh * r, dom, cyc * (g - c), cyc * (r * r - E)])
+                     kdc * wh * r, dom, cyc * (g - c), cyc * (r * r - E), dp[0], dp[1]])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -298,7 +293,7 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
     sig = [x[5]]
     omega = [x[19]]
@@ -408,7 +403,7 @@ def _step_f0(f1, f2, tc=20.0):
     return r.time, f0_from_sigma_s(0.5 * (r["cpg.fl_E.sigma_s"] + r["cpg.fl_F.sigma_s"]))
 
 
-@pytest.mark.xfail(strict=True, reason="measured: 3.2 and 3.4 cycles; the acceptance asks 3 "
+@pytest.mark.xfail(strict=True, reason="measured: 3.2 and 3.1 cycles; the acceptance asks 3 "
                    "(docs/model.md §10 Limits)")
 def test_robust_steps_lock_within_three_cycles():
     for f1, f2 in ((0.6, 1.1), (1.0, 0.5)):
@@ -420,7 +415,7 @@ def test_robust_steps_lock_within_three_cycles():
 @pytest.mark.parametrize("f1, f2", [(0.6, 1.1), (1.0, 0.5)])
 def test_robust_steps_lock_without_overshoot(f1, f2):
     """Clean steps at 20 s: f0_overshoot ≤ 15 %, and the 5 % band held for 3 cycles within
-    3.5 cycles of the change (the acceptance asks 3; measured 3.2 and 3.4)."""
+    3.5 cycles of the change (the acceptance asks 3; measured 3.2 and 3.1)."""
     from cpgblocks.experiments.metrics import f0_from_sigma_s
     from cpgblocks.experiments.runner import f0_overshoot
 
@@ -458,8 +453,8 @@ def _lock_gap(what, f, measured):
 
 
 @pytest.mark.parametrize("f", [
-    _lock_gap("3 cycles", 0.3, "3.8 clean, 4.2 with noise 0.05"), 0.6,
-    _lock_gap("3 cycles", 1.0, "3.9 clean, 4.8 with noise 0.05 and 5 % lost"),
+    _lock_gap("3 cycles", 0.3, "3.9 clean"), 0.6,
+    _lock_gap("3 cycles", 1.0, "4.0 clean, 4.9 with noise 0.05 and 5 % lost"),
     _lock_gap("3 cycles", 1.4, "5.9 clean, 7.9 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
@@ -471,7 +466,7 @@ def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_loc
 
 
 @pytest.mark.parametrize("f", [
-    _lock_gap("5 cycles", 0.3, "2 of 3 seeds never lock with noise 0.1 (no or 5 % lost)"),
+    _lock_gap("5 cycles", 0.3, "6.4 with noise 0.1, no lost frames"),
     0.6, 1.0,
     _lock_gap("5 cycles", 1.4, "5.9 clean, 12.4 with noise 0.1 and 10 % lost")])
 def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
@@ -484,9 +479,9 @@ def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks,
 
 @pytest.mark.parametrize("f", [
     0.3, _lock_gap("no cell later than the paper rule", 0.6,
-                   "noise 0.2, no lost frames: one seed never locks (the paper rule 6.5)"),
+                   "noise 0.2, no lost frames: 9.0 against 6.5"),
     _lock_gap("no cell later than the paper rule", 1.0,
-              "noise 0.2, 20 % lost: 12.5 against 12.4"), 1.4])
+              "noise 0.2, 20 % lost: 12.8 against 12.4"), 1.4])
 def test_camera_grid_never_locks_later_than_the_paper_rule(camera_grid_locks, f):
     robust, paper = camera_grid_locks["robust"], camera_grid_locks["paper"]
     later = {k: (v, paper[k]) for k, v in robust.items()

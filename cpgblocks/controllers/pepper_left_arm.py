@@ -72,6 +72,11 @@ CPG3_SPAN_MIN = 0.05
 #: window normaliser, whose gain moves at every change of CPG2: the start-up confidence
 #: (exponent n_c) would slow the loop at each of them, so it is off (n_c = 0).
 CPG3_FLL = {"k": 0.5, "n_c": 0.0}
+#: CPG3's still detector and pending rate in the robust mode (docs/model.md §10, "The robust
+#: mode"). Its input is CPG2's output, never a camera stop through the 5 Hz low-pass: the
+#: earlier, slower still detector and a short pending lag keep its lock (the faster detector
+#: and τ_p = 0.2 s made EY lock 4 s later in the movement interaction).
+CPG3_ROBUST = {"gate.tau_d": 0.05, "gate.v_still": 0.05, "fl_E.tau_p": 0.01, "fl_F.tau_p": 0.01}
 
 
 def identified_servo_for(joint: str) -> Block:
@@ -183,6 +188,9 @@ def _add_joint(d: Diagram, i: int, joint: str, cpg_block: Diagram, opts: dict,
     if i == 3 and opts["entrainment"] in ("fast", "robust"):
         for name, value in CPG3_FLL.items():
             d.set(f"{cpg}.fll.{name}", value)
+    if i == 3 and opts["entrainment"] == "robust":
+        for name, value in CPG3_ROBUST.items():
+            d.set(f"{cpg}.{name}", value)
     if uses_detected(opts):
         d.connect("cam_D.y" if i < 3 else "always.y", f"{cpg}.detected")
     spec = joint_spec(joint)

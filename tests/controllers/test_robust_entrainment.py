@@ -285,8 +285,13 @@ def _deriv(x, F, d):
 
 
 def test_independent_implementation_of_section_10_agrees():
+    """0.8 Hz with lost frames over [3.003, 3.303) s (p holds), then the input held at 0.5 from
+    4.503 s on (the gate closes and p falls: the veto)."""
     f, T = 0.8, 6.0
-    F = _sine(f)
+
+    def F(t):
+        t = np.asarray(t, float)
+        return np.where(t < 4.503, np.sin(2 * np.pi * f * t), 0.5)
 
     def D(t):
         return 0.0 if 3.003 <= t < 3.303 else 1.0
@@ -295,8 +300,7 @@ def test_independent_implementation_of_section_10_agrees():
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
                   0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
-    sig = [x[5]]
-    omega = [x[19]]
+    sig, omega, pend = [x[5]], [x[19]], [x[23]]
     for i in range(n):
         t = i * DT
         k1 = _deriv(x, float(F(t)), D(t))
@@ -306,11 +310,16 @@ def test_independent_implementation_of_section_10_agrees():
         x = x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         sig.append(x[5])
         omega.append(x[19])
+        pend.append(x[23])
     r = _top(True, entrainment="robust").simulate(T, DT, inputs={
         "F": F, "D": lambda t: np.where((np.asarray(t) >= 3.003) & (np.asarray(t) < 3.303),
                                         0.0, 1.0)})
     assert np.max(np.abs(r["cpg.fl_F.sigma_s"] - np.array(sig))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.omega"] - np.array(omega))) <= 1e-9
+    assert np.max(np.abs(r["cpg.fl_F.p"] - np.array(pend))) <= 1e-9
+    # the gate is closed from ≈ 4.7 s on, and p then falls as exp(−t/τ_p), τ_p = 0.2 s
+    t, pend = r.time, np.abs(np.array(pend))
+    assert np.max(pend[t >= 5.5]) <= np.max(pend[(t > 4.0) & (t < 4.7)]) * math.exp(-0.8 / 0.2)
 
 
 def test_analyze_robustness_usage_errors(capsys, tmp_path):

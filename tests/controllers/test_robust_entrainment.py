@@ -101,6 +101,17 @@ def test_paper_mode_holds_a_still_hand_with_its_option_only():
     assert abs(drift[-1] / drift[late][0] - 1) > 0.1
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "measured: σs moves by 3.1 % (eq. 7 at full gain, with its ripple, until the gate closes); "
+    "the acceptance asks ≤ 1 % (docs/model.md §10 Limits)"))
+def test_paper_mode_with_its_option_holds_a_still_hand_within_one_percent():
+    stop = round((20.0 + 0.1 / 0.8) / DT) * DT
+    sig = _stop_at_half(R.harness("paper", False, hold_when_still=True).compile(DT),
+                        stop)["cpg.fl_F.sigma_s"]
+    i = int(round(stop / DT))
+    assert np.max(np.abs(sig[i:] / sig[i] - 1)) <= 0.01
+
+
 # -- non-sine periodic inputs (one batched run of every input) ---------------------------------
 
 PERIODIC_FREQS = (0.5, 0.8, 1.2)

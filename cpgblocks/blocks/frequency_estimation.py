@@ -180,9 +180,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         r = trust · (u − b − v1 − v2 − v3)                       (residual; 0 on lost frames)
         dv_n/dt = n ŵ (k_n r − q_n),  dq_n/dt = n ŵ v_n          (n = 1, 2, 3; k_1 = k, k_2,3 = k_h)
         db/dt = k_dc ŵ r                                         (the offset)
-        dc/dt = ŵ/2π (g − c),  g = P/(P + a_min²),  P = v1² + q1²
-        dE/dt = ŵ/2π (r² − E),  β = P/(P + ρ E)                  (quality of the estimate)
-        raw = −γ k ŵ² r q1 · learn · c^n_c · P/(P + ρ_r r²) / max(P, a_min²)
+        dc/dt = ŵ/2π (g − c),  dc_l/dt = k ŵ/2 (g − c_l),  g = P/(P + a_min²),  P = v1² + q1²
+        dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
+        raw = −γ k ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
         dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
         ŵ = min(max(ω̂, ω_min), ω_max),  R = 2π rate_max
 
@@ -200,10 +200,10 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("k", math.sqrt(2.0), "1", (0.05, 10.0), "damping of the fundamental's resonator"),
         Param("k_h", 0.2, "1", (0.0, 10.0), "damping of the harmonics' resonators"),
         Param("k_dc", 0.2, "1", (0.0, 10.0), "rate of the offset integrator per rad"),
-        Param("gamma", 0.6, "1", (0.0, 10.0), "rate of the frequency loop per rad: Γ = γ ω̂"),
+        Param("gamma", 0.35, "1", (0.0, 10.0), "rate of the frequency loop per rad: Γ = γ ω̂"),
         Param("n_c", 1.0, "1", (0.0, 8.0), "exponent of the start-up confidence"),
         Param("a_min", 0.1, "1", (1e-6, 10.0), "input amplitude below which ω̂ holds"),
-        Param("rho", 20.0, "1", (0.0, 1e6), "weight ρ of the residual power in the quality"),
+        Param("rho", 30.0, "1", (0.0, 1e6), "weight ρ of the residual power in the quality"),
         Param("rho_r", 0.0, "1", (0.0, 1e6), "weight ρ_r of the instantaneous residual (0: off)"),
         Param("rate_max", 1.0, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
@@ -218,8 +218,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("q3", 0.0, "1", "quadrature of the third harmonic"),
         State("b", 0.0, "1", "offset of the input"),
         State("omega", OMEGA0, "rad/s", "estimated angular frequency ω̂ of the fundamental"),
-        State("c", 0.0, "1", "start-up confidence: the gate averaged over about one cycle"),
-        State("E", 0.0, "1", "residual power averaged over about one cycle"),
+        State("c", 0.0, "1", "start-up confidence of the harmonics: the gate over about a cycle"),
+        State("c_loop", 0.0, "1", "start-up confidence of the loop: the gate at the rate k ω̂/2"),
+        State("E", 0.0, "1", "residual power averaged over about half a cycle"),
     )
     inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
@@ -236,28 +237,31 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         power = x.v**2 + x.q**2
         # A harmonic's resonator takes only a component weaker than the fundamental: where it
         # is stronger (a sub-multiple ω̂ = f/n), it lets go and the loop moves to that component.
-        # They also wait for the loop's start-up confidence (c⁴): while it acquires from below, a
-        # harmonic's resonator at n ω̂ would otherwise catch the input first.
+        # They also wait about a cycle for their start-up confidence c (c⁴): while the loop
+        # acquires from below, a harmonic's resonator at n ω̂ would otherwise catch the input.
         h2 = x.c**4 * power / (power + 4 * (x.v2**2 + x.q2**2) + 1e-12)
         h3 = x.c**4 * power / (power + 4 * (x.v3**2 + x.q3**2) + 1e-12)
         gate = power / (power + p.a_min**2)
         quality = power / (power + p.rho * x.E + 1e-12)
         # An input that suddenly leaves the model (a stop, a held frame) holds the loop at once.
         fits = power / (power + p.rho_r * r**2 + 1e-12)
-        raw = (-p.gamma * p.k * w**2 * r * x.q * u.learn * fits * x.c**p.n_c
+        raw = (-p.gamma * p.k * w**2 * r * x.q * u.learn * fits * x.c_loop**p.n_c
                / fmax2(power, p.a_min**2))
         big = 2 * sp.pi * p.rate_max
         limited = big * sp.tanh(raw / big)
         low = (p.omega_min - x.omega) / FLOOR_TAU
         high = (p.omega_max - x.omega) / FLOOR_TAU
         dw = fmin2(fmax2(limited, low), high)
-        cyc = w / (2 * sp.pi)
         return Equations(
             der={"v": w * (p.k * r - x.q), "q": w * x.v,
                  "v2": 2 * w * (p.k_h * (h2 * r - (1 - h2) * x.v2) - x.q2), "q2": 2 * w * x.v2,
                  "v3": 3 * w * (p.k_h * (h3 * r - (1 - h3) * x.v3) - x.q3), "q3": 3 * w * x.v3,
                  "b": p.k_dc * w * r, "omega": dw,
-                 "c": cyc * (gate - x.c), "E": cyc * (r**2 - x.E)},
+                 # The loop's confidence rises as fast as the resonator's start-up transient
+                 # decays (k ŵ/2); the harmonics keep waiting about a cycle (c). E is averaged
+                 # over half a cycle, so that β recovers soon after the residual has gone.
+                 "c": w / (2 * sp.pi) * (gate - x.c), "c_loop": p.k * w / 2 * (gate - x.c_loop),
+                 "E": w / sp.pi * (r**2 - x.E)},
             out={"omega": x.omega, "domega": dw, "gate": gate, "quality": quality},
             guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
                     "omega_floor": limited < low, "omega_ceiling": limited > high},

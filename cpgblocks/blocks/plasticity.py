@@ -241,7 +241,7 @@ class BlendedFrequencyLearning(FrequencyLearning):
     """
 
     params = FrequencyLearning.params + (
-        Param("tau_track", 0.6, "s", (1e-3, 1e3), "time constant τ_track of the drive to σs*"),
+        Param("tau_track", 0.4, "s", (1e-3, 1e3), "time constant τ_track of the drive to σs*"),
         Param("paper_gain", 0.1, "1", (0.0, 1.0), "weight κ of eq. (7) at full quality"),
         Param("sigma_lo", _sigma_star(0.1), "1", (-1e3, 1e4), "lower bound σ_lo of σs (0.1 Hz)"),
         Param("sigma_hi", _sigma_star(3.0), "1", (-1e3, 1e4), "upper bound σ_hi of σs (3 Hz)"),

@@ -246,7 +246,7 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.2**2)
@@ -258,15 +258,14 @@ def _deriv(x, F, d):
     P, P2, P3 = v * v + q * q, v2 * v2 + q2 * q2, v3 * v3 + q3 * q3
     h2 = c**4 * P / (P + 4 * P2 + 1e-12)
     h3 = c**4 * P / (P + 4 * P3 + 1e-12)
-    k, kh, kdc, gam, amin, rho = math.sqrt(2), 0.2, 0.2, 0.6, 0.1, 20.0
+    k, kh, kdc, gam, amin, rho = math.sqrt(2), 0.2, 0.2, 0.35, 0.1, 30.0
     g = P / (P + amin**2)
     beta = P / (P + rho * E + 1e-12)
     fits = P / (P + 0.0 * r * r + 1e-12)
-    raw = -gam * k * wh**2 * r * q * gate * fits * c / max(P, amin**2)
+    raw = -gam * k * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
     big = 2 * math.pi * 1.0
     lim = big * math.tanh(raw / big)
     dom = min(max(lim, (wmin - om) / 0.05), (wmax - om) / 0.05)
-    cyc = wh / (2 * math.pi)
     out, dp = [], []
     dVE, dyE = _rs(VE, yE, -F, yF, sE, aE, eE)
     dVF, dyF = _rs(VF, yF, F, yE, sF, aF, eF)
@@ -276,7 +275,7 @@ def _deriv(x, F, d):
     for Fc, V, y, s, eps, pend in ((-F, VE, yE, sE, eE, pE), (F, VF, yF, sF, eF, pF)):
         p7 = (2 * eps * Fc * math.sqrt(TAU_M * TAU_S * max(1 + s - SIGMA_F, 1e-3)) * y
               / max(math.hypot(V, y), 1e-6))
-        drive = g * (target - s) / 0.6
+        drive = g * (target - s) / 0.4
         dp.append((gate * ((1 - beta * 0.9) * p7 + beta * drive) - trust * pend) / 0.2)
         out.append(min(max(gate * pend, (lo - s) / 0.05), (hi - s) / 0.05))
     dsE, dsF = out
@@ -292,7 +291,8 @@ def _deriv(x, F, d):
                      wh * (k * r - q), wh * v,
                      2 * wh * (kh * (h2 * r - (1 - h2) * v2) - q2), 2 * wh * v2,
                      3 * wh * (kh * (h3 * r - (1 - h3) * v3) - q3), 3 * wh * v3,
-                     kdc * wh * r, dom, cyc * (g - c), cyc * (r * r - E), dp[0], dp[1]])
+                     kdc * wh * r, dom, wh / (2 * math.pi) * (g - c),
+                     wh / math.pi * (r * r - E), dp[0], dp[1], k * wh / 2 * (g - cl)])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -309,7 +309,7 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
     sig, omega, pend = [x[5]], [x[19]], [x[23]]
     for i in range(n):
@@ -423,8 +423,6 @@ def _step_f0(f1, f2, tc=20.0):
     return r.time, f0_from_sigma_s(0.5 * (r["cpg.fl_E.sigma_s"] + r["cpg.fl_F.sigma_s"]))
 
 
-@pytest.mark.xfail(strict=True, reason="measured: 3.2 and 3.1 cycles; the acceptance asks 3 "
-                   "(docs/model.md §10 Limits)")
 def test_robust_steps_lock_within_three_cycles():
     for f1, f2 in ((0.6, 1.1), (1.0, 0.5)):
         t, f0 = _step_f0(f1, f2)
@@ -435,7 +433,7 @@ def test_robust_steps_lock_within_three_cycles():
 @pytest.mark.parametrize("f1, f2", [(0.6, 1.1), (1.0, 0.5)])
 def test_robust_steps_lock_without_overshoot(f1, f2):
     """Clean steps at 20 s: f0_overshoot ≤ 15 %, and the 5 % band held for 3 cycles within
-    3.5 cycles of the change (the acceptance asks 3; measured 3.2 and 3.1)."""
+    3.5 cycles of the change (``test_robust_steps_lock_within_three_cycles`` asks 3)."""
     from cpgblocks.experiments.metrics import f0_from_sigma_s
     from cpgblocks.experiments.runner import f0_overshoot
 
@@ -473,9 +471,9 @@ def _lock_gap(what, f, measured):
 
 
 @pytest.mark.parametrize("f", [
-    _lock_gap("3 cycles", 0.3, "3.9 clean"), 0.6,
-    _lock_gap("3 cycles", 1.0, "4.0 clean, 4.9 with noise 0.05 and 5 % lost"),
-    _lock_gap("3 cycles", 1.4, "5.9 clean, 7.9 with noise 0.05 and 5 % lost")])
+    0.3, 0.6,
+    _lock_gap("3 cycles", 1.0, "3.4 clean, 4.3 with noise 0.05 and 5 % lost"),
+    _lock_gap("3 cycles", 1.4, "4.9 clean, 6.9 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""
@@ -486,9 +484,8 @@ def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_loc
 
 
 @pytest.mark.parametrize("f", [
-    _lock_gap("5 cycles", 0.3, "6.4 with noise 0.1, no lost frames"),
-    0.6, 1.0,
-    _lock_gap("5 cycles", 1.4, "5.9 clean, 12.4 with noise 0.1 and 10 % lost")])
+    0.3, 0.6, 1.0,
+    _lock_gap("5 cycles", 1.4, "5.5 with 5 % lost, 9.5 with noise 0.1 and 10 %")])
 def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
     """Noise ≤ 0.1 and ≤ 10 % of the frames lost: the band within 5 cycles."""
     robust = camera_grid_locks["robust"]
@@ -497,11 +494,7 @@ def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks,
     assert not slow, slow
 
 
-@pytest.mark.parametrize("f", [
-    0.3, _lock_gap("no cell later than the paper rule", 0.6,
-                   "noise 0.2, no lost frames: 9.0 against 6.5"),
-    _lock_gap("no cell later than the paper rule", 1.0,
-              "noise 0.2, 20 % lost: 12.8 against 12.4"), 1.4])
+@pytest.mark.parametrize("f", R.FREQS)
 def test_camera_grid_never_locks_later_than_the_paper_rule(camera_grid_locks, f):
     robust, paper = camera_grid_locks["robust"], camera_grid_locks["paper"]
     later = {k: (v, paper[k]) for k, v in robust.items()

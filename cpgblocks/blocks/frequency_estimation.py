@@ -177,19 +177,25 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
     """Multi-resonant frequency-locked loop with offset rejection (MSOGI-FLL; Rodríguez et al.
     2011, the reference of :class:`FrequencyLockedLoop`), bounded (docs/model.md §10)::
 
-        r = trust · (u − b − v1 − v2 − v3)                       (residual; 0 on lost frames)
-        dv_n/dt = n ŵ (k_n r − q_n),  dq_n/dt = n ŵ v_n          (n = 1, 2, 3; k_1 = k, k_2,3 = k_h)
+        r = trust · (u − b − v1 − v2 − v3 − m vh)             (residual; 0 on lost frames)
+        dv_n/dt = n ŵ (k_n r − q_n),  dq_n/dt = n ŵ v_n        (n = 1, 2, 3; k_1 = k_m, k_h)
+        dvh/dt = ŵ/2 (k_sub eh − qh),  dqh/dt = ŵ/2 vh         (detector at ŵ/2)
+        eh = trust · (u − b − v1 − v2 − v3 − vh),  Ph = vh² + qh²
+        dsh/dt = ŵ/(2π n_sub) (c⁴ Ph²/(Ph² + (θ_sub P)²) − sh),  m = sh²
+        k_m = k − (k − k_sub_mode) m                           (sub-harmonic mode)
         db/dt = k_dc ŵ r                                         (the offset)
         dc/dt = ŵ/2π (g − c),  dc_l/dt = k ŵ/2 (g − c_l),  g = P/(P + a_min²),  P = v1² + q1²
         dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
-        raw = −γ k ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
+        raw = −γ k_m ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
         dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
         ŵ = min(max(ω̂, ω_min), ω_max),  R = 2π rate_max
 
     Each harmonic resonator is fed the input minus the others' estimates and the offset, so at
     lock on a periodic input the 2nd and 3rd harmonics and the offset are each taken out by
     their own integrator and do not reach the loop (exactly, in steady state); higher harmonics
-    pass the fundamental's band-pass at |k n/(n² − 1 + j k n)|. On a lost frame (trust 0) the
+    pass the fundamental's band-pass at |k n/(n² − 1 + j k n)|. Where a component at ŵ/2
+    persists (ω̂ sits on the dominant harmonic of a weaker fundamental), the sub-harmonic mode
+    m narrows the fundamental's band and takes that component out. On a lost frame (trust 0) the
     residual is not used: the resonators run on as oscillators at ŵ, predicting the motion.
     The rate R tanh(raw/R) is at most rate_max Hz/s; ω̂ stays in [ω_min, ω_max] (approached no
     faster than a lag of τ_f = FLOOR_TAU). Guards: ``hold`` (P < a_min²), ``rate_limit``
@@ -208,6 +214,12 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("rate_max", 1.0, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
         Param("omega_max", 6.0 * math.pi, "rad/s", (1e-2, 1000.0), "ceiling of ω̂ (3 Hz)"),
+        Param("k_sub", 0.4, "1", (0.0, 10.0), "damping of the detector at ŵ/2 (0: no mode)"),
+        Param("theta_sub", 1 / 64, "1", (1e-6, 10.0),
+              "power at ŵ/2, relative to P, above which the sub-harmonic mode engages"),
+        Param("n_sub", 3.0, "1", (0.1, 100.0), "persistence of the mode, in cycles of ŵ"),
+        Param("k_sub_mode", 0.4, "1", (0.05, 10.0),
+              "damping of the fundamental's resonator in the sub-harmonic mode"),
     )
     states = (
         State("v", 0.0, "1", "fundamental, band-passed"),
@@ -216,6 +228,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("q2", 0.0, "1", "quadrature of the second harmonic"),
         State("v3", 0.0, "1", "third harmonic"),
         State("q3", 0.0, "1", "quadrature of the third harmonic"),
+        State("vh", 0.0, "1", "component at half the estimate (detector)"),
+        State("qh", 0.0, "1", "quadrature of the component at half the estimate"),
+        State("sh", 0.0, "1", "sub-harmonic mode, before its square m = sh²"),
         State("b", 0.0, "1", "offset of the input"),
         State("omega", OMEGA0, "rad/s", "estimated angular frequency ω̂ of the fundamental"),
         State("c", 0.0, "1", "start-up confidence of the harmonics: the gate over about a cycle"),
@@ -233,8 +248,17 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
         w = fmin2(fmax2(x.omega, p.omega_min), p.omega_max)
-        r = u.trust * (u.u - x.b - x.v - x.v2 - x.v3)
         power = x.v**2 + x.q**2
+        # The sub-harmonic mode: a resonator at ŵ/2 on what the others leave. Where it holds,
+        # for several cycles, more than θ_sub of the fundamental's power, ω̂ sits on the
+        # dominant harmonic of a weaker fundamental, whose pull through the wide band holds ω̂
+        # between the two: the mode narrows the band and takes that component out (§10).
+        rest = u.u - x.b - x.v - x.v2 - x.v3
+        p_half = x.vh**2 + x.qh**2
+        sub = x.c**4 * p_half**2 / (p_half**2 + (p.theta_sub * power)**2 + 1e-24)
+        mode = x.sh**2
+        kk = p.k - (p.k - p.k_sub_mode) * mode
+        r = u.trust * (rest - mode * x.vh)
         # A harmonic's resonator takes only a component weaker than the fundamental: where it
         # is stronger (a sub-multiple ω̂ = f/n), it lets go and the loop moves to that component.
         # They also wait about a cycle for their start-up confidence c (c⁴): while the loop
@@ -245,7 +269,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         quality = power / (power + p.rho * x.E + 1e-12)
         # An input that suddenly leaves the model (a stop, a held frame) holds the loop at once.
         fits = power / (power + p.rho_r * r**2 + 1e-12)
-        raw = (-p.gamma * p.k * w**2 * r * x.q * u.learn * fits * x.c_loop**p.n_c
+        raw = (-p.gamma * kk * w**2 * r * x.q * u.learn * fits * x.c_loop**p.n_c
                / fmax2(power, p.a_min**2))
         big = 2 * sp.pi * p.rate_max
         limited = big * sp.tanh(raw / big)
@@ -253,9 +277,11 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         high = (p.omega_max - x.omega) / FLOOR_TAU
         dw = fmin2(fmax2(limited, low), high)
         return Equations(
-            der={"v": w * (p.k * r - x.q), "q": w * x.v,
+            der={"v": w * (kk * r - x.q), "q": w * x.v,
                  "v2": 2 * w * (p.k_h * (h2 * r - (1 - h2) * x.v2) - x.q2), "q2": 2 * w * x.v2,
                  "v3": 3 * w * (p.k_h * (h3 * r - (1 - h3) * x.v3) - x.q3), "q3": 3 * w * x.v3,
+                 "vh": w / 2 * (p.k_sub * u.trust * (rest - x.vh) - x.qh), "qh": w / 2 * x.vh,
+                 "sh": w / (2 * sp.pi * p.n_sub) * (sub - x.sh),
                  "b": p.k_dc * w * r, "omega": dw,
                  # The loop's confidence rises as fast as the resonator's start-up transient
                  # decays (k ŵ/2); the harmonics keep waiting about a cycle (c). E is averaged

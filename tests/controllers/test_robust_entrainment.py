@@ -176,16 +176,42 @@ def test_second_harmonic_dominant_input_keeps_sigma_in_range(periodic_runs):
             assert _in_range(s_e, s_f), case
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured: with 80 % of the power in the second harmonic the loop settles between the two "
-    "(f0 over the last 20 s 0.82-1.02 of 2f, mean 5.6-17 % below 2f; docs/model.md §10 Limits)"))
 def test_second_harmonic_dominant_input_locks_to_one_of_them(periodic_runs):
-    """0.5 sin θ + sin(2θ + φ): every f0 of the last 20 s within 5 % of f or of 2f."""
+    """0.5 sin θ + sin(2θ + φ): every f0 of the last 20 s within 5 % of f or of 2f (measured:
+    every input on 2f, within 0.994-1.008 × 2f; docs/model.md §10, the sub-harmonic mode)."""
     for case, (f0, _, _) in periodic_runs.items():
         if case[0] == "second":
             f = case[1]
             near = np.minimum(np.abs(f0 / f - 1), np.abs(f0 / (2 * f) - 1))
             assert np.max(near) <= 0.05, case
+
+
+def test_sub_harmonic_mode_lets_go_when_the_dominant_harmonic_stops():
+    """30 s of 0.5 sin θ + sin(2θ + φ) (the loop on 2f, its sub-harmonic mode on), then sin θ
+    alone: nothing is left at ŵ, the mode falls and f0 comes down to the input's f, within
+    5 % over the last 10 s of 70 s (measured: locked 4.8-4.9 cycles after the change)."""
+    from cpgblocks.experiments.metrics import f0_from_sigma_s
+
+    f, cases = 0.8, (0.0, math.pi / 2)
+
+    def F(t):
+        t = np.asarray(t, float)
+        th = 2 * np.pi * f * t
+        return np.stack([np.where(t < 30.0, 0.5 * np.sin(th) + np.sin(2 * th + phi),
+                                  np.sin(th)) for phi in cases], axis=-1)
+
+    r = _top(False, entrainment="robust").simulate(
+        70.0, DT, inputs={"F": F}, batch=len(cases),
+        record=["cpg.fl_E.sigma_s", "cpg.fl_F.sigma_s", "cpg.fll.sh"])
+    t = np.asarray(r.time)
+    sig = 0.5 * (np.asarray(r["cpg.fl_E.sigma_s"]) + np.asarray(r["cpg.fl_F.sigma_s"]))
+    f0 = f0_from_sigma_s(sig.reshape(len(t), -1))
+    mode = np.asarray(r["cpg.fll.sh"]).reshape(len(t), -1) ** 2
+    before, last = (t > 25.0) & (t < 30.0), t >= 60.0
+    assert np.all(np.abs(f0[before] / (2 * f) - 1) <= 0.05)
+    assert np.all(mode[before] > 0.5)
+    assert np.all(np.abs(f0[last] / f - 1) <= 0.05)
+    assert np.all(mode[last] < 0.01)
 
 
 def test_reduced_grid_keeps_every_invariant_and_the_paper_rules_phase():
@@ -246,7 +272,7 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.2**2)
@@ -254,15 +280,19 @@ def _deriv(x, F, d):
     gate = trust * m
     wmin, wmax = 2 * math.pi * 0.1, 2 * math.pi * 3.0
     wh = min(max(om, wmin), wmax)
-    r = trust * (F - b - v - v2 - v3)
-    P, P2, P3 = v * v + q * q, v2 * v2 + q2 * q2, v3 * v3 + q3 * q3
+    P, P2, P3, Ph = v * v + q * q, v2 * v2 + q2 * q2, v3 * v3 + q3 * q3, vh * vh + qh * qh
+    rest = F - b - v - v2 - v3
+    k_sub, theta_sub, n_sub, k_sub_mode = 0.4, 1 / 64, 3.0, 0.4
+    k, msub = math.sqrt(2), sh * sh
+    km = k - (k - k_sub_mode) * msub
+    r = trust * (rest - msub * vh)
     h2 = c**4 * P / (P + 4 * P2 + 1e-12)
     h3 = c**4 * P / (P + 4 * P3 + 1e-12)
-    k, kh, kdc, gam, amin, rho = math.sqrt(2), 0.2, 0.2, 0.35, 0.1, 30.0
+    kh, kdc, gam, amin, rho = 0.2, 0.2, 0.35, 0.1, 30.0
     g = P / (P + amin**2)
     beta = P / (P + rho * E + 1e-12)
     fits = P / (P + 0.0 * r * r + 1e-12)
-    raw = -gam * k * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
+    raw = -gam * km * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
     big = 2 * math.pi * 1.0
     lim = big * math.tanh(raw / big)
     dom = min(max(lim, (wmin - om) / 0.05), (wmax - om) / 0.05)
@@ -288,11 +318,14 @@ def _deriv(x, F, d):
           for Fc, e in ((-F, eE), (F, eF))]
     return np.array([dVE, dyE, dVF, dyF, dsE, dsF, da[0], da[1], de[0], de[1],
                      dd * (1 - z) / 0.1 - (1 - dd) * z / 0.02, rate,
-                     wh * (k * r - q), wh * v,
+                     wh * (km * r - q), wh * v,
                      2 * wh * (kh * (h2 * r - (1 - h2) * v2) - q2), 2 * wh * v2,
                      3 * wh * (kh * (h3 * r - (1 - h3) * v3) - q3), 3 * wh * v3,
                      kdc * wh * r, dom, wh / (2 * math.pi) * (g - c),
-                     wh / math.pi * (r * r - E), dp[0], dp[1], k * wh / 2 * (g - cl)])
+                     wh / math.pi * (r * r - E), dp[0], dp[1], k * wh / 2 * (g - cl),
+                     wh / 2 * (k_sub * trust * (rest - vh) - qh), wh / 2 * vh,
+                     wh / (2 * math.pi * n_sub)
+                     * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh)])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -309,9 +342,9 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
-    sig, omega, pend = [x[5]], [x[19]], [x[23]]
+    sig, omega, pend, half = [x[5]], [x[19]], [x[23]], [x[25]]
     for i in range(n):
         t = i * DT
         k1 = _deriv(x, float(F(t)), D(t))
@@ -322,12 +355,14 @@ def test_independent_implementation_of_section_10_agrees():
         sig.append(x[5])
         omega.append(x[19])
         pend.append(x[23])
+        half.append(x[25])
     r = _top(True, entrainment="robust").simulate(T, DT, inputs={
         "F": F, "D": lambda t: np.where((np.asarray(t) >= 3.003) & (np.asarray(t) < 3.303),
                                         0.0, 1.0)})
     assert np.max(np.abs(r["cpg.fl_F.sigma_s"] - np.array(sig))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.omega"] - np.array(omega))) <= 1e-9
     assert np.max(np.abs(r["cpg.fl_F.p"] - np.array(pend))) <= 1e-9
+    assert np.max(np.abs(r["cpg.fll.vh"] - np.array(half))) <= 1e-9
     # the gate is closed from ≈ 4.7 s on, and p then falls as exp(−t/τ_p), τ_p = 0.2 s
     t, pend = r.time, np.abs(np.array(pend))
     assert np.max(pend[t >= 5.5]) <= np.max(pend[(t > 4.0) & (t < 4.7)]) * math.exp(-0.8 / 0.2)

@@ -187,6 +187,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         dc/dt = ŵ/2π (g − c),  dc_l/dt = k ŵ/2 (g − c_l),  g = P/(P + a_min²),  P = v1² + q1²
         dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
         raw = −γ k_m ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
+              + γ_a ŵ² max(e_a − δ_a, 0) · learn · c_l                (acquisition aid)
+        de_a/dt = learn · ŵ (−k_m r q1/max(P, a_min²) − e_a)
         dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
         ŵ = min(max(ω̂, ω_min), ω_max),  R = 2π rate_max
 
@@ -197,8 +199,10 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
     persists (ω̂ sits on the dominant harmonic of a weaker fundamental), the sub-harmonic mode
     m narrows the fundamental's band and takes that component out. On a lost frame (trust 0) the
     residual is not used: the resonators run on as oscillators at ŵ, predicting the motion.
-    The rate R tanh(raw/R) is at most rate_max Hz/s; ω̂ stays in [ω_min, ω_max] (approached no
-    faster than a lag of τ_f = FLOOR_TAU). Guards: ``hold`` (P < a_min²), ``rate_limit``
+    The loop's error averaged, e_a, is ω/ŵ − 1 on a sine at ω: past its dead band (ω̂ far below
+    the input) it pulls ω̂ up without the clipped peaks of the instantaneous error. The rate
+    R tanh(raw/R) is at most rate_max Hz/s; ω̂ stays in [ω_min, ω_max] (approached no faster
+    than a lag of τ_f = FLOOR_TAU). Guards: ``hold`` (P < a_min²), ``rate_limit``
     (|raw| > R), ``omega_floor``, ``omega_ceiling``.
     """
 
@@ -213,6 +217,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("rho_r", 0.0, "1", (0.0, 1e6), "weight ρ_r of the instantaneous residual (0: off)"),
         Param("rate_max", 1.0, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
+        Param("gamma_a", 3.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
+        Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),
         Param("omega_max", 6.0 * math.pi, "rad/s", (1e-2, 1000.0), "ceiling of ω̂ (3 Hz)"),
         Param("k_sub", 0.4, "1", (0.0, 10.0), "damping of the detector at ŵ/2 (0: no mode)"),
         Param("theta_sub", 1 / 64, "1", (1e-6, 10.0),
@@ -236,6 +242,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("c", 0.0, "1", "start-up confidence of the harmonics: the gate over about a cycle"),
         State("c_loop", 0.0, "1", "start-up confidence of the loop: the gate at the rate k ω̂/2"),
         State("E", 0.0, "1", "residual power averaged over about half a cycle"),
+        State("e_a", 0.0, "1", "the loop's error −k_m r q/P averaged at the rate ŵ"),
     )
     inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
@@ -271,6 +278,12 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         fits = power / (power + p.rho_r * r**2 + 1e-12)
         raw = (-p.gamma * kk * w**2 * r * x.q * u.learn * fits * x.c_loop**p.n_c
                / fmax2(power, p.a_min**2))
+        # Acquisition aid: the loop's error averaged, e_a, is ω/ŵ − 1 on a sine at ω off-tune
+        # (the phasor winds once per input cycle), unbounded where the instantaneous error's
+        # peaks are clipped by the rate limit; past a dead band (ω̂ well below the input) it
+        # pulls ω̂ up at a rate that grows with the distance, not only with ŵ².
+        err = -kk * r * x.q / fmax2(power, p.a_min**2)
+        raw = raw + p.gamma_a * w**2 * fmax2(x.e_a - p.delta_a, 0) * u.learn * x.c_loop
         big = 2 * sp.pi * p.rate_max
         limited = big * sp.tanh(raw / big)
         low = (p.omega_min - x.omega) / FLOOR_TAU
@@ -287,7 +300,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  # decays (k ŵ/2); the harmonics keep waiting about a cycle (c). E is averaged
                  # over half a cycle, so that β recovers soon after the residual has gone.
                  "c": w / (2 * sp.pi) * (gate - x.c), "c_loop": p.k * w / 2 * (gate - x.c_loop),
-                 "E": w / sp.pi * (r**2 - x.E)},
+                 "E": w / sp.pi * (r**2 - x.E),
+                 "e_a": u.learn * w * (err - x.e_a)},
             out={"omega": x.omega, "domega": dw, "gate": gate, "quality": quality},
             guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
                     "omega_floor": limited < low, "omega_ceiling": limited > high},

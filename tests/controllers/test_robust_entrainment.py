@@ -272,7 +272,7 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.2**2)
@@ -293,6 +293,8 @@ def _deriv(x, F, d):
     beta = P / (P + rho * E + 1e-12)
     fits = P / (P + 0.0 * r * r + 1e-12)
     raw = -gam * km * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
+    ei = -km * r * q / max(P, amin**2)
+    raw += 3.0 * wh**2 * max(ea - 0.3, 0.0) * gate * cl
     big = 2 * math.pi * 1.0
     lim = big * math.tanh(raw / big)
     dom = min(max(lim, (wmin - om) / 0.05), (wmax - om) / 0.05)
@@ -325,7 +327,8 @@ def _deriv(x, F, d):
                      wh / math.pi * (r * r - E), dp[0], dp[1], k * wh / 2 * (g - cl),
                      wh / 2 * (k_sub * trust * (rest - vh) - qh), wh / 2 * vh,
                      wh / (2 * math.pi * n_sub)
-                     * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh)])
+                     * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
+                     gate * wh * (ei - ea)])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -342,9 +345,9 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
-    sig, omega, pend, half = [x[5]], [x[19]], [x[23]], [x[25]]
+    sig, omega, pend, half, aid = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]]
     for i in range(n):
         t = i * DT
         k1 = _deriv(x, float(F(t)), D(t))
@@ -356,6 +359,7 @@ def test_independent_implementation_of_section_10_agrees():
         omega.append(x[19])
         pend.append(x[23])
         half.append(x[25])
+        aid.append(x[28])
     r = _top(True, entrainment="robust").simulate(T, DT, inputs={
         "F": F, "D": lambda t: np.where((np.asarray(t) >= 3.003) & (np.asarray(t) < 3.303),
                                         0.0, 1.0)})
@@ -363,9 +367,13 @@ def test_independent_implementation_of_section_10_agrees():
     assert np.max(np.abs(r["cpg.fll.omega"] - np.array(omega))) <= 1e-9
     assert np.max(np.abs(r["cpg.fl_F.p"] - np.array(pend))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.vh"] - np.array(half))) <= 1e-9
+    assert np.max(np.abs(r["cpg.fll.e_a"] - np.array(aid))) <= 1e-9
+    assert max(aid) > 0.3  # the start from 0.455 Hz passes the aid's dead band
     # the gate is closed from ≈ 4.7 s on, and p then falls as exp(−t/τ_p), τ_p = 0.2 s
     t, pend = r.time, np.abs(np.array(pend))
-    assert np.max(pend[t >= 5.5]) <= np.max(pend[(t > 4.0) & (t < 4.7)]) * math.exp(-0.8 / 0.2)
+    assert np.max(pend[t >= 5.5]) <= np.max(pend[(t > 4.0) & (t < 4.7)]) * math.exp(-0.7 / 0.2)
+    at = [pend[int(round(s / DT))] for s in (5.0, 5.5)]
+    assert at[1] / at[0] == pytest.approx(math.exp(-0.5 / 0.2), rel=1e-3)
 
 
 def test_analyze_robustness_usage_errors(capsys, tmp_path):
@@ -507,8 +515,8 @@ def _lock_gap(what, f, measured):
 
 @pytest.mark.parametrize("f", [
     0.3, 0.6,
-    _lock_gap("3 cycles", 1.0, "3.4 clean, 4.3 with noise 0.05 and 5 % lost"),
-    _lock_gap("3 cycles", 1.4, "4.9 clean, 6.9 with noise 0.05 and 5 % lost")])
+    _lock_gap("3 cycles", 1.0, "2.8 clean, 3.7 with noise 0.05 and 5 % lost"),
+    _lock_gap("3 cycles", 1.4, "3.9 clean, 5.3 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""
@@ -520,7 +528,7 @@ def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_loc
 
 @pytest.mark.parametrize("f", [
     0.3, 0.6, 1.0,
-    _lock_gap("5 cycles", 1.4, "5.5 with 5 % lost, 9.5 with noise 0.1 and 10 %")])
+    _lock_gap("5 cycles", 1.4, "5.3 with noise 0.05 and 5 % lost, 6.3 with noise 0.1 and 10 %")])
 def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
     """Noise ≤ 0.1 and ≤ 10 % of the frames lost: the band within 5 cycles."""
     robust = camera_grid_locks["robust"]

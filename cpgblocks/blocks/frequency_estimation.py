@@ -129,23 +129,28 @@ class LearningGate(SymbolicBlock):
     """When the fast mode (and the paper mode's options) may learn (docs/model.md §10)::
 
         dz/dt = d (1 − z)/τ_back − (1 − d) z/τ_lost,   d = detected clipped to [0, 1]
-        dw/dt = (u − w)/τ_d,   u̇ ≈ (u − w)/τ_d,   m = u̇²/(u̇² + v_still²)
+        dw/dt = (u − w)/τ_d,   u̇ ≈ (u − w)/τ_d,   ds/dt = (u̇² − s)/τ_ms
+        m = u̇²/(u̇² + v_still² + k_still·s)
         trust = z²,   gate = (1 − pause + pause·z²) · (1 − still + still·m)
 
     ``trust`` falls within a few τ_lost of a lost frame and comes back over τ_back once frames
     are detected again (longer than the 5 Hz low-pass's settling after the held frame), so a
     held value never reaches the learning rules. ``m`` is 1 while the input moves faster than
-    v_still (normalised units per second) and 0 when the hand is held still, wherever it is
-    held: at a peak of a sine it dips for a small part of the cycle only (|cos| < v_still/(2πfA)).
-    ``pause``/``still`` (0 or 1) switch each factor. Guards: ``lost`` (d < 1/2), ``still``
-    (u̇² < v_still²).
+    the threshold √(v_still² + k_still·s) (normalised units per second; s is the mean square of
+    the rate over τ_ms, so the threshold follows how fast the hand was moving) and 0 when the
+    hand is held still, wherever it is held: at a peak of a sine it dips for a small part of
+    the cycle only (|cos| below √(v_still²/(2πfA)² + k_still/2)), and right after a stop the
+    threshold is still the motion's, so the tail of the low-passed jump falls below it sooner.
+    ``pause``/``still`` (0 or 1) switch each factor; ``LearningGate(relative=False)`` has no s
+    (threshold v_still alone), for the modes that never hold a still hand. Guards: ``lost``
+    (d < 1/2), ``still`` (u̇² < v_still² + k_still·s).
     """
 
     params = (
         Param("tau_lost", 0.02, "s", (1e-3, 10.0), "fall time of the trust on a lost frame"),
         Param("tau_back", 0.1, "s", (1e-3, 10.0), "recovery time of the trust"),
         Param("tau_d", 0.04, "s", (1e-3, 10.0), "time constant of the input's rate estimate"),
-        Param("v_still", 0.2, "1/s", (1e-6, 100.0), "input rate below which the hand is still"),
+        Param("v_still", 0.05, "1/s", (1e-6, 100.0), "input rate below which the hand is still"),
         Param("pause", 1.0, "1", (0.0, 1.0), "1: pause on lost frames"),
         Param("still", 1.0, "1", (0.0, 1.0), "1: hold while the hand is still"),
     )
@@ -158,19 +163,33 @@ class LearningGate(SymbolicBlock):
     outputs = (Port("gate", description="learning gate: 1 learn, 0 hold"),
                Port("trust", description="z²: 1 on detected frames, 0 on lost ones"))
 
+    def __init__(self, relative: bool = True):
+        # without a still hold to make (the fast mode, pause_when_lost alone) the gate needs
+        # no mean square rate: relative=False leaves v_still alone, without the state s
+        self.relative = bool(relative)
+        if self.relative:
+            self.params = type(self).params + (
+                Param("k_still", 0.003, "1", (0.0, 10.0),
+                      "weight of the mean square rate in the still threshold"),
+                Param("tau_ms", 5.0, "s", (1e-3, 1e3), "averaging time of the mean square rate"),
+            )
+            self.states = type(self).states + (
+                State("s", 0.0, "1/s2", "mean square of the input's rate over τ_ms"),)
+
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
         d = fmin2(fmax2(u.detected, 0), 1)
         rate = (u.u - x.w) / p.tau_d
-        moving = rate**2 / (rate**2 + p.v_still**2)
+        threshold = p.v_still**2 + (p.k_still * x.s if self.relative else 0)
+        moving = rate**2 / (rate**2 + threshold)
         trust = x.z**2
         gate = (1 - p.pause + p.pause * trust) * (1 - p.still + p.still * moving)
-        return Equations(
-            der={"z": d * (1 - x.z) / p.tau_back - (1 - d) * x.z / p.tau_lost,
-                 "w": (u.u - x.w) / p.tau_d},
-            out={"gate": gate, "trust": trust},
-            guards={"lost": d < 0.5, "still": rate**2 < p.v_still**2},
-        )
+        der = {"z": d * (1 - x.z) / p.tau_back - (1 - d) * x.z / p.tau_lost,
+               "w": (u.u - x.w) / p.tau_d}
+        if self.relative:
+            der["s"] = (rate**2 - x.s) / p.tau_ms
+        return Equations(der=der, out={"gate": gate, "trust": trust},
+                         guards={"lost": d < 0.5, "still": rate**2 < threshold})
 
 
 class HarmonicFrequencyLockedLoop(SymbolicBlock):

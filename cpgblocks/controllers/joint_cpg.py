@@ -106,8 +106,9 @@ def joint_cpg(
     d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
     _add_cells(d, inhibition, v)
     if gated:
-        d.add("gate", lib.LearningGate(), pause=float(fast or pause_when_lost),
-              still=float(entrainment == "robust" or hold_when_still))
+        holds = entrainment == "robust" or hold_when_still
+        d.add("gate", lib.LearningGate(relative=holds), pause=float(fast or pause_when_lost),
+              still=float(holds))
     if fast:
         loop = (lib.HarmonicFrequencyLockedLoop if entrainment == "robust"
                 else lib.GatedFrequencyLockedLoop)

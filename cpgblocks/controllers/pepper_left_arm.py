@@ -76,7 +76,7 @@ CPG3_FLL = {"k": 0.5, "n_c": 0.0}
 #: mode"). Its input is CPG2's output, never a camera stop through the 5 Hz low-pass: the
 #: earlier, slower still detector and a short pending lag keep its lock (the faster detector
 #: and τ_p = 0.2 s made EY lock 4 s later in the movement interaction).
-CPG3_ROBUST = {"gate.tau_d": 0.05, "gate.v_still": 0.05, "fl_E.tau_p": 0.01, "fl_F.tau_p": 0.01}
+CPG3_ROBUST = {"gate.tau_d": 0.05, "gate.k_still": 0.0, "fl_E.tau_p": 0.01, "fl_F.tau_p": 0.01}
 
 
 def identified_servo_for(joint: str) -> Block:

@@ -102,7 +102,7 @@ def test_paper_mode_holds_a_still_hand_with_its_option_only():
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured: σs moves by 3.1 % (eq. 7 at full gain, with its ripple, until the gate closes); "
+    "measured: σs moves by 3.2 % (eq. 7 at full gain, with its ripple, until the gate closes); "
     "the acceptance asks ≤ 1 % (docs/model.md §10 Limits)"))
 def test_paper_mode_with_its_option_holds_a_still_hand_within_one_percent():
     stop = round((20.0 + 0.1 / 0.8) / DT) * DT
@@ -272,10 +272,10 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
-    m = rate**2 / (rate**2 + 0.2**2)
+    m = rate**2 / (rate**2 + 0.05**2 + 0.003 * ms)
     trust = z**2
     gate = trust * m
     wmin, wmax = 2 * math.pi * 0.1, 2 * math.pi * 3.0
@@ -328,7 +328,8 @@ def _deriv(x, F, d):
                      wh / 2 * (k_sub * trust * (rest - vh) - qh), wh / 2 * vh,
                      wh / (2 * math.pi * n_sub)
                      * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
-                     gate * wh * (ei - ea)])
+                     gate * wh * (ei - ea),
+                     (rate**2 - ms) / 5.0])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -345,7 +346,7 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
     sig, omega, pend, half, aid = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]]
     for i in range(n):

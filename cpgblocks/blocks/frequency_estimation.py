@@ -207,7 +207,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
         raw = −γ k_m ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
               + γ_a ŵ² max(e_a − δ_a, 0) · learn · c_l                (acquisition aid)
-        de_a/dt = learn · ŵ (−k_m r q1/max(P, a_min²) − e_a)
+        de_a/dt = learn · ŵ (−k_m r q1/max(P, a_min²) − e_a),  de_q/dt = learn · k_q ŵ (e_a − e_q)
+        a = c_l · min(max((e_q − θ_q)/δ_q, 0), 1),  quality = β + (1 − β) a
         dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
         ŵ = min(max(ω̂, ω_min), ω_max),  R = 2π rate_max
 
@@ -238,6 +239,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
         Param("gamma_a", 3.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
         Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),
+        Param("theta_q", 0.25, "1", (0.0, 10.0), "e_q above which an acquisition is trusted"),
+        Param("delta_q", 0.05, "1", (1e-3, 10.0), "width δ_q of that trust's ramp"),
+        Param("k_q", 0.3, "1", (1e-3, 10.0), "rate of the average e_q per rad"),
         Param("omega_max", 6.0 * math.pi, "rad/s", (1e-2, 1000.0), "ceiling of ω̂ (3 Hz)"),
         Param("k_sub", 0.4, "1", (0.0, 10.0), "damping of the detector at ŵ/2 (0: no mode)"),
         Param("theta_sub", 1 / 64, "1", (1e-6, 10.0),
@@ -262,13 +266,14 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("c_loop", 0.0, "1", "start-up confidence of the loop: the gate at the rate k ω̂/2"),
         State("E", 0.0, "1", "residual power averaged over about half a cycle"),
         State("e_a", 0.0, "1", "the loop's error −k_m r q/P averaged at the rate ŵ"),
+        State("e_q", 0.0, "1", "e_a averaged again, at the rate k_q ŵ"),
     )
     inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
         Port("omega", unit="rad/s", description="estimated angular frequency ω̂"),
         Port("domega", unit="rad/s2", description="dω̂/dt"),
         Port("gate", description="P/(P + a_min²): 1 moving, 0 still"),
-        Port("quality", description="β = P/(P + ρ E): 1 explained input, 0 noise"),
+        Port("quality", description="β + (1 − β) a: 1 explained input or acquiring, 0 noise"),
     )
 
     def equations(self, s):
@@ -303,6 +308,11 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # pulls ω̂ up at a rate that grows with the distance, not only with ŵ².
         err = -kk * r * x.q / fmax2(power, p.a_min**2)
         raw = raw + p.gamma_a * w**2 * fmax2(x.e_a - p.delta_a, 0) * u.learn * x.c_loop
+        # While ω̂ is known to be below the input (e_q, the aid's error averaged again so that a
+        # held frame's burst does not count), σs may follow σs*(ω̂) from below before the
+        # residual, and with it β, has gone: the output quality is β raised by that trust.
+        acquiring = x.c_loop * fmin2(fmax2((x.e_q - p.theta_q) / p.delta_q, 0), 1)
+        trusted = quality + (1 - quality) * acquiring
         big = 2 * sp.pi * p.rate_max
         limited = big * sp.tanh(raw / big)
         low = (p.omega_min - x.omega) / FLOOR_TAU
@@ -320,8 +330,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  # over half a cycle, so that β recovers soon after the residual has gone.
                  "c": w / (2 * sp.pi) * (gate - x.c), "c_loop": p.k * w / 2 * (gate - x.c_loop),
                  "E": w / sp.pi * (r**2 - x.E),
-                 "e_a": u.learn * w * (err - x.e_a)},
-            out={"omega": x.omega, "domega": dw, "gate": gate, "quality": quality},
+                 "e_a": u.learn * w * (err - x.e_a),
+                 "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q)},
+            out={"omega": x.omega, "domega": dw, "gate": gate, "quality": trusted},
             guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
                     "omega_floor": limited < low, "omega_ceiling": limited > high},
         )

@@ -272,7 +272,7 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.05**2 + 0.003 * ms)
@@ -291,6 +291,7 @@ def _deriv(x, F, d):
     kh, kdc, gam, amin, rho = 0.2, 0.2, 0.35, 0.1, 30.0
     g = P / (P + amin**2)
     beta = P / (P + rho * E + 1e-12)
+    beta = beta + (1 - beta) * cl * min(max((eq - 0.25) / 0.05, 0.0), 1.0)
     fits = P / (P + 0.0 * r * r + 1e-12)
     raw = -gam * km * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
     ei = -km * r * q / max(P, amin**2)
@@ -329,13 +330,13 @@ def _deriv(x, F, d):
                      wh / (2 * math.pi * n_sub)
                      * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
                      gate * wh * (ei - ea),
-                     (rate**2 - ms) / 5.0])
+                     (rate**2 - ms) / 5.0, gate * 0.3 * wh * (ea - eq)])
 
 
 def test_independent_implementation_of_section_10_agrees():
-    """0.8 Hz with lost frames over [3.003, 3.303) s (p holds), then the input held at 0.5 from
+    """1.2 Hz with lost frames over [3.003, 3.303) s (p holds), then the input held at 0.5 from
     4.503 s on (the gate closes and p falls: the veto)."""
-    f, T = 0.8, 6.0
+    f, T = 1.2, 6.0
 
     def F(t):
         t = np.asarray(t, float)
@@ -346,9 +347,9 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
-    sig, omega, pend, half, aid = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]]
+    sig, omega, pend, half, aid, trust = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]], [x[30]]
     for i in range(n):
         t = i * DT
         k1 = _deriv(x, float(F(t)), D(t))
@@ -361,6 +362,7 @@ def test_independent_implementation_of_section_10_agrees():
         pend.append(x[23])
         half.append(x[25])
         aid.append(x[28])
+        trust.append(x[30])
     r = _top(True, entrainment="robust").simulate(T, DT, inputs={
         "F": F, "D": lambda t: np.where((np.asarray(t) >= 3.003) & (np.asarray(t) < 3.303),
                                         0.0, 1.0)})
@@ -369,7 +371,9 @@ def test_independent_implementation_of_section_10_agrees():
     assert np.max(np.abs(r["cpg.fl_F.p"] - np.array(pend))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.vh"] - np.array(half))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.e_a"] - np.array(aid))) <= 1e-9
-    assert max(aid) > 0.3  # the start from 0.455 Hz passes the aid's dead band
+    assert np.max(np.abs(r["cpg.fll.e_q"] - np.array(trust))) <= 1e-9
+    # the start from 0.455 Hz passes the aid's dead band and the acquisition trust's ramp
+    assert max(aid) > 0.3 and max(trust) > 0.3
     # the gate is closed from ≈ 4.7 s on, and p then falls as exp(−t/τ_p), τ_p = 0.2 s
     t, pend = r.time, np.abs(np.array(pend))
     assert np.max(pend[t >= 5.5]) <= np.max(pend[(t > 4.0) & (t < 4.7)]) * math.exp(-0.7 / 0.2)
@@ -515,9 +519,8 @@ def _lock_gap(what, f, measured):
 
 
 @pytest.mark.parametrize("f", [
-    0.3, 0.6,
-    _lock_gap("3 cycles", 1.0, "2.8 clean, 3.7 with noise 0.05 and 5 % lost"),
-    _lock_gap("3 cycles", 1.4, "3.9 clean, 5.3 with noise 0.05 and 5 % lost")])
+    0.3, 0.6, 1.0,
+    _lock_gap("3 cycles", 1.4, "3.05 clean, 4.2 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""
@@ -528,8 +531,7 @@ def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_loc
 
 
 @pytest.mark.parametrize("f", [
-    0.3, 0.6, 1.0,
-    _lock_gap("5 cycles", 1.4, "5.3 with noise 0.05 and 5 % lost, 6.3 with noise 0.1 and 10 %")])
+    0.3, 0.6, 1.0, 1.4])
 def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
     """Noise ≤ 0.1 and ≤ 10 % of the frames lost: the band within 5 cycles."""
     robust = camera_grid_locks["robust"]

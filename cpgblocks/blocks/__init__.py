@@ -30,6 +30,7 @@ from cpgblocks.blocks.plasticity import (
     GatedFrequencyLearning,
     GatedInputWeightLearning,
     GatedTrackedFrequencyLearning,
+    HeldFrequencyLearning,
     InputWeightLearning,
     TrackedFrequencyLearning,
 )
@@ -48,6 +49,7 @@ __all__ = [
     "GatedInputWeightLearning",
     "GatedTrackedFrequencyLearning",
     "HarmonicFrequencyLockedLoop",
+    "HeldFrequencyLearning",
     "InputNormalizer",
     "InputWeightLearning",
     "Integrator",

@@ -103,6 +103,7 @@ def joint_cpg(
     v = {**DEFAULTS, **values}
     fast = entrainment != "paper"
     gated = fast or pause_when_lost or hold_when_still
+    held = hold_when_still and not fast
     d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
     _add_cells(d, inhibition, v)
     if gated:
@@ -114,7 +115,7 @@ def joint_cpg(
                 else lib.GatedFrequencyLockedLoop)
         d.add("fll", loop(), start={"omega": omega_for(v)})
     for c in ("E", "F"):
-        _add_learning(d, c, entrainment, gated, eps_gate, frequency_sign, v)
+        _add_learning(d, c, entrainment, gated, eps_gate, frequency_sign, v, held=held)
         d.add(f"pf_{c}", lib.PatternFormation())
         d.add(f"mn_{c}", lib.Motoneuron(), alpha_m=v["alpha_m"])
     d.add("sn", lib.SensoryNeuron(), alpha_s=v["alpha_s"])
@@ -127,7 +128,7 @@ def joint_cpg(
                    *(("rng.u",) if internal else ()), *(("gate.u",) if gated else ()),
                    *(("fll.u",) if fast else ()), description="normalised input")
     if gated:
-        _wire_gate(d, fast, entrainment == "robust")
+        _wire_gate(d, fast, entrainment == "robust" or held)
     d.connect("neg.y", "E.F", "fl_E.F", "al_E.F", "wl_E.F")
     d.expose_input("pos_mes", "sn.pos", unit="rad", description="measured joint position")
     for c, cellname in (("E", "E"), ("F", "Fl")):
@@ -170,15 +171,18 @@ def _add_cells(d: Diagram, inhibition: str, v: dict) -> None:
 
 
 def _add_learning(d: Diagram, c: str, entrainment: str, gated: bool, eps_gate: str,
-                  frequency_sign: float, v: dict) -> None:
-    """Cell ``c``'s plasticity: σs (eq. 7, or the mode's rule), A_f (8) and ε (9), each
-    with the learning gate's input where the diagram has a gate."""
+                  frequency_sign: float, v: dict, held: bool = False) -> None:
+    """Cell ``c``'s plasticity: σs (eq. 7, or the mode's rule; ``held``: eq. 7 notched and
+    pending, the option ``hold_when_still``), A_f (8) and ε (9), each with the learning gate's
+    input where the diagram has a gate."""
     consts = {"tau_m": v["tau_m"], "tau_s": v["tau_s"], "sigma_f": v["sigma_f"]}
     if entrainment == "robust":
         rule = lib.BlendedFrequencyLearning()
         consts.update(zip(("sigma_lo", "sigma_hi"), sigma_range(v), strict=True))
     elif entrainment == "fast":
         rule = lib.GatedTrackedFrequencyLearning()
+    elif held:
+        rule = lib.HeldFrequencyLearning()
     else:
         rule = lib.GatedFrequencyLearning() if gated else lib.FrequencyLearning()
     d.add(f"fl_{c}", rule, start={"sigma_s": v["sigma_s0"]}, sign=frequency_sign, **consts)
@@ -188,15 +192,18 @@ def _add_learning(d: Diagram, c: str, entrainment: str, gated: bool, eps_gate: s
           start={"eps": v["eps0"]}, lam=v["lam"], xi=v["xi"])
 
 
-def _wire_gate(d: Diagram, fast: bool, robust: bool) -> None:
+def _wire_gate(d: Diagram, fast: bool, pending: bool) -> None:
     """``detected`` into the gate, the gate into every rule (and the loop's residual and rate
-    in the fast and robust modes, the robust σs rules' pending rate: docs/model.md §10)."""
+    in the fast and robust modes; ``pending``: the trust into the σs rules' pending rate, the
+    robust mode's and ``hold_when_still``'s: docs/model.md §10)."""
     d.expose_input("detected", "gate.detected", default=1.0,
                    description="1: hand found on the frame F comes from, 0: lost")
     learners = [f"{r}_{c}.learn" for r in ("fl", "al", "wl") for c in ("E", "F")]
     d.connect("gate.gate", *learners, *(("fll.learn",) if fast else ()))
     if fast:
-        d.connect("gate.trust", "fll.trust", *(("fl_E.trust", "fl_F.trust") if robust else ()))
+        d.connect("gate.trust", "fll.trust")
+    if pending:
+        d.connect("gate.trust", "fl_E.trust", "fl_F.trust")
 
 
 def _wire_side(d: Diagram, c: str, cellname: str, entrainment: str) -> None:

@@ -47,7 +47,8 @@ def test_paper_mode_has_no_detected_input_unless_an_option_asks():
     assert "detected" in joint_cpg("c", entrainment="fast").inputs_exposed
 
 
-@pytest.mark.parametrize("options", [{"entrainment": "robust"}, {"pause_when_lost": True}])
+@pytest.mark.parametrize("options", [{"entrainment": "robust"}, {"pause_when_lost": True},
+                                     {"pause_when_lost": True, "hold_when_still": True}])
 def test_learning_pauses_on_lost_frames(options):
     c = _top(True, **options)
     lost = (10.005, 12.005)
@@ -101,11 +102,11 @@ def test_paper_mode_holds_a_still_hand_with_its_option_only():
     assert abs(drift[-1] / drift[late][0] - 1) > 0.1
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured: σs moves by 3.2 % (eq. 7 at full gain, with its ripple, until the gate closes); "
-    "the acceptance asks ≤ 1 % (docs/model.md §10 Limits)"))
-def test_paper_mode_with_its_option_holds_a_still_hand_within_one_percent():
-    stop = round((20.0 + 0.1 / 0.8) / DT) * DT
+@pytest.mark.parametrize("phase", [0.1, 1 / 12, 5 / 12])
+def test_paper_mode_with_its_option_holds_a_still_hand_within_one_percent(phase):
+    """The acceptance's 1 % for the option (eq. 7 notched and pending, docs/model.md §10): at
+    the tested stop and at the two stops without a jump."""
+    stop = round((20.0 + phase / 0.8) / DT) * DT
     sig = _stop_at_half(R.harness("paper", False, hold_when_still=True).compile(DT),
                         stop)["cpg.fl_F.sigma_s"]
     i = int(round(stop / DT))

@@ -281,8 +281,8 @@ class HeldFrequencyLearning(FrequencyLearning):
     paper mode's option ``hold_when_still``, docs/model.md §10)::
 
         x = learn · (7),   W = 2 √(max(1 + σs − σf, q_min)/(τm τs))
-        da/dt = b,   db/dt = W² (x − a) − (W/Q) b,   n = x − b/(Q W)
-        dp/dt = (n − trust · p)/τ_p
+        da/dt = trust · b,   db/dt = trust · (W² (x − a) − (W/Q) b),   n = x − b/(Q W)
+        dp/dt = trust · (n − p)/τ_p
         dσs/dt = learn · p
 
     At lock eq. (7) carries a ripple at twice the input frequency, several times its mean; the
@@ -290,7 +290,8 @@ class HeldFrequencyLearning(FrequencyLearning):
     instantaneous value. The pending rate p is the robust mode's: the gate sees a stop only
     once it has passed the camera's low-pass, and what the stop did to eq. (7) before then is
     still pending when ``learn`` closes, and is dropped (p falls over τ_p while learn = 0 and
-    trust = 1); on a lost frame (trust = 0) p holds. Guards as :class:`FrequencyLearning`.
+    trust = 1); on a lost frame (trust = 0) the notch and p hold, so that the learning resumes
+    where it paused. Guards as :class:`FrequencyLearning`.
     """
 
     params = FrequencyLearning.params + (
@@ -314,7 +315,7 @@ class HeldFrequencyLearning(FrequencyLearning):
         w2 = 2 * sp.sqrt(fmax2(1 + x.sigma_s - p.sigma_f, p.q_min) / (p.tau_m * p.tau_s))
         notched = gated - x.b / (p.q_notch * w2)
         return Equations(der={"sigma_s": u.learn * x.p,
-                              "a": x.b,
-                              "b": w2**2 * (gated - x.a) - w2 / p.q_notch * x.b,
-                              "p": (notched - u.trust * x.p) / p.tau_p},
+                              "a": u.trust * x.b,
+                              "b": u.trust * (w2**2 * (gated - x.a) - w2 / p.q_notch * x.b),
+                              "p": u.trust * (notched - x.p) / p.tau_p},
                          out=paper.out, guards=paper.guards)

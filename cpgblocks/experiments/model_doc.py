@@ -23,6 +23,7 @@ from cpgblocks.blocks import (
     FrequencyLearning,
     FrequencyLockedLoop,
     HarmonicFrequencyLockedLoop,
+    HeldFrequencyLearning,
     InputNormalizer,
     InputWeightLearning,
     JointCommand,
@@ -67,6 +68,8 @@ BLOCKS = (
     ("Multi-resonant frequency-locked loop (robust entrainment)", HarmonicFrequencyLockedLoop()),
     ("Frequency learning, blended and bounded (robust entrainment)",
      BlendedFrequencyLearning()),
+    ("Frequency learning, eq. (7) notched and pending (paper mode's hold_when_still)",
+     HeldFrequencyLearning()),
 )
 SAMPLED = (
     ("Sample and hold (camera)", SampleHold()),

@@ -113,6 +113,67 @@ def test_paper_mode_with_its_option_holds_a_still_hand_within_one_percent(phase)
     assert np.max(np.abs(sig[i:] / sig[i] - 1)) <= 0.01
 
 
+def _held_inputs(t):
+    """Prescribed inputs of the option's σs rule: a cell at 0.9 Hz forced at 0.8 Hz, the gate
+    closed from 3 s on, a lost frame (learn = trust = 0) over [1.5, 1.8) s."""
+    t = np.asarray(t, float)
+    return {"F": np.sin(2 * np.pi * 0.8 * t), "V": np.cos(2 * np.pi * 0.9 * t),
+            "y": 2 * np.sin(2 * np.pi * 0.9 * t + 0.3), "eps": 1.2 + 0 * t,
+            "learn": np.where((t < 3.0) & ((t < 1.5) | (t >= 1.8)), 1.0, 0.0)
+            * (0.5 + 0.5 * np.cos(3 * t) ** 2),
+            "trust": np.where((t >= 1.5) & (t < 1.8), 0.0, 1.0)}
+
+
+def test_independent_implementation_of_the_hold_when_still_rule_agrees():
+    """HeldFrequencyLearning against docs/model.md §10 ("The paper mode's options") in numpy:
+    the gated eq. (7), the notch at W = 2 √((1 + σs − σf)/(τm τs)), Q = 1.5, and the pending
+    rate, τ_p = 0.2 s."""
+    from cpgblocks.blocks import HeldFrequencyLearning
+
+    d = Diagram("held")
+    d.add("h", HeldFrequencyLearning())
+    for port in ("F", "V", "y", "eps", "learn", "trust"):
+        d.expose_input(port, f"h.{port}")
+    T = 5.0
+    r = d.compile(DT).simulate(T, DT, inputs={k: (lambda t, k=k: _held_inputs(t)[k])
+                                              for k in ("F", "V", "y", "eps", "learn", "trust")})
+
+    def der(x, i):
+        sig, a, b, p = x
+        rule = (2 * i["eps"] * i["F"] * math.sqrt(TAU_M * TAU_S * max(sig, 1e-3))
+                * i["y"] / math.hypot(i["V"], i["y"]))
+        xin = i["learn"] * rule
+        w = 2 * math.sqrt(max(sig, 1e-3) / (TAU_M * TAU_S))
+        n = xin - b / (1.5 * w)
+        z = i["trust"]
+        return np.array([i["learn"] * p, z * b, z * (w**2 * (xin - a) - w / 1.5 * b),
+                         z * (n - p) / 0.2])
+
+    def at(t):
+        return {k: float(v) for k, v in _held_inputs(t).items()}
+
+    x = np.array([10.0, 0.0, 0.0, 0.0])
+    out = [x]
+    for k in range(int(round(T / DT))):
+        t = k * DT
+        k1 = der(x, at(t))
+        k2 = der(x + DT / 2 * k1, at(t + DT / 2))
+        k3 = der(x + DT / 2 * k2, at(t + DT / 2))
+        k4 = der(x + DT * k3, at(t + DT))
+        x = x + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x)
+    out = np.array(out)
+    for j, name in enumerate(("sigma_s", "a", "b", "p")):
+        assert np.max(np.abs(r[f"h.{name}"] - out[:, j])) <= 1e-9 * max(1.0, np.ptp(out[:, j]))
+    t = r.time
+    lost = (t > 1.51) & (t < 1.8)
+    for name in ("sigma_s", "a", "b", "p"):  # a lost frame: everything holds
+        assert np.ptp(r[f"h.{name}"][lost]) == 0.0, name
+    assert np.ptp(r["h.sigma_s"][t >= 3.0]) == 0.0  # learn = 0: σs holds
+    # after the gate closes (trust = 1) p falls: the notch's ring-down and exp(−t/τ_p)
+    assert np.max(np.abs(r["h.p"][t >= 4.5])) <= 0.05 * np.max(np.abs(r["h.p"][t < 3.0]))
+
+
 # -- non-sine periodic inputs (one batched run of every input) ---------------------------------
 
 PERIODIC_FREQS = (0.5, 0.8, 1.2)

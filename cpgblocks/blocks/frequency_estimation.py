@@ -233,15 +233,16 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("gamma", 0.35, "1", (0.0, 10.0), "rate of the frequency loop per rad: Γ = γ ω̂"),
         Param("n_c", 1.0, "1", (0.0, 8.0), "exponent of the start-up confidence"),
         Param("a_min", 0.1, "1", (1e-6, 10.0), "input amplitude below which ω̂ holds"),
-        Param("rho", 30.0, "1", (0.0, 1e6), "weight ρ of the residual power in the quality"),
-        Param("rho_r", 0.0, "1", (0.0, 1e6), "weight ρ_r of the instantaneous residual (0: off)"),
+        Param("rho", 32.0, "1", (0.0, 1e6), "weight ρ of the residual power in the quality"),
+        Param("rho_r", 9.0, "1", (0.0, 1e6), "weight ρ_r of the instantaneous residual (0: off)"),
         Param("rate_max", 1.0, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
-        Param("gamma_a", 3.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
+        Param("gamma_a", 6.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
         Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),
         Param("theta_q", 0.25, "1", (0.0, 10.0), "e_q above which an acquisition is trusted"),
         Param("delta_q", 0.05, "1", (1e-3, 10.0), "width δ_q of that trust's ramp"),
         Param("k_q", 0.3, "1", (1e-3, 10.0), "rate of the average e_q per rad"),
+        Param("k_l", 0.5, "1", (1e-3, 10.0), "rate per rad at which the trust lets go"),
         Param("omega_max", 6.0 * math.pi, "rad/s", (1e-2, 1000.0), "ceiling of ω̂ (3 Hz)"),
         Param("k_sub", 0.4, "1", (0.0, 10.0), "damping of the detector at ŵ/2 (0: no mode)"),
         Param("theta_sub", 1 / 64, "1", (1e-6, 10.0),
@@ -267,6 +268,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("E", 0.0, "1", "residual power averaged over about half a cycle"),
         State("e_a", 0.0, "1", "the loop's error −k_m r q/P averaged at the rate ŵ"),
         State("e_q", 0.0, "1", "e_a averaged again, at the rate k_q ŵ"),
+        State("a_l", 0.0, "1", "the acquisition trust, letting go at the rate k_l ŵ"),
     )
     inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
@@ -311,7 +313,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # While ω̂ is known to be below the input (e_q, the aid's error averaged again so that a
         # held frame's burst does not count), σs may follow σs*(ω̂) from below before the
         # residual, and with it β, has gone: the output quality is β raised by that trust.
-        acquiring = x.c_loop * fmin2(fmax2((x.e_q - p.theta_q) / p.delta_q, 0), 1)
+        # It lets go over about 1/(k_l ŵ) once ω̂ is near (a_l), while β catches up.
+        cond = x.c_loop * fmin2(fmax2((x.e_q - p.theta_q) / p.delta_q, 0), 1)
+        acquiring = fmax2(cond, x.a_l)
         trusted = quality + (1 - quality) * acquiring
         big = 2 * sp.pi * p.rate_max
         limited = big * sp.tanh(raw / big)
@@ -331,7 +335,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  "c": w / (2 * sp.pi) * (gate - x.c), "c_loop": p.k * w / 2 * (gate - x.c_loop),
                  "E": w / sp.pi * (r**2 - x.E),
                  "e_a": u.learn * w * (err - x.e_a),
-                 "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q)},
+                 "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q),
+                 "a_l": u.learn * p.k_l * w * (cond - x.a_l)},
             out={"omega": x.omega, "domega": dw, "gate": gate, "quality": trusted},
             guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
                     "omega_floor": limited < low, "omega_ceiling": limited > high},

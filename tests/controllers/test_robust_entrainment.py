@@ -126,7 +126,7 @@ def _held_inputs(t):
 
 def test_independent_implementation_of_the_hold_when_still_rule_agrees():
     """HeldFrequencyLearning against docs/model.md §10 ("The paper mode's options") in numpy:
-    eq. (7), the notch at W = 2 √((1 + σs − σf)/(τm τs)), Q = 1.5, and the pending
+    the gated eq. (7), the notch at W = 2 √((1 + σs − σf)/(τm τs)), Q = 1.5, and the pending
     rate, τ_p = 0.2 s."""
     from cpgblocks.blocks import HeldFrequencyLearning
 
@@ -142,10 +142,11 @@ def test_independent_implementation_of_the_hold_when_still_rule_agrees():
         sig, a, b, p = x
         rule = (2 * i["eps"] * i["F"] * math.sqrt(TAU_M * TAU_S * max(sig, 1e-3))
                 * i["y"] / math.hypot(i["V"], i["y"]))
+        xin = i["learn"] * rule
         w = 2 * math.sqrt(max(sig, 1e-3) / (TAU_M * TAU_S))
-        n = rule - b / (1.5 * w)
+        n = xin - b / (1.5 * w)
         z = i["trust"]
-        return np.array([i["learn"] * p, z * b, z * (w**2 * (rule - a) - w / 1.5 * b),
+        return np.array([i["learn"] * p, z * b, z * (w**2 * (xin - a) - w / 1.5 * b),
                          z * (n - p) / 0.2])
 
     def at(t):
@@ -168,8 +169,9 @@ def test_independent_implementation_of_the_hold_when_still_rule_agrees():
     lost = (t > 1.51) & (t < 1.8)
     for name in ("sigma_s", "a", "b", "p"):  # a lost frame: everything holds
         assert np.ptp(r[f"h.{name}"][lost]) == 0.0, name
-    assert np.ptp(r["h.sigma_s"][t >= 3.0]) == 0.0  # learn = 0: σs holds, p goes on
-    assert np.ptp(r["h.p"][t >= 3.0]) > 1.0
+    assert np.ptp(r["h.sigma_s"][t >= 3.0]) == 0.0  # learn = 0: σs holds
+    # after the gate closes (trust = 1) p falls: the notch's ring-down and exp(−t/τ_p)
+    assert np.max(np.abs(r["h.p"][t >= 4.5])) <= 0.05 * np.max(np.abs(r["h.p"][t < 3.0]))
 
 
 # -- non-sine periodic inputs (one batched run of every input) ---------------------------------
@@ -332,7 +334,7 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq, al) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.05**2 + 0.003 * ms)
@@ -348,14 +350,15 @@ def _deriv(x, F, d):
     r = trust * (rest - msub * vh)
     h2 = c**4 * P / (P + 4 * P2 + 1e-12)
     h3 = c**4 * P / (P + 4 * P3 + 1e-12)
-    kh, kdc, gam, amin, rho = 0.2, 0.2, 0.35, 0.1, 30.0
+    kh, kdc, gam, amin, rho = 0.2, 0.2, 0.35, 0.1, 32.0
     g = P / (P + amin**2)
     beta = P / (P + rho * E + 1e-12)
-    beta = beta + (1 - beta) * cl * min(max((eq - 0.25) / 0.05, 0.0), 1.0)
-    fits = P / (P + 0.0 * r * r + 1e-12)
+    aq = cl * min(max((eq - 0.25) / 0.05, 0.0), 1.0)
+    beta = beta + (1 - beta) * max(aq, al)
+    fits = P / (P + 9.0 * r * r + 1e-12)
     raw = -gam * km * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
     ei = -km * r * q / max(P, amin**2)
-    raw += 3.0 * wh**2 * max(ea - 0.3, 0.0) * gate * cl
+    raw += 6.0 * wh**2 * max(ea - 0.3, 0.0) * gate * cl
     big = 2 * math.pi * 1.0
     lim = big * math.tanh(raw / big)
     dom = min(max(lim, (wmin - om) / 0.05), (wmax - om) / 0.05)
@@ -390,7 +393,8 @@ def _deriv(x, F, d):
                      wh / (2 * math.pi * n_sub)
                      * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
                      gate * wh * (ei - ea),
-                     (rate**2 - ms) / 5.0, gate * 0.3 * wh * (ea - eq)])
+                     (rate**2 - ms) / 5.0, gate * 0.3 * wh * (ea - eq),
+                     gate * 0.5 * wh * (aq - al)])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -407,7 +411,7 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
     n = int(round(T / DT))
     sig, omega, pend, half, aid, trust = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]], [x[30]]
     for i in range(n):
@@ -580,7 +584,7 @@ def _lock_gap(what, f, measured):
 
 @pytest.mark.parametrize("f", [
     0.3, 0.6, 1.0,
-    _lock_gap("3 cycles", 1.4, "3.05 clean, 4.2 with noise 0.05 and 5 % lost")])
+    _lock_gap("3 cycles", 1.4, "3.0 clean, 3.2 with 5 % lost, 4.2 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""

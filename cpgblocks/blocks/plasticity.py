@@ -277,21 +277,22 @@ class BlendedFrequencyLearning(FrequencyLearning):
 
 
 class HeldFrequencyLearning(FrequencyLearning):
-    """Eq. (7) through a notch at twice the cell's frequency and a pending rate, gated (the
-    paper mode's option ``hold_when_still``, docs/model.md §10)::
+    """Eq. (7) through a notch at twice the cell's frequency and a pending rate, then the
+    learning gate (the paper mode's option ``hold_when_still``, docs/model.md §10)::
 
-        x = learn · (7),   W = 2 √(max(1 + σs − σf, q_min)/(τm τs))
-        da/dt = trust · b,   db/dt = trust · (W² (x − a) − (W/Q) b),   n = x − b/(Q W)
+        W = 2 √(max(1 + σs − σf, q_min)/(τm τs))
+        da/dt = trust · b,   db/dt = trust · (W² ((7) − a) − (W/Q) b),   n = (7) − b/(Q W)
         dp/dt = trust · (n − p)/τ_p
         dσs/dt = learn · p
 
-    At lock eq. (7) carries a ripple at twice the input frequency, several times its mean; the
-    notch takes it out, so that at a stop of the hand σs is not left with the ripple's
-    instantaneous value. The pending rate p is the robust mode's: the gate sees a stop only
-    once it has passed the camera's low-pass, and what the stop did to eq. (7) before then is
-    still pending when ``learn`` closes, and is dropped (p falls over τ_p while learn = 0 and
-    trust = 1); on a lost frame (trust = 0) the notch and p hold, so that the learning resumes
-    where it paused. Guards as :class:`FrequencyLearning`.
+    At lock eq. (7) carries a ripple at twice the input frequency; the notch takes it out, so
+    that at a stop of the hand σs is not left with the ripple's instantaneous value. The
+    pending rate p lags eq. (7) by τ_p: the gate sees a stop only once it has passed the
+    camera's low-pass, and what the stop did to eq. (7) before then is still in p, not in σs,
+    when ``learn`` closes and σs stops. On a lost frame (trust = 0) the notch and p hold, so
+    that the learning resumes where it paused. Only σs is gated (a gate on eq. 7 as well would
+    slow the learning by the gate twice wherever frames are lost). Guards as
+    :class:`FrequencyLearning`.
     """
 
     params = FrequencyLearning.params + (
@@ -299,9 +300,9 @@ class HeldFrequencyLearning(FrequencyLearning):
         Param("tau_p", 0.2, "s", (1e-3, 10.0), "lag τ_p of the pending rate"),
     )
     states = FrequencyLearning.states + (
-        State("a", 0.0, "1/s", "gated eq. (7) low-passed at W (the notch's state)"),
+        State("a", 0.0, "1/s", "eq. (7) low-passed at W (the notch's state)"),
         State("b", 0.0, "1/s2", "da/dt (the notch's band-pass part is b/(Q W))"),
-        State("p", 0.0, "1/s", "pending rate of σs (dropped on a stop, held on a lost frame)"),
+        State("p", 0.0, "1/s", "pending rate of σs (held on a lost frame)"),
     )
     inputs = FrequencyLearning.inputs + (
         _LEARN,
@@ -311,11 +312,11 @@ class HeldFrequencyLearning(FrequencyLearning):
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
         paper = super().equations(s)
-        gated = u.learn * paper.der["sigma_s"]
+        rule = paper.der["sigma_s"]
         w2 = 2 * sp.sqrt(fmax2(1 + x.sigma_s - p.sigma_f, p.q_min) / (p.tau_m * p.tau_s))
-        notched = gated - x.b / (p.q_notch * w2)
+        notched = rule - x.b / (p.q_notch * w2)
         return Equations(der={"sigma_s": u.learn * x.p,
                               "a": u.trust * x.b,
-                              "b": u.trust * (w2**2 * (gated - x.a) - w2 / p.q_notch * x.b),
+                              "b": u.trust * (w2**2 * (rule - x.a) - w2 / p.q_notch * x.b),
                               "p": u.trust * (notched - x.p) / p.tau_p},
                          out=paper.out, guards=paper.guards)

@@ -126,7 +126,7 @@ def _held_inputs(t):
 
 def test_independent_implementation_of_the_hold_when_still_rule_agrees():
     """HeldFrequencyLearning against docs/model.md §10 ("The paper mode's options") in numpy:
-    the gated eq. (7), the notch at W = 2 √((1 + σs − σf)/(τm τs)), Q = 1.5, and the pending
+    eq. (7), the notch at W = 2 √((1 + σs − σf)/(τm τs)), Q = 1.5, and the pending
     rate, τ_p = 0.2 s."""
     from cpgblocks.blocks import HeldFrequencyLearning
 
@@ -142,11 +142,10 @@ def test_independent_implementation_of_the_hold_when_still_rule_agrees():
         sig, a, b, p = x
         rule = (2 * i["eps"] * i["F"] * math.sqrt(TAU_M * TAU_S * max(sig, 1e-3))
                 * i["y"] / math.hypot(i["V"], i["y"]))
-        xin = i["learn"] * rule
         w = 2 * math.sqrt(max(sig, 1e-3) / (TAU_M * TAU_S))
-        n = xin - b / (1.5 * w)
+        n = rule - b / (1.5 * w)
         z = i["trust"]
-        return np.array([i["learn"] * p, z * b, z * (w**2 * (xin - a) - w / 1.5 * b),
+        return np.array([i["learn"] * p, z * b, z * (w**2 * (rule - a) - w / 1.5 * b),
                          z * (n - p) / 0.2])
 
     def at(t):
@@ -169,9 +168,8 @@ def test_independent_implementation_of_the_hold_when_still_rule_agrees():
     lost = (t > 1.51) & (t < 1.8)
     for name in ("sigma_s", "a", "b", "p"):  # a lost frame: everything holds
         assert np.ptp(r[f"h.{name}"][lost]) == 0.0, name
-    assert np.ptp(r["h.sigma_s"][t >= 3.0]) == 0.0  # learn = 0: σs holds
-    # after the gate closes (trust = 1) p falls: the notch's ring-down and exp(−t/τ_p)
-    assert np.max(np.abs(r["h.p"][t >= 4.5])) <= 0.05 * np.max(np.abs(r["h.p"][t < 3.0]))
+    assert np.ptp(r["h.sigma_s"][t >= 3.0]) == 0.0  # learn = 0: σs holds, p goes on
+    assert np.ptp(r["h.p"][t >= 3.0]) > 1.0
 
 
 # -- non-sine periodic inputs (one batched run of every input) ---------------------------------

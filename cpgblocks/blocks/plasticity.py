@@ -192,8 +192,8 @@ class _Gated:
 
 
 class GatedFrequencyLearning(_Gated, FrequencyLearning):
-    """Eq. (7) times the learning gate ``learn`` (the paper mode's options ``pause_when_lost``
-    and ``hold_when_still``, docs/model.md §10): dσs/dt = learn · (7)."""
+    """Eq. (7) times the learning gate ``learn`` (the paper mode's option ``pause_when_lost``
+    without ``hold_when_still``, docs/model.md §10): dσs/dt = learn · (7)."""
 
     inputs = FrequencyLearning.inputs + (_LEARN,)
 

@@ -196,12 +196,14 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
     """Multi-resonant frequency-locked loop with offset rejection (MSOGI-FLL; Rodríguez et al.
     2011, the reference of :class:`FrequencyLockedLoop`), bounded (docs/model.md §10)::
 
-        r = trust · (u − b − v1 − v2 − v3 − m vh)             (residual; 0 on lost frames)
+        r = trust z_h² · (u − b − v1 − v2 − v3 − m vh)        (residual; 0 on lost frames)
         dv_n/dt = n ŵ (k_n r − q_n),  dq_n/dt = n ŵ v_n        (n = 1, 2, 3; k_1 = k_m, k_h)
         dvh/dt = ŵ/2 (k_sub eh − qh),  dqh/dt = ŵ/2 vh         (detector at ŵ/2)
-        eh = trust · (u − b − v1 − v2 − v3 − vh),  Ph = vh² + qh²
+        eh = trust z_h² · (u − b − v1 − v2 − v3 − vh),  Ph = vh² + qh²
         dsh/dt = ŵ/(2π n_sub) (c⁴ Ph²/(Ph² + (θ_sub P)²) − sh),  m = sh²
         k_m = k − (k − k_sub_mode) m                           (sub-harmonic mode)
+        u̇ = (u − w_u)/τ_r,  ẏ = (y − w_y)/τ_r,  y = b + v1 + v2 + v3 + m vh   (dw/dt = u̇, ẏ)
+        η = ẏ²/(ẏ² + λ_h u̇² + κ_h ŵ² P),  dz_h/dt = (1 − η)(1 − z_h)/τ_hb − η β z_h/τ_hl
         db/dt = k_dc ŵ r                                         (the offset)
         dc/dt = ŵ/2π (g − c),  dc_l/dt = k ŵ/2 (g − c_l),  g = P/(P + a_min²),  P = v1² + q1²
         dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
@@ -218,7 +220,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
     pass the fundamental's band-pass at |k n/(n² − 1 + j k n)|. Where a component at ŵ/2
     persists (ω̂ sits on the dominant harmonic of a weaker fundamental), the sub-harmonic mode
     m narrows the fundamental's band and takes that component out. On a lost frame (trust 0) the
-    residual is not used: the resonators run on as oscillators at ŵ, predicting the motion.
+    residual is not used: the resonators run on as oscillators at ŵ, predicting the motion; the
+    loop notices a held frame from the input itself too (z_h falls where the input stops while
+    its model moves on, and the model explained the input: β), for a camera without ``detected``.
     The loop's error averaged, e_a, is ω/ŵ − 1 on a sine at ω: past its dead band (ω̂ far below
     the input) it pulls ω̂ up without the clipped peaks of the instantaneous error. The rate
     R tanh(raw/R) is at most rate_max Hz/s; ω̂ stays in [ω_min, ω_max] (approached no faster
@@ -250,6 +254,14 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("n_sub", 3.0, "1", (0.1, 100.0), "persistence of the mode, in cycles of ŵ"),
         Param("k_sub_mode", 0.4, "1", (0.05, 10.0),
               "damping of the fundamental's resonator in the sub-harmonic mode"),
+        Param("held", 1.0, "1", (0.0, 1.0), "1: notice held frames from the input"),
+        Param("lambda_held", 400.0, "1", (0.0, 1e6),
+              "weight λ_h of the input's rate against the model's in the held-frame test"),
+        Param("kappa_held", 0.5, "1", (0.0, 1e6),
+              "weight κ_h of the model's speed ŵ²P: no test near the model's turning points"),
+        Param("tau_rate", 0.04, "s", (1e-3, 10.0), "time constant τ_r of the rate estimates"),
+        Param("tau_held", 0.02, "s", (1e-3, 10.0), "fall time τ_hl of z_h on a held frame"),
+        Param("tau_held_back", 0.2, "s", (1e-3, 10.0), "recovery time τ_hb of z_h"),
     )
     states = (
         State("v", 0.0, "1", "fundamental, band-passed"),
@@ -269,6 +281,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("e_a", 0.0, "1", "the loop's error −k_m r q/P averaged at the rate ŵ"),
         State("e_q", 0.0, "1", "e_a averaged again, at the rate k_q ŵ"),
         State("a_l", 0.0, "1", "the acquisition trust, letting go at the rate k_l ŵ"),
+        State("w_u", 0.0, "1", "the input, lagged by τ_r (its rate: (u − w_u)/τ_r)"),
+        State("w_y", 0.0, "1", "the model's estimate of the input, lagged by τ_r"),
+        State("z_h", 1.0, "1", "trust in the input's own frames: 0 on a held one"),
     )
     inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
@@ -287,11 +302,12 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # dominant harmonic of a weaker fundamental, whose pull through the wide band holds ω̂
         # between the two: the mode narrows the band and takes that component out (§10).
         rest = u.u - x.b - x.v - x.v2 - x.v3
+        trust = u.trust * x.z_h**2
         p_half = x.vh**2 + x.qh**2
         sub = x.c**4 * p_half**2 / (p_half**2 + (p.theta_sub * power)**2 + 1e-24)
         mode = x.sh**2
         kk = p.k - (p.k - p.k_sub_mode) * mode
-        r = u.trust * (rest - mode * x.vh)
+        r = trust * (rest - mode * x.vh)
         # A harmonic's resonator takes only a component weaker than the fundamental: where it
         # is stronger (a sub-multiple ω̂ = f/n), it lets go and the loop moves to that component.
         # They also wait about a cycle for their start-up confidence c (c⁴): while the loop
@@ -302,6 +318,15 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         quality = power / (power + p.rho * x.E + 1e-12)
         # An input that suddenly leaves the model (a stop, a held frame) holds the loop at once.
         fits = power / (power + p.rho_r * r**2 + 1e-12)
+        # A held frame without ``detected``: the input stops (its rate u̇ → 0 through the 5 Hz
+        # filter) while the model it fitted moves on at ŵ√P; the same lag τ_r on both keeps
+        # them in phase. Only where the model explained the input (β), so an acquisition,
+        # whose rates differ for other reasons, is never taken for a held frame (§10).
+        model = x.b + x.v + x.v2 + x.v3 + mode * x.vh
+        rate_u = (u.u - x.w_u) / p.tau_rate
+        rate_y = (model - x.w_y) / p.tau_rate
+        stall = p.held * rate_y**2 / (rate_y**2 + p.lambda_held * rate_u**2
+                                     + p.kappa_held * w**2 * power + 1e-12)
         raw = (-p.gamma * kk * w**2 * r * x.q * u.learn * fits * x.c_loop**p.n_c
                / fmax2(power, p.a_min**2))
         # Acquisition aid: the loop's error averaged, e_a, is ω/ŵ − 1 on a sine at ω off-tune
@@ -326,7 +351,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
             der={"v": w * (kk * r - x.q), "q": w * x.v,
                  "v2": 2 * w * (p.k_h * (h2 * r - (1 - h2) * x.v2) - x.q2), "q2": 2 * w * x.v2,
                  "v3": 3 * w * (p.k_h * (h3 * r - (1 - h3) * x.v3) - x.q3), "q3": 3 * w * x.v3,
-                 "vh": w / 2 * (p.k_sub * u.trust * (rest - x.vh) - x.qh), "qh": w / 2 * x.vh,
+                 "vh": w / 2 * (p.k_sub * trust * (rest - x.vh) - x.qh), "qh": w / 2 * x.vh,
                  "sh": w / (2 * sp.pi * p.n_sub) * (sub - x.sh),
                  "b": p.k_dc * w * r, "omega": dw,
                  # The loop's confidence rises as fast as the resonator's start-up transient
@@ -336,7 +361,10 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  "E": w / sp.pi * (r**2 - x.E),
                  "e_a": u.learn * w * (err - x.e_a),
                  "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q),
-                 "a_l": u.learn * p.k_l * w * (cond - x.a_l)},
+                 "a_l": u.learn * p.k_l * w * (cond - x.a_l),
+                 "w_u": rate_u, "w_y": rate_y,
+                 "z_h": ((1 - stall) * (1 - x.z_h) / p.tau_held_back
+                         - stall * quality * x.z_h / p.tau_held)},
             out={"omega": x.omega, "domega": dw, "gate": gate, "quality": trusted},
             guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
                     "omega_floor": limited < low, "omega_ceiling": limited > high},

@@ -274,6 +274,21 @@ def test_sub_harmonic_mode_lets_go_when_the_dominant_harmonic_stops():
     assert np.all(mode[last] < 0.01)
 
 
+def test_held_frames_noticed_from_the_input_keep_the_phase_without_detected():
+    """Without ``detected`` (lost frames held, nothing tells the loop), 1.4 Hz with 20 % of the
+    frames lost, 8 seeds: with the loop's held-frame test every run's PLV over the last 10 s is
+    within 0.02 of the paper rule's (the acceptance), and the worst run is better than with the
+    test off (measured: worst −0.002 against −0.008; docs/model.md §10)."""
+    grid = R.members(8, noises=(0.0,), drops=(0.2,), freqs=(1.4,))
+    paper = R.run_mode("paper", grid)["plv"]
+    on, off = (R.run_mode("robust", grid, detected=False, params={"cpg.fll.held": h})["plv"]
+               for h in (1.0, 0.0))
+    margin_on = [q - p for p, q in zip(paper, on, strict=True)]
+    margin_off = [q - p for p, q in zip(paper, off, strict=True)]
+    assert min(margin_on) >= -0.02, margin_on
+    assert min(margin_on) > min(margin_off), (margin_on, margin_off)
+
+
 def test_reduced_grid_keeps_every_invariant_and_the_paper_rules_phase():
     """A reduced grid (1 seed, 2 × 2 × 2 cells) of the robustness analysis; the whole grid is
     ``cpgblocks analyze robustness``."""
@@ -332,12 +347,13 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq, al) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq, al, wu, wy, zh) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.05**2 + 0.003 * ms)
     trust = z**2
     gate = trust * m
+    trust_loop = trust * zh**2  # the loop's: lost frames (d) and held ones (z_h)
     wmin, wmax = 2 * math.pi * 0.1, 2 * math.pi * 3.0
     wh = min(max(om, wmin), wmax)
     P, P2, P3, Ph = v * v + q * q, v2 * v2 + q2 * q2, v3 * v3 + q3 * q3, vh * vh + qh * qh
@@ -345,12 +361,16 @@ def _deriv(x, F, d):
     k_sub, theta_sub, n_sub, k_sub_mode = 0.4, 1 / 64, 3.0, 0.4
     k, msub = math.sqrt(2), sh * sh
     km = k - (k - k_sub_mode) * msub
-    r = trust * (rest - msub * vh)
+    r = trust_loop * (rest - msub * vh)
+    rate_u = (F - wu) / 0.04
+    rate_y = (b + v + v2 + v3 + msub * vh - wy) / 0.04
     h2 = c**4 * P / (P + 4 * P2 + 1e-12)
     h3 = c**4 * P / (P + 4 * P3 + 1e-12)
     kh, kdc, gam, amin, rho = 0.2, 0.2, 0.35, 0.1, 32.0
     g = P / (P + amin**2)
     beta = P / (P + rho * E + 1e-12)
+    stall = rate_y**2 / (rate_y**2 + 400 * rate_u**2 + 0.5 * wh**2 * P + 1e-12)
+    dzh = (1 - stall) * (1 - zh) / 0.2 - stall * beta * zh / 0.02
     aq = cl * min(max((eq - 0.25) / 0.05, 0.0), 1.0)
     beta = beta + (1 - beta) * max(aq, al)
     fits = P / (P + 9.0 * r * r + 1e-12)
@@ -387,12 +407,12 @@ def _deriv(x, F, d):
                      3 * wh * (kh * (h3 * r - (1 - h3) * v3) - q3), 3 * wh * v3,
                      kdc * wh * r, dom, wh / (2 * math.pi) * (g - c),
                      wh / math.pi * (r * r - E), dp[0], dp[1], k * wh / 2 * (g - cl),
-                     wh / 2 * (k_sub * trust * (rest - vh) - qh), wh / 2 * vh,
+                     wh / 2 * (k_sub * trust_loop * (rest - vh) - qh), wh / 2 * vh,
                      wh / (2 * math.pi * n_sub)
                      * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
                      gate * wh * (ei - ea),
                      (rate**2 - ms) / 5.0, gate * 0.3 * wh * (ea - eq),
-                     gate * 0.5 * wh * (aq - al)])
+                     gate * 0.5 * wh * (aq - al), rate_u, rate_y, dzh])
 
 
 def test_independent_implementation_of_section_10_agrees():
@@ -409,9 +429,10 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1], float)
     n = int(round(T / DT))
     sig, omega, pend, half, aid, trust = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]], [x[30]]
+    held = [x[34]]
     for i in range(n):
         t = i * DT
         k1 = _deriv(x, float(F(t)), D(t))
@@ -425,6 +446,7 @@ def test_independent_implementation_of_section_10_agrees():
         half.append(x[25])
         aid.append(x[28])
         trust.append(x[30])
+        held.append(x[34])
     r = _top(True, entrainment="robust").simulate(T, DT, inputs={
         "F": F, "D": lambda t: np.where((np.asarray(t) >= 3.003) & (np.asarray(t) < 3.303),
                                         0.0, 1.0)})
@@ -434,6 +456,8 @@ def test_independent_implementation_of_section_10_agrees():
     assert np.max(np.abs(r["cpg.fll.vh"] - np.array(half))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.e_a"] - np.array(aid))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.e_q"] - np.array(trust))) <= 1e-9
+    assert np.max(np.abs(r["cpg.fll.z_h"] - np.array(held))) <= 1e-9
+    assert min(held) < 0.9  # the stop at 0.5 is taken for a held frame (z_h falls)
     # the start from 0.455 Hz passes the aid's dead band and the acquisition trust's ramp
     assert max(aid) > 0.3 and max(trust) > 0.3
     # the gate is closed from ≈ 4.7 s on, and p then falls as exp(−t/τ_p), τ_p = 0.2 s
@@ -582,7 +606,7 @@ def _lock_gap(what, f, measured):
 
 @pytest.mark.parametrize("f", [
     0.3, 0.6, 1.0,
-    _lock_gap("3 cycles", 1.4, "3.0 clean, 3.2 with 5 % lost, 4.2 with noise 0.05 and 5 % lost")])
+    _lock_gap("3 cycles", 1.4, "3.0 clean, 3.2 with 5 % lost, 4.3 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""

@@ -251,7 +251,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("k_sub", 0.4, "1", (0.0, 10.0), "damping of the detector at ŵ/2 (0: no mode)"),
         Param("theta_sub", 1 / 64, "1", (1e-6, 10.0),
               "power at ŵ/2, relative to P, above which the sub-harmonic mode engages"),
-        Param("n_sub", 3.0, "1", (0.1, 100.0), "persistence of the mode, in cycles of ŵ"),
+        Param("n_sub", 5.0, "1", (0.1, 100.0), "persistence of the mode, in cycles of ŵ"),
         Param("k_sub_mode", 0.4, "1", (0.05, 10.0),
               "damping of the fundamental's resonator in the sub-harmonic mode"),
         Param("held", 1.0, "1", (0.0, 1.0), "1: notice held frames from the input"),

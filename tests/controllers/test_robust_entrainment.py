@@ -238,7 +238,7 @@ def test_second_harmonic_dominant_input_keeps_sigma_in_range(periodic_runs):
 
 def test_second_harmonic_dominant_input_locks_to_one_of_them(periodic_runs):
     """0.5 sin θ + sin(2θ + φ): every f0 of the last 20 s within 5 % of f or of 2f (measured:
-    every input on 2f, within 0.994-1.008 × 2f; docs/model.md §10, the sub-harmonic mode)."""
+    every input on 2f, within 0.994-1.007 × 2f; docs/model.md §10, the sub-harmonic mode)."""
     for case, (f0, _, _) in periodic_runs.items():
         if case[0] == "second":
             f = case[1]
@@ -249,7 +249,7 @@ def test_second_harmonic_dominant_input_locks_to_one_of_them(periodic_runs):
 def test_sub_harmonic_mode_lets_go_when_the_dominant_harmonic_stops():
     """30 s of 0.5 sin θ + sin(2θ + φ) (the loop on 2f, its sub-harmonic mode on), then sin θ
     alone: nothing is left at ŵ, the mode falls and f0 comes down to the input's f, within
-    5 % over the last 10 s of 70 s (measured: locked 4.8-4.9 cycles after the change)."""
+    5 % over the last 10 s of 70 s (measured: locked 5.6-6.1 cycles after the change)."""
     from cpgblocks.experiments.metrics import f0_from_sigma_s
 
     f, cases = 0.8, (0.0, math.pi / 2)
@@ -358,7 +358,7 @@ def _deriv(x, F, d):
     wh = min(max(om, wmin), wmax)
     P, P2, P3, Ph = v * v + q * q, v2 * v2 + q2 * q2, v3 * v3 + q3 * q3, vh * vh + qh * qh
     rest = F - b - v - v2 - v3
-    k_sub, theta_sub, n_sub, k_sub_mode = 0.4, 1 / 64, 3.0, 0.4
+    k_sub, theta_sub, n_sub, k_sub_mode = 0.4, 1 / 64, 5.0, 0.4
     k, msub = math.sqrt(2), sh * sh
     km = k - (k - k_sub_mode) * msub
     r = trust_loop * (rest - msub * vh)

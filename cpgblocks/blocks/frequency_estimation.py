@@ -243,7 +243,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
         Param("gamma_a", 6.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
         Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),
-        Param("theta_q", 0.25, "1", (0.0, 10.0), "e_q above which an acquisition is trusted"),
+        Param("theta_q", 0.38, "1", (0.0, 10.0), "e_q above which an acquisition is trusted"),
         Param("delta_q", 0.05, "1", (1e-3, 10.0), "width δ_q of that trust's ramp"),
         Param("k_q", 0.3, "1", (1e-3, 10.0), "rate of the average e_q per rad"),
         Param("k_l", 0.5, "1", (1e-3, 10.0), "rate per rad at which the trust lets go"),

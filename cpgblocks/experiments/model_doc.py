@@ -178,8 +178,10 @@ def robustness_tables() -> list[str]:
 
 
 def modes_table(paper: dict) -> list[str]:
-    """Lock time in cycles, PLV and f0 wobble of both modes per joint and interaction."""
-    fast = run_experiment("all", figures=False, entrainment="fast")["experiments"]
+    """Lock time in cycles, PLV, f0 wobble and overshoot of the three entrainment modes per
+    joint and interaction."""
+    runs = [paper] + [run_experiment("all", figures=False, entrainment=mode)["experiments"]
+                      for mode in ("fast", "robust")]
 
     def c(h):
         if not h["f_input_hz"]:
@@ -187,25 +189,27 @@ def modes_table(paper: dict) -> list[str]:
         v = h.get("time_to_lock_cycles")
         return "never" if v is None else f"{v:.1f}"
 
-    def w(h):
-        v = h.get("f0_wobble")
+    def pct(v):
         return "–" if v is None or not math.isfinite(v) else f"{100 * v:.1f} %"
 
-    out = ["### Both entrainment modes (`--entrainment paper` / `fast`)", "",
-           "Same runs, and `cpgblocks experiment all --entrainment fast`. Lock: cycles of the "
-           "input from the start of the half until the cycle-averaged f0 stays within 2 % "
-           "(`time_to_lock_cycles`); wobble: (max − min) of f0 over the half's last 5 s "
-           "relative to the input frequency (`f0_wobble`).", "",
-           "| interaction | joint | lock h1 paper/fast (cycles) | lock h2 paper/fast (cycles) "
-           "| PLV last 10 s paper/fast | wobble h2 paper/fast |", "|---|---|---|---|---|---|"]
+    out = ["### The entrainment modes (`--entrainment paper` / `fast` / `robust`)", "",
+           "Same runs, and `cpgblocks experiment all --entrainment fast` and `--entrainment "
+           "robust`. Lock: cycles of the input from the start of the half until the "
+           "cycle-averaged f0 stays within 2 % (`time_to_lock_cycles`); wobble: (max − min) of "
+           "f0 over the half's last 5 s relative to the input frequency (`f0_wobble`); "
+           "overshoot: `f0_overshoot` of the second half.", "",
+           "| interaction | joint | lock h1 (cycles) | lock h2 (cycles) | PLV last 10 s "
+           "| wobble h2 | overshoot h2 |", "|---|---|---|---|---|---|---|"]
     for name, m in paper.items():
-        for joint, pj in m["joints"].items():
-            fj = fast[name]["joints"][joint]
-            (p1, p2), (f1, f2) = pj["halves"], fj["halves"]
-            out.append(f"| {name} | {joint} | {c(p1)}/{c(f1)} | {c(p2)}/{c(f2)} | "
-                       f"{pj['plv_last_10s']:.3f}/{fj['plv_last_10s']:.3f} | "
-                       f"{w(p2)}/{w(f2)} |")
-    return out + [""]
+        for joint in m["joints"]:
+            js = [r[name]["joints"][joint] for r in runs]
+            h1 = "/".join(c(j["halves"][0]) for j in js)
+            h2 = "/".join(c(j["halves"][1]) for j in js)
+            plv = "/".join(f"{j['plv_last_10s']:.3f}" for j in js)
+            wob = "/".join(pct(j["halves"][1].get("f0_wobble")) for j in js)
+            ovs = "/".join(pct(j["halves"][1].get("f0_overshoot")) for j in js)
+            out.append(f"| {name} | {joint} | {h1} | {h2} | {plv} | {wob} | {ovs} |")
+    return out + ["", "Each cell: paper / fast / robust.", ""]
 
 
 def template_text() -> str:

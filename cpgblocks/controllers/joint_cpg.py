@@ -55,6 +55,8 @@ DEFAULTS = {
 #: rejects harmonics and offsets, blends with eq. (7) and pauses on lost frames (docs/model.md
 #: §10).
 ENTRAINMENT_MODES = ("paper", "fast", "robust")
+#: Recovery time of the robust mode's trust after a lost frame (docs/model.md §10).
+ROBUST_TAU_BACK = 0.02
 #: Frequencies (Hz) the robust mode's estimate and σs are kept within (docs/model.md §10).
 F_RANGE_HZ = (0.1, 3.0)
 #: The declared range of σs in the robust mode: σs*(f) = τm τs (2πf)² − 1 + σf at the ends of
@@ -108,8 +110,12 @@ def joint_cpg(
     _add_cells(d, inhibition, v)
     if gated:
         holds = entrainment == "robust" or hold_when_still
+        # The robust loop's own guards (fit, the held-frame test z_h) keep a held frame's
+        # catch-up out of ω̂, so its trust comes back at the rate it fell (τ_back = τ_lost):
+        # while it is down the resonators run undamped, and at start-up their transient stays.
+        back = {"tau_back": ROBUST_TAU_BACK} if entrainment == "robust" else {}
         d.add("gate", lib.LearningGate(relative=holds), pause=float(fast or pause_when_lost),
-              still=float(holds))
+              still=float(holds), **back)
     if fast:
         loop = (lib.HarmonicFrequencyLockedLoop if entrainment == "robust"
                 else lib.GatedFrequencyLockedLoop)

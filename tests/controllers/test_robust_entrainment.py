@@ -401,7 +401,7 @@ def _deriv(x, F, d):
     de = [gate * 0.02 * math.tanh(abs(100 * Fc)) * (1 - (e * Fc) ** 2)
           for Fc, e in ((-F, eE), (F, eF))]
     return np.array([dVE, dyE, dVF, dyF, dsE, dsF, da[0], da[1], de[0], de[1],
-                     dd * (1 - z) / 0.1 - (1 - dd) * z / 0.02, rate,
+                     dd * (1 - z) / 0.02 - (1 - dd) * z / 0.02, rate,
                      wh * (km * r - q), wh * v,
                      2 * wh * (kh * (h2 * r - (1 - h2) * v2) - q2), 2 * wh * v2,
                      3 * wh * (kh * (h3 * r - (1 - h3) * v3) - q3), 3 * wh * v3,
@@ -606,8 +606,8 @@ def _lock_gap(what, f, measured):
 
 @pytest.mark.parametrize("f", [
     0.3, 0.6,
-    _lock_gap("3 cycles", 1.0, "2.7 clean, 3.5 with noise 0.05 and 5 % lost"),
-    _lock_gap("3 cycles", 1.4, "3.1 clean, 3.1 with 5 % lost, 4.5 with noise 0.05 and 5 % lost")])
+    1.0,
+    _lock_gap("3 cycles", 1.4, "3.1 clean, 3.1 with 5 % lost, 4.4 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""

@@ -209,7 +209,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
         raw = −γ k_m ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
               + γ_a ŵ² max(e_a − δ_a, 0) · learn · c_l                (acquisition aid)
-        de_a/dt = learn · ŵ (−k_m r q1/max(P, a_min²) − e_a),  de_q/dt = learn · k_q ŵ (e_a − e_q)
+        de_a/dt = learn · ŵ (max(−k_m r q1/max(P, a_min²), e_0) − e_a)
+        de_q/dt = learn · k_q ŵ (e_a − e_q)
         a = c_l · min(max((e_q − θ_q)/δ_q, 0), 1),  quality = β + (1 − β) a
         dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
         ŵ = min(max(ω̂, ω_min), ω_max),  R = 2π rate_max
@@ -243,6 +244,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
         Param("gamma_a", 6.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
         Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),
+        Param("e_floor", 0.0, "1", (-100.0, 0.0), "floor e_0 of the error the aid averages"),
         Param("theta_q", 0.38, "1", (0.0, 10.0), "e_q above which an acquisition is trusted"),
         Param("delta_q", 0.05, "1", (1e-3, 10.0), "width δ_q of that trust's ramp"),
         Param("k_q", 0.3, "1", (1e-3, 10.0), "rate of the average e_q per rad"),
@@ -278,7 +280,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("c", 0.0, "1", "start-up confidence of the harmonics: the gate over about a cycle"),
         State("c_loop", 0.0, "1", "start-up confidence of the loop: the gate at the rate k ω̂/2"),
         State("E", 0.0, "1", "residual power averaged over about half a cycle"),
-        State("e_a", 0.0, "1", "the loop's error −k_m r q/P averaged at the rate ŵ"),
+        State("e_a", 0.0, "1", "the loop's error −k_m r q/P, floored at e_0, averaged at ŵ"),
         State("e_q", 0.0, "1", "e_a averaged again, at the rate k_q ŵ"),
         State("a_l", 0.0, "1", "the acquisition trust, letting go at the rate k_l ŵ"),
         State("w_u", 0.0, "1", "the input, lagged by τ_r (its rate: (u − w_u)/τ_r)"),
@@ -333,6 +335,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # (the phasor winds once per input cycle), unbounded where the instantaneous error's
         # peaks are clipped by the rate limit; past a dead band (ω̂ well below the input) it
         # pulls ω̂ up at a rate that grows with the distance, not only with ŵ².
+        # The aid and the trust look only for ω̂ below the input: the error's bursts below e_0
+        # (the phasor turning slower than ŵ, even backwards, where the start-up orbit passes
+        # near the origin) would only hold them off (§10).
         err = -kk * r * x.q / fmax2(power, p.a_min**2)
         raw = raw + p.gamma_a * w**2 * fmax2(x.e_a - p.delta_a, 0) * u.learn * x.c_loop
         # While ω̂ is known to be below the input (e_q, the aid's error averaged again so that a
@@ -359,7 +364,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  # over half a cycle, so that β recovers soon after the residual has gone.
                  "c": w / (2 * sp.pi) * (gate - x.c), "c_loop": p.k * w / 2 * (gate - x.c_loop),
                  "E": w / sp.pi * (r**2 - x.E),
-                 "e_a": u.learn * w * (err - x.e_a),
+                 "e_a": u.learn * w * (fmax2(err, p.e_floor) - x.e_a),
                  "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q),
                  "a_l": u.learn * p.k_l * w * (cond - x.a_l),
                  "w_u": rate_u, "w_y": rate_y,

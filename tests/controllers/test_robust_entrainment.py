@@ -410,7 +410,7 @@ def _deriv(x, F, d):
                      wh / 2 * (k_sub * trust_loop * (rest - vh) - qh), wh / 2 * vh,
                      wh / (2 * math.pi * n_sub)
                      * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
-                     gate * wh * (ei - ea),
+                     gate * wh * (max(ei, 0.0) - ea),
                      (rate**2 - ms) / 5.0, gate * 0.3 * wh * (ea - eq),
                      gate * 0.5 * wh * (aq - al), rate_u, rate_y, dzh])
 
@@ -607,7 +607,7 @@ def _lock_gap(what, f, measured):
 @pytest.mark.parametrize("f", [
     0.3, 0.6,
     1.0,
-    _lock_gap("3 cycles", 1.4, "3.1 clean, 3.1 with 5 % lost, 4.4 with noise 0.05 and 5 % lost")])
+    _lock_gap("3 cycles", 1.4, "3.05 clean, 3.02 with 5 % lost, 4.2 with noise 0.05 and 5 % lost")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""

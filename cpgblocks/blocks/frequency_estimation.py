@@ -240,7 +240,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("a_min", 0.1, "1", (1e-6, 10.0), "input amplitude below which ω̂ holds"),
         Param("rho", 32.0, "1", (0.0, 1e6), "weight ρ of the residual power in the quality"),
         Param("rho_r", 9.0, "1", (0.0, 1e6), "weight ρ_r of the instantaneous residual (0: off)"),
-        Param("rate_max", 1.0, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
+        Param("rate_max", 1.3, "Hz/s", (1e-3, 100.0), "largest rate of the estimate"),
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
         Param("gamma_a", 6.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
         Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),

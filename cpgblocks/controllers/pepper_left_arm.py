@@ -77,9 +77,11 @@ CPG3_FLL = {"k": 0.5, "n_c": 0.0}
 #: earlier, slower still detector and a short pending lag keep its lock (the faster detector
 #: and τ_p = 0.2 s made EY lock 4 s later in the movement interaction). Its loop's aid keeps
 #: the error's bursts down to −1 (the phasor at rest): the input follows CPG2's σs, and with the
-#: floor at 0 the acquisition trust held while ω̂ passed it (EY's PLV 0.959).
+#: floor at 0 the acquisition trust held while ω̂ passed it (EY's PLV 0.959). Its loop keeps
+#: the rate limit at 1 Hz/s: with CPG1's and CPG2's 1.3 Hz/s EY's f0 went 12.8 % above
+#: 0.9 Hz (PLV 0.956).
 CPG3_ROBUST = {"gate.tau_d": 0.05, "gate.k_still": 0.0, "fl_E.tau_p": 0.01, "fl_F.tau_p": 0.01,
-               "fll.e_floor": -1.0}
+               "fll.e_floor": -1.0, "fll.rate_max": 1.0}
 
 
 def identified_servo_for(joint: str) -> Block:

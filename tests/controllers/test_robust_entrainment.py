@@ -377,7 +377,7 @@ def _deriv(x, F, d):
     raw = -gam * km * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
     ei = -km * r * q / max(P, amin**2)
     raw += 6.0 * wh**2 * max(ea - 0.3, 0.0) * gate * cl
-    big = 2 * math.pi * 1.0
+    big = 2 * math.pi * 1.3
     lim = big * math.tanh(raw / big)
     dom = min(max(lim, (wmin - om) / 0.05), (wmax - om) / 0.05)
     out, dp = [], []
@@ -607,7 +607,7 @@ def _lock_gap(what, f, measured):
 @pytest.mark.parametrize("f", [
     0.3, 0.6,
     1.0,
-    _lock_gap("3 cycles", 1.4, "3.05 clean, 3.02 with 5 % lost, 4.2 with noise 0.05 and 5 % lost")])
+    _lock_gap("3 cycles", 1.4, "3.94 with noise 0.05 and 5 % lost (clean 2.72)")])
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""

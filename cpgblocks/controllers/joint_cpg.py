@@ -109,13 +109,7 @@ def joint_cpg(
     d = Diagram(name, "plastic CPG of one joint (Fig. 1, eqs. 1-10)")
     _add_cells(d, inhibition, v)
     if gated:
-        holds = entrainment == "robust" or hold_when_still
-        # The robust loop's own guards (fit, the held-frame test z_h) keep a held frame's
-        # catch-up out of ω̂, so its trust comes back at the rate it fell (τ_back = τ_lost):
-        # while it is down the resonators run undamped, and at start-up their transient stays.
-        back = {"tau_back": ROBUST_TAU_BACK} if entrainment == "robust" else {}
-        d.add("gate", lib.LearningGate(relative=holds), pause=float(fast or pause_when_lost),
-              still=float(holds), **back)
+        _add_gate(d, entrainment, pause_when_lost, hold_when_still)
     if fast:
         loop = (lib.HarmonicFrequencyLockedLoop if entrainment == "robust"
                 else lib.GatedFrequencyLockedLoop)
@@ -148,6 +142,19 @@ def joint_cpg(
     d.expose_output("offset", "out.out")
     d.expose_output("sigma_s", "fl_F.sigma_s")
     return d
+
+
+def _add_gate(d: Diagram, entrainment: str, pause_when_lost: bool,
+              hold_when_still: bool) -> None:
+    """The learning gate of the fast and robust modes and of the paper mode's options."""
+    fast = entrainment != "paper"
+    holds = entrainment == "robust" or hold_when_still
+    # The robust loop's own guards (fit, the held-frame test z_h) keep a held frame's
+    # catch-up out of ω̂, so its trust comes back at the rate it fell (τ_back = τ_lost):
+    # while it is down the resonators run undamped, and at start-up their transient stays.
+    back = {"tau_back": ROBUST_TAU_BACK} if entrainment == "robust" else {}
+    d.add("gate", lib.LearningGate(relative=holds), pause=float(fast or pause_when_lost),
+          still=float(holds), **back)
 
 
 def _check_options(name: str, values: dict, entrainment: str, weighted) -> None:

@@ -179,6 +179,7 @@ def _sigma_star(f_hz: float, tau_m: float = 0.35, tau_s: float = 3.5, sigma_f: f
 
 
 _LEARN = Port("learn", description="learning gate: 1 learn, 0 hold")
+_TRUST = Port("trust", description="z² of the gate: 1 on detected frames, 0 on lost ones")
 
 
 class _Gated:
@@ -255,7 +256,7 @@ class BlendedFrequencyLearning(FrequencyLearning):
     inputs = TrackedFrequencyLearning.inputs + (
         Port("quality", description="quality β of the estimate"),
         _LEARN,
-        Port("trust", description="z² of the gate: 1 on detected frames, 0 on lost ones"),
+        _TRUST,
     )
 
     def equations(self, s):
@@ -273,7 +274,6 @@ class BlendedFrequencyLearning(FrequencyLearning):
                               "p": (pending - u.trust * x.p) / p.tau_p}, out=paper.out,
                          guards={**paper.guards, "sigma_floor": raw < low,
                                  "sigma_ceiling": raw > high})
-
 
 
 class HeldFrequencyLearning(FrequencyLearning):
@@ -306,7 +306,7 @@ class HeldFrequencyLearning(FrequencyLearning):
     )
     inputs = FrequencyLearning.inputs + (
         _LEARN,
-        Port("trust", description="z² of the gate: 1 on detected frames, 0 on lost ones"),
+        _TRUST,
     )
 
     def equations(self, s):

@@ -24,6 +24,8 @@ from cpgblocks.core.functions import fmax2, fmin2
 OMEGA0 = math.sqrt(10.0 / (0.35 * 3.5))
 #: Time constant (s) of the approach to the floor of ω̂ (stable for RK4 at dt = 10 ms).
 FLOOR_TAU = 0.05
+#: Fall time (s) of the trust in the input's own phasor on a lost frame (docs/model.md §10).
+PHASE_FALL_TAU = 0.01
 
 
 class FrequencyLockedLoop(SymbolicBlock):
@@ -244,7 +246,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("omega_min", 0.2 * math.pi, "rad/s", (1e-3, 100.0), "floor of ω̂ (0.1 Hz)"),
         Param("gamma_a", 6.0, "1", (0.0, 100.0), "gain γ_a of the acquisition aid"),
         Param("delta_a", 0.3, "1", (0.0, 10.0), "dead band δ_a of the acquisition aid"),
-        Param("e_floor", 0.0, "1", (-100.0, 0.0), "floor e_0 of the error the aid averages"),
+        Param("e_floor", -3.0, "1", (-100.0, 0.0), "floor e_0 of the error the aid averages"),
         Param("theta_q", 0.38, "1", (0.0, 10.0), "e_q above which an acquisition is trusted"),
         Param("delta_q", 0.05, "1", (1e-3, 10.0), "width δ_q of that trust's ramp"),
         Param("k_q", 0.3, "1", (1e-3, 10.0), "rate of the average e_q per rad"),
@@ -264,6 +266,12 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Param("tau_rate", 0.04, "s", (1e-3, 10.0), "time constant τ_r of the rate estimates"),
         Param("tau_held", 0.02, "s", (1e-3, 10.0), "fall time τ_hl of z_h on a held frame"),
         Param("tau_held_back", 0.2, "s", (1e-3, 10.0), "recovery time τ_hb of z_h"),
+        Param("tau_phase", 0.1, "s", (1e-3, 10.0),
+              "second lag τ_φ of the input, whose phasor the aid reads during the start-up"),
+        Param("msq_phase", 0.05, "1", (1e-6, 10.0),
+              "mean square s_φ of the lagged input at which its phasor counts half"),
+        Param("tau_phase_back", 0.08, "s", (1e-3, 10.0),
+              "recovery time τ_φb of the trust in that phasor after a lost frame"),
     )
     states = (
         State("v", 0.0, "1", "fundamental, band-passed"),
@@ -286,6 +294,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         State("w_u", 0.0, "1", "the input, lagged by τ_r (its rate: (u − w_u)/τ_r)"),
         State("w_y", 0.0, "1", "the model's estimate of the input, lagged by τ_r"),
         State("z_h", 1.0, "1", "trust in the input's own frames: 0 on a held one"),
+        State("w_p", 0.0, "1", "the input lagged by τ_r and again by τ_φ: its phasor's position"),
+        State("s_p", 0.0, "1", "mean square of w_p − b, at the rate ŵ"),
+        State("z_p", 1.0, "1", "trust in the input's phasor: 0 on a lost frame, back over τ_φb"),
     )
     inputs = (Port("u", description="normalised input F"), _TRUST, _LEARN)
     outputs = (
@@ -339,6 +350,19 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # (the phasor turning slower than ŵ, even backwards, where the start-up orbit passes
         # near the origin) would only hold them off (§10).
         err = -kk * r * x.q / fmax2(power, p.a_min**2)
+        # During the start-up the resonator's free response at ŵ is as large as its forced
+        # one, their sum passes near the origin and its phasor does not wind once per input
+        # cycle. The input's own phasor (w_p − b, ẇ_p/ŵ), whose turning rate relative to ŵ
+        # also averages ω/ŵ − 1, has no such transient; the aid reads it until the confidence
+        # c has risen, where the input is strong enough (s_p) and not just after a lost frame
+        # (z_p), whose catch-up would look like a burst of speed (§10).
+        pos = x.w_p - x.b
+        vel = (x.w_u - x.w_p) / p.tau_phase
+        acc = (rate_u - vel) / p.tau_phase
+        err_phase = (vel**2 - pos * acc) / (w**2 * pos**2 + vel**2 + 1e-6 * w**2) - 1
+        strong = x.s_p**2 / (x.s_p**2 + p.msq_phase**2)
+        err_mix = x.c * err + (1 - x.c) * err_phase
+        weight = x.z_p * (x.c + (1 - x.c) * strong)
         raw = raw + p.gamma_a * w**2 * fmax2(x.e_a - p.delta_a, 0) * u.learn * x.c_loop
         # While ω̂ is known to be below the input (e_q, the aid's error averaged again so that a
         # held frame's burst does not count), σs may follow σs*(ω̂) from below before the
@@ -364,10 +388,12 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  # over half a cycle, so that β recovers soon after the residual has gone.
                  "c": w / (2 * sp.pi) * (gate - x.c), "c_loop": p.k * w / 2 * (gate - x.c_loop),
                  "E": w / sp.pi * (r**2 - x.E),
-                 "e_a": u.learn * w * (fmax2(err, p.e_floor) - x.e_a),
+                 "e_a": u.learn * weight * w * (fmax2(err_mix, p.e_floor) - x.e_a),
                  "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q),
                  "a_l": u.learn * p.k_l * w * (cond - x.a_l),
-                 "w_u": rate_u, "w_y": rate_y,
+                 "w_u": rate_u, "w_y": rate_y, "w_p": vel, "s_p": w * (pos**2 - x.s_p),
+                 "z_p": (fmin2(trust - x.z_p, 0) / PHASE_FALL_TAU
+                         + fmax2(trust - x.z_p, 0) / p.tau_phase_back),
                  "z_h": ((1 - stall) * (1 - x.z_h) / p.tau_held_back
                          - stall * quality * x.z_h / p.tau_held)},
             out={"omega": x.omega, "domega": dw, "gate": gate, "quality": trusted},

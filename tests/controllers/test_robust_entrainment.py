@@ -347,7 +347,8 @@ def _rs(V, y, F, y_other, sigma_s, A_f, eps):
 
 def _deriv(x, F, d):
     (VE, yE, VF, yF, sE, sF, aE, aF, eE, eF, z, w,
-     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq, al, wu, wy, zh) = x
+     v, q, v2, q2, v3, q3, b, om, c, E, pE, pF, cl, vh, qh, sh, ea, ms, eq, al, wu, wy, zh,
+     wp, sp, zp) = x
     dd = min(max(d, 0.0), 1.0)
     rate = (F - w) / 0.04
     m = rate**2 / (rate**2 + 0.05**2 + 0.003 * ms)
@@ -376,6 +377,13 @@ def _deriv(x, F, d):
     fits = P / (P + 9.0 * r * r + 1e-12)
     raw = -gam * km * wh**2 * r * q * gate * fits * cl / max(P, amin**2)
     ei = -km * r * q / max(P, amin**2)
+    # the input's own phasor (w_p − b, ẇ_p/ŵ) and its turning rate relative to ŵ, minus 1
+    pos, vel = wp - b, (wu - wp) / 0.1
+    acc = (rate_u - vel) / 0.1
+    ephi = (vel**2 - pos * acc) / (wh**2 * pos**2 + vel**2 + 1e-6 * wh**2) - 1
+    strong = sp**2 / (sp**2 + 0.05**2)
+    ei = c * ei + (1 - c) * ephi
+    weight = zp * (c + (1 - c) * strong)
     raw += 6.0 * wh**2 * max(ea - 0.3, 0.0) * gate * cl
     big = 2 * math.pi * 1.3
     lim = big * math.tanh(raw / big)
@@ -410,15 +418,17 @@ def _deriv(x, F, d):
                      wh / 2 * (k_sub * trust_loop * (rest - vh) - qh), wh / 2 * vh,
                      wh / (2 * math.pi * n_sub)
                      * (c**4 * Ph**2 / (Ph**2 + (theta_sub * P)**2 + 1e-24) - sh),
-                     gate * wh * (max(ei, 0.0) - ea),
+                     gate * weight * wh * (max(ei, -3.0) - ea),
                      (rate**2 - ms) / 5.0, gate * 0.3 * wh * (ea - eq),
-                     gate * 0.5 * wh * (aq - al), rate_u, rate_y, dzh])
+                     gate * 0.5 * wh * (aq - al), rate_u, rate_y, dzh,
+                     vel, wh * (pos**2 - sp),
+                     min(trust_loop - zp, 0.0) / 0.01 + max(trust_loop - zp, 0.0) / 0.08])
 
 
 def test_independent_implementation_of_section_10_agrees():
-    """1.2 Hz with lost frames over [3.003, 3.303) s (p holds), then the input held at 0.5 from
+    """1.4 Hz with lost frames over [3.003, 3.303) s (p holds), then the input held at 0.5 from
     4.503 s on (the gate closes and p falls: the veto)."""
-    f, T = 1.2, 6.0
+    f, T = 1.4, 6.0
 
     def F(t):
         t = np.asarray(t, float)
@@ -429,10 +439,11 @@ def test_independent_implementation_of_section_10_agrees():
 
     om0 = math.sqrt(10 / (TAU_M * TAU_S))
     x = np.array([0, -0.216, 0, -0.216, 10, 10, 1, 1, 1, 1, 1, 0,
-                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1], float)
+                  0, 0, 0, 0, 0, 0, 0, om0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1,
+                  0, 0, 1], float)
     n = int(round(T / DT))
     sig, omega, pend, half, aid, trust = [x[5]], [x[19]], [x[23]], [x[25]], [x[28]], [x[30]]
-    held = [x[34]]
+    held, phase_trust = [x[34]], [x[37]]
     for i in range(n):
         t = i * DT
         k1 = _deriv(x, float(F(t)), D(t))
@@ -447,6 +458,7 @@ def test_independent_implementation_of_section_10_agrees():
         aid.append(x[28])
         trust.append(x[30])
         held.append(x[34])
+        phase_trust.append(x[37])
     r = _top(True, entrainment="robust").simulate(T, DT, inputs={
         "F": F, "D": lambda t: np.where((np.asarray(t) >= 3.003) & (np.asarray(t) < 3.303),
                                         0.0, 1.0)})
@@ -457,7 +469,9 @@ def test_independent_implementation_of_section_10_agrees():
     assert np.max(np.abs(r["cpg.fll.e_a"] - np.array(aid))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.e_q"] - np.array(trust))) <= 1e-9
     assert np.max(np.abs(r["cpg.fll.z_h"] - np.array(held))) <= 1e-9
+    assert np.max(np.abs(r["cpg.fll.z_p"] - np.array(phase_trust))) <= 1e-9
     assert min(held) < 0.9  # the stop at 0.5 is taken for a held frame (z_h falls)
+    assert min(phase_trust) < 0.01  # the lost frames hold the input's phasor out of e_a
     # the start from 0.455 Hz passes the aid's dead band and the acquisition trust's ramp
     assert max(aid) > 0.3 and max(trust) > 0.39
     # the gate is closed from ≈ 4.7 s on, and p then falls as exp(−t/τ_p), τ_p = 0.2 s
@@ -598,16 +612,7 @@ def camera_grid_locks():
     return out
 
 
-def _lock_gap(what, f, measured):
-    return pytest.param(f, marks=pytest.mark.xfail(strict=True, reason=(
-        f"measured at {f} Hz: {measured}; the acceptance asks {what} (docs/model.md §10 "
-        "Limits)")))
-
-
-@pytest.mark.parametrize("f", [
-    0.3, 0.6,
-    1.0,
-    _lock_gap("3 cycles", 1.4, "3.94 with noise 0.05 and 5 % lost (clean 2.72)")])
+@pytest.mark.parametrize("f", R.FREQS)
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""
@@ -617,8 +622,7 @@ def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_loc
     assert not slow, slow
 
 
-@pytest.mark.parametrize("f", [
-    0.3, 0.6, 1.0, 1.4])
+@pytest.mark.parametrize("f", R.FREQS)
 def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
     """Noise ≤ 0.1 and ≤ 10 % of the frames lost: the band within 5 cycles."""
     robust = camera_grid_locks["robust"]

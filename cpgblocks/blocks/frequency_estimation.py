@@ -211,7 +211,11 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         dE/dt = ŵ/π (r² − E),  β = P/(P + ρ E)                   (quality of the estimate)
         raw = −γ k_m ŵ² r q1 · learn · c_l^n_c · P/(P + ρ_r r²) / max(P, a_min²)
               + γ_a ŵ² max(e_a − δ_a, 0) · learn · c_l                (acquisition aid)
-        de_a/dt = learn · ŵ (max(−k_m r q1/max(P, a_min²), e_0) − e_a)
+        e_φ = (ẋ² − x ẍ)/(ŵ² x² + ẋ² + 10⁻⁶ ŵ²) − 1,  x = w_p − b,  ẋ = (w_u − w_p)/τ_φ
+        ẍ = (u̇ − ẋ)/τ_φ,  dw_p/dt = ẋ,  ds_p/dt = ŵ (x² − s_p)      (the input's own phasor)
+        dz_p/dt = min(t_l − z_p, 0)/0.01 s + max(t_l − z_p, 0)/τ_φb,  t_l = trust z_h²
+        e_i = c (−k_m r q1/max(P, a_min²)) + (1 − c) e_φ
+        de_a/dt = learn · z_p (c + (1 − c) s_p²/(s_p² + s_φ²)) · ŵ (max(e_i, e_0) − e_a)
         de_q/dt = learn · k_q ŵ (e_a − e_q)
         a = c_l · min(max((e_q − θ_q)/δ_q, 0), 1),  quality = β + (1 − β) a
         dω̂/dt = min(max(R tanh(raw/R), (ω_min − ω̂)/τ_f), (ω_max − ω̂)/τ_f)
@@ -227,7 +231,9 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
     loop notices a held frame from the input itself too (z_h falls where the input stops while
     its model moves on, and the model explained the input: β), for a camera without ``detected``.
     The loop's error averaged, e_a, is ω/ŵ − 1 on a sine at ω: past its dead band (ω̂ far below
-    the input) it pulls ω̂ up without the clipped peaks of the instantaneous error. The rate
+    the input) it pulls ω̂ up without the clipped peaks of the instantaneous error; until the
+    confidence c has risen it reads the turning rate of the input's own phasor instead of the
+    resonator's, whose start-up transient can stall it. The rate
     R tanh(raw/R) is at most rate_max Hz/s; ω̂ stays in [ω_min, ω_max] (approached no faster
     than a lag of τ_f = FLOOR_TAU). Guards: ``hold`` (P < a_min²), ``rate_limit``
     (|raw| > R), ``omega_floor``, ``omega_ceiling``.

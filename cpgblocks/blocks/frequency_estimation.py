@@ -312,6 +312,43 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         Port("quality", description="β + (1 − β) a: 1 explained input or acquiring, 0 noise"),
     )
 
+    @staticmethod
+    def _held_frames(p, x, w, power, mode, rate_u, quality):
+        """Derivatives of the held-frame test: w_y and z_h.
+
+        A held frame without ``detected``: the input stops (its rate u̇ → 0 through the 5 Hz
+        filter) while the model it fitted moves on at ŵ√P; the same lag τ_r on both keeps them
+        in phase. Only where the model explained the input (β), so an acquisition, whose rates
+        differ for other reasons, is never taken for a held frame (§10)."""
+        model = x.b + x.v + x.v2 + x.v3 + mode * x.vh
+        rate_y = (model - x.w_y) / p.tau_rate
+        stall = p.held * rate_y**2 / (rate_y**2 + p.lambda_held * rate_u**2
+                                     + p.kappa_held * w**2 * power + 1e-12)
+        return {"w_y": rate_y,
+                "z_h": ((1 - stall) * (1 - x.z_h) / p.tau_held_back
+                        - stall * quality * x.z_h / p.tau_held)}
+
+    @staticmethod
+    def _input_phasor(p, x, w, rate_u, trust):
+        """The input's own phasor: its turning error e_φ, its strength and the derivatives of
+        w_p, s_p, z_p.
+
+        During the start-up the resonator's free response at ŵ is as large as its forced one,
+        their sum passes near the origin and its phasor does not wind once per input cycle.
+        The input's own phasor (w_p − b, ẇ_p/ŵ), whose turning rate relative to ŵ also
+        averages ω/ŵ − 1, has no such transient; it counts where the input is strong enough
+        (s_p) and not just after a lost frame (z_p), whose catch-up would look like a burst of
+        speed (§10)."""
+        pos = x.w_p - x.b
+        vel = (x.w_u - x.w_p) / p.tau_phase
+        acc = (rate_u - vel) / p.tau_phase
+        err_phase = (vel**2 - pos * acc) / (w**2 * pos**2 + vel**2 + 1e-6 * w**2) - 1
+        strong = x.s_p**2 / (x.s_p**2 + p.msq_phase**2)
+        return err_phase, strong, {
+            "w_p": vel, "s_p": w * (pos**2 - x.s_p),
+            "z_p": (fmin2(trust - x.z_p, 0) / PHASE_FALL_TAU
+                    + fmax2(trust - x.z_p, 0) / p.tau_phase_back)}
+
     def equations(self, s):
         p, x, u = s.p, s.x, s.u
         w = fmin2(fmax2(x.omega, p.omega_min), p.omega_max)
@@ -337,15 +374,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         quality = power / (power + p.rho * x.E + 1e-12)
         # An input that suddenly leaves the model (a stop, a held frame) holds the loop at once.
         fits = power / (power + p.rho_r * r**2 + 1e-12)
-        # A held frame without ``detected``: the input stops (its rate u̇ → 0 through the 5 Hz
-        # filter) while the model it fitted moves on at ŵ√P; the same lag τ_r on both keeps
-        # them in phase. Only where the model explained the input (β), so an acquisition,
-        # whose rates differ for other reasons, is never taken for a held frame (§10).
-        model = x.b + x.v + x.v2 + x.v3 + mode * x.vh
         rate_u = (u.u - x.w_u) / p.tau_rate
-        rate_y = (model - x.w_y) / p.tau_rate
-        stall = p.held * rate_y**2 / (rate_y**2 + p.lambda_held * rate_u**2
-                                     + p.kappa_held * w**2 * power + 1e-12)
+        held = self._held_frames(p, x, w, power, mode, rate_u, quality)
         raw = (-p.gamma * kk * w**2 * r * x.q * u.learn * fits * x.c_loop**p.n_c
                / fmax2(power, p.a_min**2))
         # Acquisition aid: the loop's error averaged, e_a, is ω/ŵ − 1 on a sine at ω off-tune
@@ -356,17 +386,8 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # (the phasor turning slower than ŵ, even backwards, where the start-up orbit passes
         # near the origin) would only hold them off (§10).
         err = -kk * r * x.q / fmax2(power, p.a_min**2)
-        # During the start-up the resonator's free response at ŵ is as large as its forced
-        # one, their sum passes near the origin and its phasor does not wind once per input
-        # cycle. The input's own phasor (w_p − b, ẇ_p/ŵ), whose turning rate relative to ŵ
-        # also averages ω/ŵ − 1, has no such transient; the aid reads it until the confidence
-        # c has risen, where the input is strong enough (s_p) and not just after a lost frame
-        # (z_p), whose catch-up would look like a burst of speed (§10).
-        pos = x.w_p - x.b
-        vel = (x.w_u - x.w_p) / p.tau_phase
-        acc = (rate_u - vel) / p.tau_phase
-        err_phase = (vel**2 - pos * acc) / (w**2 * pos**2 + vel**2 + 1e-6 * w**2) - 1
-        strong = x.s_p**2 / (x.s_p**2 + p.msq_phase**2)
+        # Until the confidence c has risen the aid reads the input's own phasor instead (§10).
+        err_phase, strong, phasor = self._input_phasor(p, x, w, rate_u, trust)
         err_mix = x.c * err + (1 - x.c) * err_phase
         weight = x.z_p * (x.c + (1 - x.c) * strong)
         raw = raw + p.gamma_a * w**2 * fmax2(x.e_a - p.delta_a, 0) * u.learn * x.c_loop
@@ -397,11 +418,7 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
                  "e_a": u.learn * weight * w * (fmax2(err_mix, p.e_floor) - x.e_a),
                  "e_q": u.learn * p.k_q * w * (x.e_a - x.e_q),
                  "a_l": u.learn * p.k_l * w * (cond - x.a_l),
-                 "w_u": rate_u, "w_y": rate_y, "w_p": vel, "s_p": w * (pos**2 - x.s_p),
-                 "z_p": (fmin2(trust - x.z_p, 0) / PHASE_FALL_TAU
-                         + fmax2(trust - x.z_p, 0) / p.tau_phase_back),
-                 "z_h": ((1 - stall) * (1 - x.z_h) / p.tau_held_back
-                         - stall * quality * x.z_h / p.tau_held)},
+                 "w_u": rate_u, **held, **phasor},
             out={"omega": x.omega, "domega": dw, "gate": gate, "quality": trusted},
             guards={"hold": power < p.a_min**2, "rate_limit": raw**2 > big**2,
                     "omega_floor": limited < low, "omega_ceiling": limited > high},

@@ -382,9 +382,10 @@ class HarmonicFrequencyLockedLoop(SymbolicBlock):
         # (the phasor winds once per input cycle), unbounded where the instantaneous error's
         # peaks are clipped by the rate limit; past a dead band (ω̂ well below the input) it
         # pulls ω̂ up at a rate that grows with the distance, not only with ŵ².
-        # The aid and the trust look only for ω̂ below the input: the error's bursts below e_0
-        # (the phasor turning slower than ŵ, even backwards, where the start-up orbit passes
-        # near the origin) would only hold them off (§10).
+        # The aid and the trust look only for ω̂ below the input; the floor e_0 cuts the bursts
+        # far below 0 (a phasor turning backwards) that would only hold them off, and lies
+        # below −1 so that the input's phasor, which noise turns back and forth at slow zero
+        # crossings, is not biased upwards (§10).
         err = -kk * r * x.q / fmax2(power, p.a_min**2)
         # Until the confidence c has risen the aid reads the input's own phasor instead (§10).
         err_phase, strong, phasor = self._input_phasor(p, x, w, rate_u, trust)

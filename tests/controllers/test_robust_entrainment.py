@@ -612,22 +612,24 @@ def camera_grid_locks():
     return out
 
 
+def _slower_than(locks, f, noise, drop, cycles):
+    """The robust mode's cells at ``f`` with at most ``noise`` and ``drop`` that lock later."""
+    return {k: v for k, v in locks["robust"].items()
+            if k[2] == f and k[0] <= noise and k[1] <= drop and v > cycles}
+
+
 @pytest.mark.parametrize("f", R.FREQS)
 def test_camera_grid_locks_within_three_cycles_with_little_noise(camera_grid_locks, f):
     """Noise ≤ 0.05 and ≤ 5 % of the frames lost: the 5 % band (held 3 cycles) within 3 cycles
     of the start from σs = 10, in the mean over the seeds."""
-    robust = camera_grid_locks["robust"]
-    slow = {k: v for k, v in robust.items() if k[2] == f and k[0] <= 0.05 and k[1] <= 0.05
-            and v > 3.0}
+    slow = _slower_than(camera_grid_locks, f, 0.05, 0.05, 3.0)
     assert not slow, slow
 
 
 @pytest.mark.parametrize("f", R.FREQS)
 def test_camera_grid_locks_within_five_cycles_with_some_noise(camera_grid_locks, f):
     """Noise ≤ 0.1 and ≤ 10 % of the frames lost: the band within 5 cycles."""
-    robust = camera_grid_locks["robust"]
-    slow = {k: v for k, v in robust.items() if k[2] == f and k[0] <= 0.1 and k[1] <= 0.1
-            and v > 5.0}
+    slow = _slower_than(camera_grid_locks, f, 0.1, 0.1, 5.0)
     assert not slow, slow
 
 
